@@ -1,0 +1,509 @@
+"""Case files: the TOML schema, its validation and the resolved case.
+
+A case file describes one scene in SI units: the domain, the still water and the
+bed, solid blocks, sponges, the waves, the duration, the output and the settings of
+each backend. ``load_case`` parses it once into a frozen ``Case``; every error a
+user can make comes back as one ``UserError`` naming the file, the key path and
+what is allowed.
+
+Coordinates: x along the tank, y across it (3D only), z up. The domain spans
+[0, length] x [0, width] x [0, height]; z = 0 is the domain floor and the still
+water surface lies at z = water.level. 2D cases have no y.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import typing
+from pathlib import Path
+from typing import Annotated, Literal
+
+import pydantic
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from .errors import UserError
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+Point2 = tuple[FiniteFloat, FiniteFloat]
+Polyline = tuple[Point2, ...]
+
+CURVE_PARAMETERS = ("height", "depth", "celerity", "lambda_x", "lambda_z")
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+def _check_polyline(points, what, strictly_increasing=True):
+    if len(points) < 1:
+        raise ValueError(f"{what} needs at least one point")
+    xs = [p[0] for p in points]
+    for a, b in zip(xs, xs[1:]):
+        if (b <= a) if strictly_increasing else (b < a):
+            raise ValueError(f"{what} must have strictly increasing first coordinates (got {xs})")
+    return points
+
+
+class Domain(_Table):
+    """The computational box and its resolution."""
+
+    dimensions: Literal[2, 3] = Field(description="2 for an x-z slice, 3 for x-y-z")
+    length: PositiveFloat = Field(description="extent along x (m)")
+    width: NonNegativeFloat = Field(0.0, description="extent along y (m); 3D only")
+    height: PositiveFloat = Field(description="extent along z (m)")
+    cell_size: PositiveFloat = Field(description="edge of a cubic grid cell (m)")
+    gravity: PositiveFloat = Field(9.81, description="gravitational acceleration (m s-2), acting along -z")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.dimensions == 3 and self.width <= 0.0:
+            raise ValueError("width: a 3D domain needs width > 0 (m)")
+        if self.dimensions == 2 and self.width != 0.0:
+            raise ValueError("width: a 2D domain has no width; leave it out or set dimensions = 3")
+        for axis, extent in self.extents().items():
+            n = round(extent / self.cell_size)
+            if n < 4:
+                raise ValueError(
+                    f"cell_size: {self.cell_size} m gives {n} cells along {axis} "
+                    f"(extent {extent} m); at least 4 are needed"
+                )
+        return self
+
+    def extents(self):
+        """Extents by axis name, in m (no y in 2D)."""
+        if self.dimensions == 2:
+            return {"x": self.length, "z": self.height}
+        return {"x": self.length, "y": self.width, "z": self.height}
+
+    @property
+    def shape(self):
+        """Grid cells (nx, ny, nz); ny = 1 in 2D."""
+        nx = max(1, round(self.length / self.cell_size))
+        ny = 1 if self.dimensions == 2 else max(1, round(self.width / self.cell_size))
+        nz = max(1, round(self.height / self.cell_size))
+        return nx, ny, nz
+
+
+class Water(_Table):
+    """Still water and fluid properties."""
+
+    level: NonNegativeFloat = Field(description="still-water surface above the domain floor (m); 0 = no still water")
+    density: PositiveFloat = Field(1000.0, description="rest density (kg m-3)")
+    viscosity: NonNegativeFloat = Field(1.0e-6, description="kinematic viscosity (m2 s-1)")
+
+
+class Bed(_Table):
+    """Bathymetry: bed elevation z_b(x) as a polyline, uniform across y."""
+
+    profile: Polyline = Field(((0.0, 0.0),), description="(x, z_bed) points (m); held constant beyond the ends")
+
+    @field_validator("profile")
+    @classmethod
+    def _check_profile(cls, v):
+        # Equal x values are allowed so that a profile can describe a vertical step.
+        return _check_polyline(v, "profile", strictly_increasing=False)
+
+    def elevation(self, x):
+        """Bed elevation (m) at x (m); x may be an array."""
+        import numpy as np
+
+        xs = np.array([p[0] for p in self.profile], dtype=float)
+        zs = np.array([p[1] for p in self.profile], dtype=float)
+        return np.interp(x, xs, zs)
+
+
+class Box(_Table):
+    """An axis-aligned box: (x, z) corners in 2D, (x, y, z) in 3D (m)."""
+
+    min: tuple[FiniteFloat, ...]
+    max: tuple[FiniteFloat, ...]
+
+    @model_validator(mode="after")
+    def _check(self):
+        if len(self.min) != len(self.max):
+            raise ValueError("min and max must have the same number of coordinates")
+        if any(b <= a for a, b in zip(self.min, self.max)):
+            raise ValueError(f"max must exceed min on every axis (min {list(self.min)}, max {list(self.max)})")
+        return self
+
+
+class Sponge(_Table):
+    """An absorbing zone lining one wall: velocity relaxes to rest at a rate that
+    rises from 0 at the zone's inner edge to ``rate`` at the wall (quadratically)."""
+
+    side: Literal["x_min", "x_max", "y_min", "y_max"]
+    width: PositiveFloat = Field(description="thickness of the zone (m)")
+    rate: PositiveFloat = Field(10.0, description="relaxation rate at the wall (s-1)")
+
+
+class Solitary(_Table):
+    """Initial condition: a solitary wave of height ``height`` with its crest at ``x``,
+    travelling towards +x (first-order Boussinesq shape and velocity)."""
+
+    height: PositiveFloat = Field(description="crest height above still water (m)")
+    x: FiniteFloat = Field(description="crest position at t = 0 (m)")
+
+
+class Curves(_Table):
+    """Time curves: (time since the wave's start_time in s, factor) polylines that
+    scale one parameter each; the factor is held beyond the ends."""
+
+    height: Polyline | None = None
+    depth: Polyline | None = None
+    celerity: Polyline | None = None
+    lambda_x: Polyline | None = None
+    lambda_z: Polyline | None = None
+
+    @field_validator("*")
+    @classmethod
+    def _check_curve(cls, v, info):
+        if v is None:
+            return v
+        _check_polyline(v, f"curve '{info.field_name}'")
+        if info.field_name in ("height", "depth") and any(p[1] < 0 for p in v):
+            raise ValueError(f"curve '{info.field_name}': factors must be >= 0")
+        return v
+
+
+class WaveSpec(_Table):
+    """One wave of the force model (see docs/wave_model.md). All lengths in m,
+    times in s, the direction in degrees."""
+
+    name: str = ""
+    height: PositiveFloat = Field(description="H, wave height (m)")
+    depth: PositiveFloat | None = Field(None, description="d (m); default: still-water depth at the shoaling point")
+    celerity: FiniteFloat | None = Field(None, description="c, crest speed (m s-1); negative travels backwards")
+    omega: FiniteFloat | None = Field(None, description="the paper's omega: crest advance per step (m)")
+    omega_dt: PositiveFloat | None = Field(None, description="the step (s) that omega refers to")
+    lambda_x: FiniteFloat = Field(1.0, description="scale of the horizontal force (s-1)")
+    lambda_z: FiniteFloat = Field(32.5, description="scale of the vertical force (s-2)")
+    x_shoal: FiniteFloat = Field(0.0, description="shoaling point along the direction of travel (m)")
+    x_break: FiniteFloat | None = Field(None, description="breaking point along the direction of travel (m)")
+    break_time: PositiveFloat | None = Field(None, description="time after start_time at which it breaks (s)")
+    start_time: NonNegativeFloat = 0.0
+    direction: FiniteFloat = Field(0.0, description="theta, from +x towards +y (degrees)")
+    origin: Point2 = Field((0.0, 0.0), description="(x0, y0) of the wave's frame (m)")
+    crest_width: PositiveFloat | None = Field(None, description="lateral extent of the crest (m); default unlimited")
+    crest_edge: NonNegativeFloat | None = Field(None, description="taper at each end of the crest (m); default d")
+    crest_profile: Polyline | None = Field(None, description="(lateral offset, factor on H) along the crest")
+    curves: Curves = Curves()
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.celerity is None and self.omega is None:
+            raise ValueError("give celerity (m/s), or omega together with omega_dt")
+        if self.celerity is not None and self.omega is not None:
+            raise ValueError("give celerity or omega, not both")
+        if self.omega is not None and self.omega_dt is None:
+            raise ValueError("omega needs omega_dt, the time step (s) it was tuned for (the paper used 0.001)")
+        if self.omega is None and self.omega_dt is not None:
+            raise ValueError("omega_dt only goes with omega")
+        if self.x_break is not None and self.break_time is not None:
+            raise ValueError("give x_break or break_time, not both")
+        if self.crest_profile is not None:
+            _check_polyline(self.crest_profile, "crest_profile")
+            if any(p[1] < 0 for p in self.crest_profile):
+                raise ValueError("crest_profile: factors on H must be >= 0")
+        if self.crest_width is not None and self.crest_edge is not None and 2 * self.crest_edge > self.crest_width:
+            raise ValueError("crest_edge: the two tapers (2 x crest_edge) must fit in crest_width")
+        return self
+
+    @property
+    def speed(self):
+        """The celerity c in m/s (from omega / omega_dt when given that way)."""
+        return self.celerity if self.celerity is not None else self.omega / self.omega_dt
+
+
+class Time(_Table):
+    duration: PositiveFloat = Field(description="simulated time (s)")
+    cfl: PositiveFloat = Field(0.8, description="largest advance per step, in cells (grid) or particle spacings (sph)")
+    max_dt: PositiveFloat = Field(0.005, description="largest time step (s)")
+    min_dt: PositiveFloat = Field(1.0e-6, description="a step below this is reported as an instability (s)")
+
+
+FIELD_NAMES = ("eta", "h", "velocity", "phi", "pressure", "particles")
+
+
+class Output(_Table):
+    interval: PositiveFloat = Field(0.05, description="simulated time between frames (s)")
+    fields: tuple[Literal[FIELD_NAMES], ...] = ("eta", "h", "velocity")
+    gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m)")
+    max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1)")
+
+
+class GridSettings(_Table):
+    flip_ratio: Annotated[float, Field(ge=0.0, le=1.0)] = Field(0.97, description="FLIP share of the FLIP/PIC blend")
+    transfer: Literal["flip", "apic"] = "flip"
+    particles_per_cell: int | None = Field(None, ge=1, le=64, description="default 2^dimensions")
+    tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(1.0e-5, description="pressure relative residual")
+    max_iterations: int = Field(500, ge=1)
+    pressure_solver: Literal["auto", "mgpcg", "amg"] = "auto"
+    narrow_band: Literal["auto", "on", "off"] = "auto"
+    band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")
+
+
+class SphSettings(_Table):
+    spacing: PositiveFloat | None = Field(None, description="particle spacing (m); default domain.cell_size / 2")
+    solver: Literal["dfsph", "iisph"] = "dfsph"
+    density_tolerance: Annotated[float, Field(gt=0.0, lt=0.1)] = Field(
+        5.0e-4, description="mean density error to reach (fraction)"
+    )
+    max_iterations: int = Field(100, ge=1)
+    viscosity: NonNegativeFloat = Field(0.01, description="XSPH velocity smoothing factor")
+
+
+class CaseSpec(_Table):
+    """A whole case file."""
+
+    title: str = ""
+    description: str = ""
+    seed: int = Field(1, ge=0)
+    domain: Domain
+    water: Water
+    bed: Bed = Bed()
+    block: tuple[Box, ...] = ()
+    column: tuple[Box, ...] = Field((), description="extra boxes of water at t = 0 (a dam break)")
+    solitary: tuple[Solitary, ...] = ()
+    sponge: tuple[Sponge, ...] = ()
+    wave: tuple[WaveSpec, ...] = ()
+    time: Time
+    output: Output = Output()
+    grid: GridSettings = GridSettings()
+    sph: SphSettings = SphSettings()
+
+    @model_validator(mode="after")
+    def _check_geometry(self):
+        dom = self.domain
+        nd = dom.dimensions
+        hi = (dom.length, dom.height) if nd == 2 else (dom.length, dom.width, dom.height)
+        axes = ("x", "z") if nd == 2 else ("x", "y", "z")
+        coord = "(x, z)" if nd == 2 else "(x, y, z)"
+        for kind in ("block", "column"):
+            for i, box in enumerate(getattr(self, kind)):
+                if len(box.min) != nd:
+                    raise _LocatedError((kind, i, "min"), f"a {nd}D case takes {coord} corners")
+                for a, lo_, hi_, top in zip(axes, box.min, box.max, hi):
+                    if lo_ < 0.0 or hi_ > top:
+                        raise _LocatedError(
+                            (kind, i), f"box extends outside the domain along {a}: [{lo_}, {hi_}] not within [0, {top}]"
+                        )
+        if self.water.level > dom.height:
+            raise _LocatedError(("water", "level"), f"{self.water.level} m is above the domain top ({dom.height} m)")
+        for i, g in enumerate(self.output.gauges):
+            want = 1 if nd == 2 else 2
+            if len(g) != want:
+                raise _LocatedError(("output", "gauges", i), f"a {nd}D case takes gauges as {'(x)' if nd == 2 else '(x, y)'}")
+            if not 0.0 <= g[0] <= dom.length or (nd == 3 and not 0.0 <= g[1] <= dom.width):
+                raise _LocatedError(("output", "gauges", i), f"gauge {list(g)} is outside the domain")
+        for i, s in enumerate(self.sponge):
+            if nd == 2 and s.side.startswith("y"):
+                raise _LocatedError(("sponge", i, "side"), "a 2D case has no y walls; use x_min or x_max")
+            extent = dom.length if s.side.startswith("x") else dom.width
+            if s.width >= extent:
+                raise _LocatedError(("sponge", i, "width"), f"{s.width} m fills the whole domain ({extent} m)")
+        if self.output.interval > self.time.duration:
+            raise _LocatedError(("output", "interval"), "longer than time.duration: no frame would be written")
+        for i, w in enumerate(self.wave):
+            if nd == 2 and (w.direction % 180.0 != 0.0):
+                raise _LocatedError(("wave", i, "direction"), "a 2D case takes direction 0 or 180 degrees only")
+            if w.crest_width is not None and nd == 2:
+                raise _LocatedError(("wave", i, "crest_width"), "a 2D case has no lateral extent")
+        return self
+
+
+class _LocatedError(ValueError):
+    def __init__(self, loc, msg):
+        self.loc = loc
+        super().__init__(msg)
+
+
+def _format_loc(loc):
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def _model_at(loc):
+    """The schema class found by following ``loc`` from the top, or None."""
+    model = CaseSpec
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            return None
+        ann = field.annotation
+        found = None
+        for t in (ann, *typing.get_args(ann)):
+            for tt in (t, *typing.get_args(t)):
+                if isinstance(tt, type) and issubclass(tt, BaseModel):
+                    found = tt
+        if found is None:
+            return None
+        model = found
+    return model
+
+
+def _describe(err):
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
+    kind = err["type"]
+    got = err.get("input")
+    if kind == "extra_forbidden":
+        parent = _model_at(loc[:-1])
+        allowed = ", ".join(parent.model_fields) if parent else "see docs/case_format.md"
+        return _format_loc(loc), f"unknown key '{loc[-1]}'; allowed here: {allowed}"
+    if kind == "missing":
+        parent = _model_at(loc[:-1])
+        desc = ""
+        if parent is not None and loc[-1] in parent.model_fields:
+            d = parent.model_fields[loc[-1]].description
+            desc = f" ({d})" if d else ""
+        return _format_loc(loc), f"required key is missing{desc}"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if kind.endswith("_type") or kind.endswith("_parsing") or kind in ("literal_error",):
+        msg = f"{msg} (got {got!r})"
+    elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "finite_number"):
+        msg = f"{msg} (got {got!r})"
+    return _format_loc(loc), msg
+
+
+def _format_validation(path, exc):
+    lines = []
+    for err in exc.errors():
+        ctx_err = err.get("ctx", {}).get("error")
+        if isinstance(ctx_err, _LocatedError):
+            lines.append(f"  {_format_loc(ctx_err.loc)}: {ctx_err}")
+            continue
+        where, msg = _describe(err)
+        lines.append(f"  {where}: {msg}")
+    return f"case file {path} is invalid:\n" + "\n".join(lines)
+
+
+def parse_override(text):
+    """Split one ``--set KEY=VALUE`` into a key path and a TOML-typed value.
+
+    Keys are dotted, with numbers for list entries: ``wave.0.height=0.3``.
+    """
+    if "=" not in text:
+        raise UserError(f"--set {text!r}: expected KEY=VALUE, e.g. --set domain.cell_size=0.02")
+    key, value = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise UserError(f"--set {text!r}: empty key")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value  # a bare word is a string
+    path = [int(p) if p.isdigit() else p for p in key.split(".")]
+    return path, parsed
+
+
+def apply_override(raw, path, value, text):
+    node = raw
+    for i, part in enumerate(path[:-1]):
+        nxt = path[i + 1]
+        if isinstance(part, int):
+            if not isinstance(node, list) or part >= len(node):
+                raise UserError(f"--set {text}: no entry {part} at {_format_loc(path[:i]) or 'top level'}")
+            node = node[part]
+        else:
+            if not isinstance(node, dict):
+                raise UserError(f"--set {text}: {_format_loc(path[:i])} is not a table")
+            node = node.setdefault(part, [] if isinstance(nxt, int) else {})
+    last = path[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise UserError(f"--set {text}: no entry {last} at {_format_loc(path[:-1])}")
+        node[last] = value
+    else:
+        if not isinstance(node, dict):
+            raise UserError(f"--set {text}: {_format_loc(path[:-1])} is not a table")
+        node[last] = value
+
+
+class Case:
+    """A validated case: the spec plus where it came from and derived quantities."""
+
+    def __init__(self, spec: CaseSpec, path: Path | None, raw: dict):
+        self.spec = spec
+        self.path = path
+        self.raw = raw
+
+    @property
+    def name(self):
+        return self.path.stem if self.path else "case"
+
+    def to_toml(self):
+        """The fully resolved case (defaults filled in) as TOML text; loads back to the same case."""
+        import tomli_w
+
+        data = self.spec.model_dump(mode="json", exclude_none=True)
+        return tomli_w.dumps(_toml_ready(data))
+
+
+def _toml_ready(obj):
+    if isinstance(obj, dict):
+        return {k: _toml_ready(v) for k, v in obj.items() if not (isinstance(v, (list, tuple)) and len(v) == 0)}
+    if isinstance(obj, (list, tuple)):
+        return [_toml_ready(v) for v in obj]
+    return obj
+
+
+def validate_raw(raw: dict, source: str = "<case>"):
+    """Validate an already-parsed case table; returns the CaseSpec or raises UserError."""
+    try:
+        return CaseSpec.model_validate(raw)
+    except pydantic.ValidationError as exc:
+        raise UserError(_format_validation(source, exc)) from None
+
+
+def load_case(path, overrides=()) -> Case:
+    """Read, override and validate a case file.
+
+    Args:
+        path: the TOML file.
+        overrides: ``KEY=VALUE`` strings applied on top of the file, in order.
+
+    Returns:
+        The validated ``Case``.
+
+    Raises:
+        UserError: the file is missing, not TOML, or not a valid case.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"case file {path} not found" + ("" if path.suffix == ".toml" else " (case files end in .toml)"))
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"case file {path} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"case file {path} is not a text file") from None
+    for text in overrides:
+        key_path, value = parse_override(text)
+        apply_override(raw, key_path, value, text)
+    spec = validate_raw(raw, str(path))
+    return Case(spec, path, raw)
+
+
+def case_from_toml(text: str, source="<embedded case>") -> Case:
+    """A case from TOML text, e.g. the ``case`` attribute of an output file."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{source} is not valid TOML: {exc}") from None
+    return Case(validate_raw(raw, source), None, raw)
+
+
+def solitary_celerity(g, depth, height):
+    """Speed of a solitary wave, sqrt(g (d + H)) (m/s)."""
+    return math.sqrt(g * (depth + height))

@@ -1,0 +1,77 @@
+"""Warp start-up and device choice, kept at the edge of the program."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+from .errors import UserError
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    # Warp's native library prints a warning on machines without a CUDA driver;
+    # that is the normal case on a CPU machine, so keep it off the user's terminal.
+    try:
+        fd = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(fd, 2)
+        os.close(fd)
+
+
+def init_warp():
+    """Import and initialise Warp once, quietly; returns the module."""
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    with _quiet_stderr():
+        wp.init()  # a no-op once initialised
+    return wp
+
+
+def resolve_device(name: str | None):
+    """The Warp device to run on.
+
+    Args:
+        name: "cpu", "cuda", "cuda:N" or None (the first GPU when there is one, else the CPU).
+
+    Raises:
+        UserError: a GPU was asked for and there is none, or the name is not a device.
+    """
+    wp = init_warp()
+    if name is None or name == "auto":
+        return wp.get_device("cuda:0" if wp.get_cuda_device_count() > 0 else "cpu")
+    if name == "cuda":
+        name = "cuda:0"
+    if name.startswith("cuda"):
+        n = wp.get_cuda_device_count()
+        if n == 0:
+            raise UserError(
+                f"--device {name}: this machine has no CUDA device (Warp found no NVIDIA driver); use --device cpu"
+            )
+        try:
+            index = int(name.split(":", 1)[1])
+        except ValueError:
+            raise UserError(f"--device {name}: expected cuda:N, e.g. cuda:0") from None
+        if not 0 <= index < n:
+            raise UserError(f"--device {name}: there are {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
+        return wp.get_device(name)
+    if name != "cpu":
+        raise UserError(f"--device {name}: expected cpu, cuda or cuda:N")
+    return wp.get_device("cpu")
+
+
+def device_description(device) -> str:
+    """A human name for a Warp device, e.g. 'cuda:0 (NVIDIA H100 80GB HBM3)'."""
+    if device.is_cuda:
+        return f"{device.alias} ({device.name})"
+    import platform
+
+    return f"cpu ({platform.processor() or platform.machine()})"

@@ -1,0 +1,5 @@
+"""Figures drawn with matplotlib (off-screen): forcing, previews, charts."""
+
+import matplotlib
+
+matplotlib.use("Agg")

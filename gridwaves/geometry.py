@@ -1,0 +1,121 @@
+"""Scene geometry shared by both backends: solids (bed and blocks) and the water at t = 0.
+
+Everything here is NumPy on the host and runs once per case; the solvers turn it
+into their own device data (face fractions on the grid, boundary particles in SPH).
+Signed distances are negative inside a solid. The domain walls are not part of
+``solid_distance``: each backend closes its own box.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _bed_points(case):
+    prof = np.array(case.spec.bed.profile, dtype=float)
+    far = 1.0e3 * (case.spec.domain.length + case.spec.domain.height)
+    # Hold the profile beyond its ends, as Bed.elevation does.
+    start = [[prof[0, 0] - far, prof[0, 1]]]
+    end = [[prof[-1, 0] + far, prof[-1, 1]]]
+    return np.concatenate([start, prof, end])
+
+
+def bed_distance(case, x, z):
+    """Signed distance (m) from (x, z) to the bed polyline, negative below the bed."""
+    pts = _bed_points(case)
+    x = np.asarray(x, dtype=float)
+    z = np.asarray(z, dtype=float)
+    best = np.full(np.broadcast(x, z).shape, np.inf)
+    for (x0, z0), (x1, z1) in zip(pts[:-1], pts[1:]):
+        dx, dz = x1 - x0, z1 - z0
+        length2 = dx * dx + dz * dz
+        if length2 == 0.0:
+            continue
+        u = np.clip(((x - x0) * dx + (z - z0) * dz) / length2, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(x - (x0 + u * dx), z - (z0 + u * dz)))
+    below = z < case.spec.bed.elevation(x)
+    return np.where(below, -best, best)
+
+
+def box_distance(box, coords):
+    """Signed distance (m) to an axis-aligned box; ``coords`` is a list of arrays, one per axis."""
+    lo = np.asarray(box.min, dtype=float)
+    hi = np.asarray(box.max, dtype=float)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    q = [np.abs(c - m) - h for c, m, h in zip(coords, centre, half)]
+    outside = np.sqrt(sum(np.maximum(qi, 0.0) ** 2 for qi in q))
+    inside = np.minimum(np.maximum.reduce(q) if len(q) > 1 else q[0], 0.0)
+    return outside + inside
+
+
+def solid_distance(case, x, y, z):
+    """Signed distance (m) to the case's solids (bed and blocks), negative inside."""
+    d = bed_distance(case, x, z)
+    coords = [x, z] if case.spec.domain.dimensions == 2 else [x, y, z]
+    for box in case.spec.block:
+        d = np.minimum(d, box_distance(box, coords))
+    return d
+
+
+def solitary_profile(case, x):
+    """Sum of the initial solitary waves: elevation eta (m) and depth-averaged speed u (m/s).
+
+    First-order Boussinesq solitary wave: eta = H sech^2(k (x - x0)),
+    k = sqrt(3 H / (4 d^3)), c = sqrt(g (d + H)), u = c eta / (d + eta).
+    """
+    x = np.asarray(x, dtype=float)
+    g = case.spec.domain.gravity
+    eta = np.zeros_like(x)
+    u = np.zeros_like(x)
+    dudx = np.zeros_like(x)
+    for s in case.spec.solitary:
+        d = case.spec.water.level - float(case.spec.bed.elevation(s.x))
+        k = np.sqrt(3.0 * s.height / (4.0 * d**3))
+        c = np.sqrt(g * (d + s.height))
+        th = np.tanh(k * (x - s.x))
+        e = s.height / np.cosh(k * (x - s.x)) ** 2
+        eta += e
+        u += c * e / (d + e)
+        dudx += c * d / (d + e) ** 2 * (-2.0 * k * e * th)
+    return eta, u, dudx
+
+
+def initial_water(case, x, y, z):
+    """True where a point holds water at t = 0 (still water, solitary humps, columns), outside solids."""
+    x, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, z)))
+    spec = case.spec
+    surface = spec.water.level + solitary_profile(case, x)[0] if spec.water.level > 0 else np.zeros_like(x)
+    water = (z < surface) & (spec.water.level > 0)
+    coords = [x, z] if spec.domain.dimensions == 2 else [x, y, z]
+    for box in spec.column:
+        water |= box_distance(box, coords) < 0.0
+    return water & (solid_distance(case, x, y, z) > 0.0)
+
+
+def initial_velocity(case, x, y, z):
+    """Velocity (u, v, w) in m/s at t = 0: zero, except under the solitary waves, where u
+    is depth-uniform and w follows from continuity, w = -(z - z_bed) du/dx."""
+    x, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, z)))
+    if not case.spec.solitary:
+        zero = np.zeros_like(x)
+        return zero, zero.copy(), zero.copy()
+    _, u, dudx = solitary_profile(case, x)
+    w = -(z - case.spec.bed.elevation(x)) * dudx
+    return u, np.zeros_like(x), w
+
+
+def water_volume_estimate(case, samples_per_cell=2):
+    """Water volume at t = 0 (m^3 in 3D, m^2 in 2D) by midpoint sampling on a refined grid."""
+    dom = case.spec.domain
+    h = dom.cell_size / samples_per_cell
+    xs = np.arange(h / 2, dom.length, h)
+    zs = np.arange(h / 2, dom.height, h)
+    if dom.dimensions == 2:
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        return float(np.count_nonzero(initial_water(case, X, 0.0, Z))) * h * h
+    ys = np.arange(h / 2, dom.width, h)
+    total = 0
+    for yv in ys:  # one slab at a time keeps memory small
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        total += np.count_nonzero(initial_water(case, X, yv, Z))
+    return float(total) * h**3

@@ -1,0 +1,100 @@
+"""Case files: every shipped case validates, and broken ones fail with exit status 2 and
+one message naming the file and the key, never a traceback."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gridwaves.case import load_case
+from gridwaves.cli import main
+
+CASES = Path(__file__).resolve().parents[2] / "cases"
+BASE = (CASES / "plunging_2d.toml").read_text()
+
+
+def broken(old, new):
+    assert old in BASE, old
+    return BASE.replace(old, new, 1)
+
+
+BROKEN = {
+    "unknown key": (broken("lambda_x = 1.0", "lamda_x = 1.0"), ["wave[0].lamda_x", "unknown key", "lambda_x"]),
+    "wrong type": (broken("height = 0.24", 'height = "tall"'), ["wave[0].height", "number", "tall"]),
+    "negative depth": (broken("level = 0.2 ", "level = -0.2 "), ["water.level", "greater than or equal to 0"]),
+    "zero wave height": (broken("height = 0.24", "height = 0.0"), ["wave[0].height", "greater than 0"]),
+    "wave depth negative": (broken("depth = 0.2 ", "depth = -0.1 "), ["wave[0].depth", "greater than 0"]),
+    "block outside domain": (BASE + "\n[[block]]\nmin = [5.5, 0.0]\nmax = [6.5, 0.1]\n", ["block[0]", "outside the domain"]),
+    "empty domain": (broken("cell_size = 0.01", "cell_size = 0.5"), ["domain", "cell_size", "at least 4"]),
+    "cfl zero": (broken("cfl = 0.8", "cfl = 0.0"), ["time.cfl", "greater than 0"]),
+    "omega without dt": (broken("omega_dt = 0.001", ""), ["wave[0]", "omega_dt"]),
+    "both celerity and omega": (broken("omega = 0.002       #", "celerity = 2.0\nomega = 0.002       #"), ["wave[0]", "not both"]),
+    "gauge outside": (broken("[[1.0], [2.0]", "[[7.0], [2.0]"), ["output.gauges[0]", "outside the domain"]),
+    "width in 2D": (broken("length = 6.0", "length = 6.0\nwidth = 1.0"), ["domain", "width"]),
+    "missing duration": (broken("duration = 3.0", ""), ["time.duration", "required"]),
+    "unknown field": (broken('fields = ["eta"', 'fields = ["foam"'), ["output.fields[0]", "foam"]),
+    "curve not increasing": (broken("[[0.0, 0.0], [0.3, 1.0]]", "[[0.3, 0.0], [0.1, 1.0]]"), ["curves", "increasing"]),
+    "not toml": ("[domain\nlength = 3", ["not valid TOML"]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_broken_case_fails_with_exit_2_naming_the_key(name, tmp_path, capsys):
+    text, needles = BROKEN[name]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    status = main(["check", str(path)])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert str(path) in err
+    for needle in needles:
+        assert needle in err, f"{needle!r} not in {err!r}"
+    assert "Traceback" not in err
+
+
+def test_missing_case_file(tmp_path, capsys):
+    assert main(["check", str(tmp_path / "nope.toml")]) == 2
+    assert "nope.toml not found" in capsys.readouterr().err
+
+
+def test_bad_override_names_the_key(capsys):
+    assert main(["check", str(CASES / "plunging_2d.toml"), "--set", "wave.0.height=-1"]) == 2
+    assert "wave[0].height" in capsys.readouterr().err
+    assert main(["check", str(CASES / "plunging_2d.toml"), "--set", "wave.3.height=1"]) == 2
+    assert "no entry 3" in capsys.readouterr().err
+
+
+def test_override_changes_the_case():
+    case = load_case(CASES / "plunging_2d.toml", ["wave.0.height=0.3", "domain.cell_size=0.02"])
+    assert case.spec.wave[0].height == 0.3
+    assert case.spec.domain.shape == (300, 1, 30)
+
+
+def test_command_line_error_has_no_traceback(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(BROKEN["unknown key"][0])
+    proc = subprocess.run([sys.executable, "-m", "gridwaves", "check", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "lamda_x" in proc.stderr
+
+
+@pytest.mark.parametrize("path", sorted(CASES.glob("**/*.toml")), ids=lambda p: p.name)
+def test_every_shipped_case_validates_and_round_trips(path, capsys):
+    assert main(["check", str(path)]) == 0
+    case = load_case(path)
+    from gridwaves.case import case_from_toml
+
+    again = case_from_toml(case.to_toml())
+    assert again.spec == case.spec
+
+
+def test_break_time_resolves_to_the_crest_position(tmp_path):
+    from gridwaves.waves import load_waves
+
+    path = tmp_path / "break_time.toml"
+    path.write_text(broken("x_break = 2.5       # m", "break_time = 0.75"))
+    case = load_case(path)
+    (wave,) = load_waves(case)
+    assert wave.x_break == pytest.approx(0.5 + 2.0 * 0.75)
+    assert wave.breaking_time() == pytest.approx(0.75)
