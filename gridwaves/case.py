@@ -118,8 +118,8 @@ class Bed(_Table):
 class Box(_Table):
     """An axis-aligned box: (x, z) corners in 2D, (x, y, z) in 3D (m)."""
 
-    min: tuple[FiniteFloat, ...]
-    max: tuple[FiniteFloat, ...]
+    min: tuple[FiniteFloat, ...] = Field(description="lowest corner (m)")
+    max: tuple[FiniteFloat, ...] = Field(description="highest corner (m)")
 
     @model_validator(mode="after")
     def _check(self):
@@ -134,7 +134,7 @@ class Sponge(_Table):
     """An absorbing zone lining one wall: velocity relaxes to rest at a rate that
     rises from 0 at the zone's inner edge to ``rate`` at the wall (quadratically)."""
 
-    side: Literal["x_min", "x_max", "y_min", "y_max"]
+    side: Literal["x_min", "x_max", "y_min", "y_max"] = Field(description="the wall it lines")
     width: PositiveFloat = Field(description="thickness of the zone (m)")
     rate: PositiveFloat = Field(10.0, description="relaxation rate at the wall (s-1)")
 
@@ -151,11 +151,11 @@ class Curves(_Table):
     """Time curves: (time since the wave's start_time in s, factor) polylines that
     scale one parameter each; the factor is held beyond the ends."""
 
-    height: Polyline | None = None
-    depth: Polyline | None = None
-    celerity: Polyline | None = None
-    lambda_x: Polyline | None = None
-    lambda_z: Polyline | None = None
+    height: Polyline | None = Field(None, description="factor on H")
+    depth: Polyline | None = Field(None, description="factor on d")
+    celerity: Polyline | None = Field(None, description="factor on c; the crest moves by its integral")
+    lambda_x: Polyline | None = Field(None, description="factor on lambda_x")
+    lambda_z: Polyline | None = Field(None, description="factor on lambda_z")
 
     @field_validator("*")
     @classmethod
@@ -172,7 +172,7 @@ class WaveSpec(_Table):
     """One wave of the force model (see docs/wave_model.md). All lengths in m,
     times in s, the direction in degrees."""
 
-    name: str = ""
+    name: str = Field("", description="a label for output and logs")
     height: PositiveFloat = Field(description="H, wave height (m)")
     depth: PositiveFloat | None = Field(None, description="d (m); default: still-water depth at the shoaling point")
     celerity: FiniteFloat | None = Field(None, description="c, crest speed (m s-1); negative travels backwards")
@@ -183,13 +183,13 @@ class WaveSpec(_Table):
     x_shoal: FiniteFloat = Field(0.0, description="shoaling point along the direction of travel (m)")
     x_break: FiniteFloat | None = Field(None, description="breaking point along the direction of travel (m)")
     break_time: PositiveFloat | None = Field(None, description="time after start_time at which it breaks (s)")
-    start_time: NonNegativeFloat = 0.0
+    start_time: NonNegativeFloat = Field(0.0, description="when the wave's force starts (s)")
     direction: FiniteFloat = Field(0.0, description="theta, from +x towards +y (degrees)")
     origin: Point2 = Field((0.0, 0.0), description="(x0, y0) of the wave's frame (m)")
     crest_width: PositiveFloat | None = Field(None, description="lateral extent of the crest (m); default unlimited")
     crest_edge: NonNegativeFloat | None = Field(None, description="taper at each end of the crest (m); default d")
     crest_profile: Polyline | None = Field(None, description="(lateral offset, factor on H) along the crest")
-    curves: Curves = Curves()
+    curves: Curves = Field(Curves(), description="time curves scaling parameters, see [wave.curves]")
 
     @model_validator(mode="after")
     def _check(self):
@@ -218,6 +218,8 @@ class WaveSpec(_Table):
 
 
 class Time(_Table):
+    """Duration and time stepping."""
+
     duration: PositiveFloat = Field(description="simulated time (s)")
     cfl: PositiveFloat = Field(0.8, description="largest advance per step, in cells (grid) or particle spacings (sph)")
     max_dt: PositiveFloat = Field(0.005, description="largest time step (s)")
@@ -228,51 +230,59 @@ FIELD_NAMES = ("eta", "h", "velocity", "phi", "pressure", "particles")
 
 
 class Output(_Table):
+    """What is written, and when."""
+
     interval: PositiveFloat = Field(0.05, description="simulated time between frames (s)")
-    fields: tuple[Literal[FIELD_NAMES], ...] = ("eta", "h", "velocity")
+    fields: tuple[Literal[FIELD_NAMES], ...] = Field(("eta", "h", "velocity"), description="fields written per frame")
     gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m)")
     max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1)")
 
 
 class GridSettings(_Table):
+    """Settings of the FLIP/level-set grid backend."""
+
     flip_ratio: Annotated[float, Field(ge=0.0, le=1.0)] = Field(0.97, description="FLIP share of the FLIP/PIC blend")
-    transfer: Literal["flip", "apic"] = "flip"
+    transfer: Literal["flip", "apic"] = Field("flip", description="particle-grid transfer")
     particles_per_cell: int | None = Field(None, ge=1, le=64, description="default 2^dimensions")
     tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(1.0e-5, description="pressure relative residual")
-    max_iterations: int = Field(500, ge=1)
-    pressure_solver: Literal["auto", "mgpcg", "amg"] = "auto"
-    narrow_band: Literal["auto", "on", "off"] = "auto"
+    max_iterations: int = Field(500, ge=1, description="pressure solver iteration limit")
+    pressure_solver: Literal["auto", "mgpcg", "amg"] = Field(
+        "auto", description="auto: Warp MGPCG on a GPU, scipy + pyamg on the CPU"
+    )
+    narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface")
     band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")
 
 
 class SphSettings(_Table):
+    """Settings of the SPH backend."""
+
     spacing: PositiveFloat | None = Field(None, description="particle spacing (m); default domain.cell_size / 2")
-    solver: Literal["dfsph", "iisph"] = "dfsph"
+    solver: Literal["dfsph", "iisph"] = Field("dfsph", description="pressure solver")
     density_tolerance: Annotated[float, Field(gt=0.0, lt=0.1)] = Field(
         5.0e-4, description="mean density error to reach (fraction)"
     )
-    max_iterations: int = Field(100, ge=1)
+    max_iterations: int = Field(100, ge=1, description="pressure iteration limit per step")
     viscosity: NonNegativeFloat = Field(0.01, description="XSPH velocity smoothing factor")
 
 
 class CaseSpec(_Table):
     """A whole case file."""
 
-    title: str = ""
-    description: str = ""
-    seed: int = Field(1, ge=0)
-    domain: Domain
-    water: Water
-    bed: Bed = Bed()
-    block: tuple[Box, ...] = ()
+    title: str = Field("", description="a name for the scene")
+    description: str = Field("", description="free text")
+    seed: int = Field(1, ge=0, description="seed of the random particle jitter")
+    domain: Domain = Field(description="the box and its grid")
+    water: Water = Field(description="still water and fluid properties")
+    bed: Bed = Field(Bed(), description="bathymetry; flat at z = 0 by default")
+    block: tuple[Box, ...] = Field((), description="static solid boxes")
     column: tuple[Box, ...] = Field((), description="extra boxes of water at t = 0 (a dam break)")
-    solitary: tuple[Solitary, ...] = ()
-    sponge: tuple[Sponge, ...] = ()
-    wave: tuple[WaveSpec, ...] = ()
-    time: Time
-    output: Output = Output()
-    grid: GridSettings = GridSettings()
-    sph: SphSettings = SphSettings()
+    solitary: tuple[Solitary, ...] = Field((), description="solitary waves at t = 0")
+    sponge: tuple[Sponge, ...] = Field((), description="absorbing zones along walls")
+    wave: tuple[WaveSpec, ...] = Field((), description="waves of the force model")
+    time: Time = Field(description="duration and time stepping")
+    output: Output = Field(Output(), description="frames, fields and gauges")
+    grid: GridSettings = Field(GridSettings(), description="grid backend settings")
+    sph: SphSettings = Field(SphSettings(), description="SPH backend settings")
 
     @model_validator(mode="after")
     def _check_geometry(self):
@@ -507,3 +517,76 @@ def case_from_toml(text: str, source="<embedded case>") -> Case:
 def solitary_celerity(g, depth, height):
     """Speed of a solitary wave, sqrt(g (d + H)) (m/s)."""
     return math.sqrt(g * (depth + height))
+
+
+_TABLES = (
+    ("(top level)", CaseSpec, "a case file"),
+    ("[domain]", Domain, "the box and its grid"),
+    ("[water]", Water, "still water and fluid properties"),
+    ("[bed]", Bed, "bathymetry"),
+    ("[[block]] and [[column]]", Box, "solid blocks; water boxes at t = 0"),
+    ("[[sponge]]", Sponge, "absorbing zones"),
+    ("[[solitary]]", Solitary, "solitary waves at t = 0"),
+    ("[[wave]]", WaveSpec, "the wave force model, one table per wave"),
+    ("[wave.curves]", Curves, "time curves of a wave"),
+    ("[time]", Time, "duration and time stepping"),
+    ("[output]", Output, "what is written and when"),
+    ("[grid]", GridSettings, "FLIP/level-set backend settings"),
+    ("[sph]", SphSettings, "SPH backend settings"),
+)
+
+
+def schema_markdown() -> str:
+    """docs/case_format.md, generated from the schema so the two cannot drift apart."""
+    out = [
+        "# Case file format",
+        "",
+        "Generated from `gridwaves/case.py` by `gridwaves schema`; SI units throughout.",
+        "x runs along the tank, y across it (3D only), z up; the domain spans [0, length] x",
+        "[0, width] x [0, height] and the still water surface lies at z = water.level.",
+        "",
+    ]
+    for title, model, what in _TABLES:
+        doc = " ".join((model.__doc__ or what).strip().split("\n\n")[0].split())
+        out += [f"## {title}", "", doc, ""]
+        out += ["| key | type | default | meaning |", "| --- | --- | --- | --- |"]
+        for name, field in model.model_fields.items():
+            if field.is_required():
+                default = "required"
+            else:
+                d = field.default
+                default = "" if d is None else (f"`{d!r}`" if not isinstance(d, BaseModel) else "")
+            typ = _type_name(field)
+            out.append(f"| `{name}` | {typ} | {default} | {field.description or ''} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _type_name(field):
+    ann = field.annotation
+    names = {float: "number", int: "integer", str: "string"}
+    if ann in names:
+        return names[ann]
+    if typing.get_origin(ann) is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(ann))
+    args = typing.get_args(ann)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return "table"
+    if typing.get_origin(ann) is tuple:
+        inner = args[0] if args else None
+        if isinstance(inner, type) and issubclass(inner, BaseModel):
+            return "array of tables"
+        if typing.get_origin(inner) is Literal:
+            return "list of " + ", ".join(repr(a) for a in typing.get_args(inner))
+        return "list of numbers" if typing.get_origin(inner) is not tuple else "list of points"
+    if args:
+        base = [a for a in args if a is not type(None)]
+        if base and typing.get_origin(base[0]) is tuple:
+            return "list of points (optional)"
+        if base and base[0] in names:
+            return names[base[0]] + (" (optional)" if type(None) in args else "")
+        if base and typing.get_origin(base[0]) is Annotated:
+            return names.get(typing.get_args(base[0])[0], "number") + (" (optional)" if type(None) in args else "")
+        if typing.get_origin(ann) is Annotated:
+            return names.get(args[0], "number")
+    return "value"

@@ -57,7 +57,16 @@ def build_parser():
     _case_args(p)
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
+
+    sub.add_parser("schema", help="print the case file format (markdown)")
     return parser
+
+
+def cmd_schema(args):
+    from .case import schema_markdown
+
+    print(schema_markdown())
+    return EXIT_OK
 
 
 def cmd_check(args):
@@ -94,7 +103,7 @@ def cmd_run(args):
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "check": cmd_check, "forces": cmd_forces}
+COMMANDS = {"run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
 
 
 def main(argv=None):

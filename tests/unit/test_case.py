@@ -98,3 +98,10 @@ def test_break_time_resolves_to_the_crest_position(tmp_path):
     (wave,) = load_waves(case)
     assert wave.x_break == pytest.approx(0.5 + 2.0 * 0.75)
     assert wave.breaking_time() == pytest.approx(0.75)
+
+
+def test_case_format_doc_is_generated_from_the_schema():
+    from gridwaves.case import schema_markdown
+
+    doc = (CASES.parent / "docs" / "case_format.md").read_text()
+    assert doc.strip() == schema_markdown().strip(), "run: gridwaves schema > docs/case_format.md"
