@@ -1,10 +1,206 @@
-"""Runs a case on a backend: the one time loop shared by every solver."""
+"""Runs a case on a backend: the one time loop shared by every solver.
+
+A backend is a package with a ``make_solver(case, device)`` function returning an
+object with this interface (the loop knows nothing else about it):
+
+    time                      simulated time (s)
+    step_index                steps taken
+    stable_dt() -> float      largest stable step now (CFL and forces), s
+    step(dt) -> dict          advance by dt; returns per-step stats, e.g. {"iterations": 12}
+    health() -> Problem|None  NaN/Inf, speed past the bound, particles lost
+    indicator() -> array      (nx, ny, nz) free-surface indicator at cell centres, < 0 in water
+    indicator_columns(xy)     (n, nz) the same along the vertical lines through points xy (n, 2)
+    velocity() -> (u, v, w)   (nx, ny, nz) arrays at cell centres, m/s (NaN in air and solids)
+    pressure() -> array       (nx, ny, nz), Pa
+    particles() -> dict       "position", "velocity": (N, 3) arrays
+    diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
+
+The loop shortens steps to land exactly on frame times, samples the gauges after every
+step, checks health after every step and writes frames through ``NetCDFWriter``.
+"""
 
 from __future__ import annotations
 
-from .errors import NotAvailable
+import importlib
+import math
+import time as _time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import NotAvailable, SimulationUnstable, UserError
+from .surface import surface_from_indicator
+
+BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
 
 
-def run_case(case, backend, device=None, out_path=None):
-    raise NotAvailable(f"gridwaves run: the {backend} backend is not there yet; "
-                       "`gridwaves check` and `gridwaves forces` work on this case")
+@dataclass
+class Problem:
+    """What ``health()`` reports when a step went bad."""
+
+    cause: str
+    location: tuple | None = None
+
+
+def make_solver(case, backend, device):
+    """Build the backend's solver for ``case`` on a Warp ``device``."""
+    if backend not in BACKENDS:
+        raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
+    try:
+        module = importlib.import_module(BACKENDS[backend])
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith(BACKENDS[backend]):
+            raise NotAvailable(f"the {backend} backend is not part of this installation yet") from None
+        raise
+    return module.make_solver(case, device)
+
+
+class Surface:
+    """Turns a solver's indicator into eta, h and crossings on the case's grid."""
+
+    def __init__(self, case):
+        from .geometry import solid_distance
+
+        dom = case.spec.domain
+        nx, ny, nz = dom.shape
+        h = dom.cell_size
+        self.level = case.spec.water.level
+        self.z = (np.arange(nz) + 0.5) * h
+        xs = (np.arange(nx) + 0.5) * h
+        ys = (np.arange(ny) + 0.5) * h if dom.dimensions == 3 else np.zeros(1)
+        X, Y, Z = np.meshgrid(xs, ys, self.z, indexing="ij")
+        self.solid = solid_distance(case, X, Y, Z) < 0
+        self.bed = np.broadcast_to(case.spec.bed.elevation(xs)[:, None], (nx, ny))
+        gauges = case.spec.output.gauges
+        self.gauge_xy = np.array([[g[0], g[1] if len(g) > 1 else 0.0] for g in gauges], dtype=float).reshape(-1, 2)
+        self.gauge_bed = case.spec.bed.elevation(self.gauge_xy[:, 0])
+        gz = np.broadcast_to(self.z, (len(gauges), nz))
+        self.gauge_solid = solid_distance(case, self.gauge_xy[:, :1], self.gauge_xy[:, 1:], gz) < 0
+
+    def fields(self, indicator):
+        return surface_from_indicator(indicator, self.z, self.solid, self.bed, self.level)
+
+    def gauges(self, columns):
+        return surface_from_indicator(columns, self.z, self.gauge_solid, self.gauge_bed, self.level)[0]
+
+
+def collect_frame(solver, surface, fields):
+    """The arrays of one output frame, in solver order."""
+    frame = {}
+    if {"eta", "h", "phi"} & set(fields):
+        ind = solver.indicator()
+        eta, h, crossings = surface.fields(ind)
+        frame.update(eta=eta, h=h, surface_crossings=crossings, phi=ind)
+    if "velocity" in fields:
+        frame["u"], frame["v"], frame["w"] = solver.velocity()
+    if "pressure" in fields:
+        frame["pressure"] = solver.pressure()
+    return frame
+
+
+class Progress:
+    """A tqdm bar over simulated time: steps per second and an ETA."""
+
+    def __init__(self, duration, enabled=True):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=duration, unit="s sim", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s "
+                            "[{elapsed}<{remaining}{postfix}]", leave=True)  # fmt: skip
+
+    def update(self, t, steps, wall):
+        if self.bar is not None:
+            self.bar.n = min(t, self.bar.total)
+            self.bar.set_postfix_str(f"{steps / max(wall, 1e-9):.1f} steps/s", refresh=False)
+            self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run(solver, case, writer, progress=True, on_frame=None):
+    """Advance ``solver`` to the case's duration, writing frames and gauges.
+
+    Raises:
+        SimulationUnstable: a step failed its health check or the step size collapsed;
+            the file keeps every frame written before.
+    """
+    spec = case.spec
+    duration = spec.time.duration
+    interval = spec.output.interval
+    fields = spec.output.fields
+    surface = Surface(case)
+    start = _time.perf_counter()
+    bar = Progress(duration, progress)
+    dts, iters = [], []
+
+    def frame_out():
+        diag = dict(solver.diagnostics())
+        diag.update(
+            steps=solver.step_index,
+            dt_mean=float(np.mean(dts)) if dts else math.nan,
+            dt_min=float(np.min(dts)) if dts else math.nan,
+            solver_iterations=float(np.mean(iters)) if iters else math.nan,
+            solver_iterations_max=float(np.max(iters)) if iters else math.nan,
+            wall_clock=_time.perf_counter() - start,
+        )
+        particles = solver.particles() if "particles" in fields else None
+        writer.write_frame(solver.time, collect_frame(solver, surface, fields), diag, particles)
+        dts.clear()
+        iters.clear()
+        if on_frame is not None:
+            on_frame(solver, diag)
+
+    try:
+        if len(surface.gauge_xy):
+            writer.sample_gauges(solver.time, surface.gauges(solver.indicator_columns(surface.gauge_xy)))
+        frame_out()
+        n_frame = 1
+        while solver.time < duration - 1e-9 * duration:
+            next_frame = min(n_frame * interval, duration)
+            dt = min(solver.stable_dt(), spec.time.max_dt, next_frame - solver.time)
+            if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:
+                raise SimulationUnstable(
+                    f"the stable time step fell to {dt:.3g} s, below time.min_dt = {spec.time.min_dt} s",
+                    solver.time, solver.step_index,
+                )  # fmt: skip
+            stats = solver.step(dt)
+            dts.append(dt)
+            if "iterations" in stats:
+                iters.append(stats["iterations"])
+            problem = solver.health()
+            if problem is not None:
+                raise SimulationUnstable(problem.cause, solver.time, solver.step_index, problem.location)
+            if len(surface.gauge_xy):
+                writer.sample_gauges(solver.time, surface.gauges(solver.indicator_columns(surface.gauge_xy)))
+            if solver.time >= next_frame - 1e-9 * max(1.0, next_frame):
+                frame_out()
+                n_frame += 1
+            bar.update(solver.time, solver.step_index, _time.perf_counter() - start)
+    finally:
+        bar.close()
+
+
+def run_case(case, backend, device=None, out_path=None, progress=True):
+    """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command)."""
+    import warp as wp
+
+    from .device import device_description, resolve_device
+    from .output.netcdf import NetCDFWriter
+
+    dev = resolve_device(device)
+    with wp.ScopedDevice(dev):
+        solver = make_solver(case, backend, dev)
+        writer = NetCDFWriter(out_path, case, backend, device_description(dev), case.spec.output.fields,
+                              warp_version=wp.config.version)  # fmt: skip
+        print(f"gridwaves: {backend} backend on {device_description(dev)}, writing {out_path}")
+        try:
+            run(solver, case, writer, progress=progress)
+        except SimulationUnstable as exc:
+            raise SimulationUnstable(
+                exc.cause + f"; {out_path} keeps the frames written before", exc.time, exc.step, exc.location
+            ) from None
+    print(f"gridwaves: done, {solver.step_index} steps, wrote {out_path}")
+    return solver

@@ -1,0 +1,1 @@
+"""Output writers: one NetCDF schema for every backend."""
