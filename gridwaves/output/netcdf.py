@@ -1,18 +1,25 @@
 """The NetCDF writer both backends use: one schema, CF-1.12 conventions.
 
-Each frame is appended as it is produced: the file is opened, the frame written and
-the file closed again, so a run that dies (even by SIGKILL) leaves a file that xarray
-opens with every frame written before. Gauge samples, taken every step, are buffered
-and written with each frame.
+Each frame is appended as it is produced: the file is opened, the frame written, synced
+and the file closed again, so a run that dies (even by SIGKILL) between two frames
+leaves a file that xarray opens with every frame written before. Only a kill inside
+the few milliseconds of a frame write can damage the file (HDF5 has no journal). Gauge
+samples, taken every step, are buffered and written with each frame; those since the
+last frame are lost with the run.
 
-Layout (2D cases have y of length 1, so both dimensionalities read the same):
+Layout (2D cases have y of length 1, at y = 0, so both dimensionalities read the same):
 
     dimensions  time (unlimited), z, y, x, nv = 2, station, gauge_time (unlimited), obs (unlimited)
     coordinates time, x, y, z (cell centres, with *_bnds), gauge_time, station_x, station_y
     static      bed_elevation(y, x), solid_mask(z, y, x)
     per frame   eta, h, surface_crossings (time, y, x); u, v, w, phi, pressure (time, z, y, x);
-                diagnostics (time); particles as an indexed ragged array along obs
-    gauges      gauge_eta(gauge_time, station), a CF timeSeries
+                diagnostics (time); particles as a contiguous ragged array along obs,
+                one block per frame (frame_start, frame_count)
+    gauges      gauge_eta(gauge_time, station), a CF timeSeries (orthogonal multidimensional)
+
+Missing values (dry columns in eta, air and solid cells in u, v, w, diagnostics a
+backend does not have) are stored as ``_FillValue`` and read back as NaN.
+docs/output_format.md describes every variable.
 """
 
 from __future__ import annotations
@@ -26,55 +33,78 @@ import numpy as np
 
 from .. import __version__
 from ..errors import UserError
+from . import names as N
 
 TIME_UNITS = "seconds since 2000-01-01 00:00:00"
 CALENDAR = "proleptic_gregorian"
+# simulated time has no leap seconds; CF 1.11 recommends saying so
+TIME_UNITS_METADATA = "leap_seconds: none"
 
-# name: (dimensions, dtype, attributes); the names are shared with gridwaves.analysis
+IN_WATER_ONLY = "missing in air and solids"
+# name: (dimensions, dtype, attributes); units that depend on the backend are set in _define
 SURFACE_VARIABLES = {
-    "eta": (("time", "y", "x"), "f4", dict(
+    N.ETA: ((N.TIME, N.Y, N.X), "f4", dict(
         standard_name="sea_surface_height_above_mean_sea_level", long_name="free-surface elevation above still water",
-        units="m", comment="highest crossing of the free surface in the column; fill where the column is dry")),
-    "h": (("time", "y", "x"), "f4", dict(
+        units="m", comment="highest crossing of the free surface in the column; missing where the column is dry")),
+    N.H: ((N.TIME, N.Y, N.X), "f4", dict(
         standard_name="sea_floor_depth_below_sea_surface", long_name="water column height",
         units="m", comment="highest surface crossing minus bed elevation; 0 where dry")),
-    "surface_crossings": (("time", "y", "x"), "i2", dict(
+    N.CROSSINGS: ((N.TIME, N.Y, N.X), "i2", dict(
         long_name="number of free-surface crossings along the column", units="1",
-        comment="1: ordinary surface; 3 or more: overturning crest or drops above the surface; 0: dry")),
+        comment="1: ordinary surface; 3 or more: overturning crest or drops above the surface; "
+                "2: water above a dry floor; 0: dry")),
 }  # fmt: skip
 VOLUME_VARIABLES = {
-    "u": (("time", "z", "y", "x"), "f4", dict(standard_name="sea_water_x_velocity", units="m s-1",
-                                                long_name="x velocity at cell centres")),
-    "v": (("time", "z", "y", "x"), "f4", dict(standard_name="sea_water_y_velocity", units="m s-1",
-                                                long_name="y velocity at cell centres")),
-    "w": (("time", "z", "y", "x"), "f4", dict(standard_name="upward_sea_water_velocity", units="m s-1",
-                                                long_name="upward velocity at cell centres")),
-    "phi": (("time", "z", "y", "x"), "f4", dict(
+    N.U: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(standard_name="sea_water_x_velocity", units="m s-1",
+                                              long_name="x velocity at cell centres", comment=IN_WATER_ONLY)),
+    N.V: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(standard_name="sea_water_y_velocity", units="m s-1",
+                                              long_name="y velocity at cell centres", comment=IN_WATER_ONLY)),
+    N.W: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(standard_name="upward_sea_water_velocity", units="m s-1",
+                                              long_name="upward velocity at cell centres", comment=IN_WATER_ONLY)),
+    N.PHI: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(
         long_name="free-surface indicator: signed distance to the surface (grid) or 0.5 - colour field (sph)",
-        units="1", comment="negative in water, positive in air; zero at the free surface")),
-    "pressure": (("time", "z", "y", "x"), "f4", dict(
+        comment="negative in water, positive in air; zero at the free surface")),
+    N.PRESSURE: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(
         standard_name="sea_water_pressure_due_to_sea_water", long_name="pressure", units="Pa")),
 }  # fmt: skip
+# the grid backend's indicator is a distance, the SPH backend's a colour fraction
+PHI_UNITS = {"grid": "m", "sph": "1"}
+# name: (units in 3D, units in 2D, long_name); 2D cases are one metre wide slices
 DIAGNOSTICS = {
-    "water_volume": ("m3", "water volume (per metre of width in 2D, m2)"),
-    "kinetic_energy": ("J", "kinetic energy of the water (per metre of width in 2D, J m-1)"),
-    "max_speed": ("m s-1", "largest fluid speed"),
-    "dt_mean": ("s", "mean time step since the previous frame"),
-    "dt_min": ("s", "smallest time step since the previous frame"),
-    "steps": ("1", "time steps taken so far"),
-    "solver_iterations": ("1", "mean pressure-solver iterations per step since the previous frame"),
-    "solver_iterations_max": ("1", "most pressure-solver iterations in one step since the previous frame"),
-    "density_error": ("1", "mean relative density error (SPH); fill for the grid backend"),
-    "particle_count": ("1", "number of fluid particles"),
-    "wall_clock": ("s", "wall-clock seconds since the run started"),
+    "water_volume": ("m3", "m2", "water volume (per metre of width in 2D)"),
+    "kinetic_energy": ("J", "J m-1", "kinetic energy of the water (per metre of width in 2D)"),
+    "max_speed": ("m s-1", "m s-1", "largest fluid speed"),
+    "dt_mean": ("s", "s", "mean time step since the previous frame"),
+    "dt_min": ("s", "s", "smallest time step since the previous frame"),
+    "steps": ("1", "1", "time steps taken so far"),
+    "solver_iterations": ("1", "1", "mean pressure-solver iterations per step since the previous frame"),
+    "solver_iterations_max": ("1", "1", "most pressure-solver iterations in one step since the previous frame"),
+    "density_error": ("1", "1", "mean relative density error (SPH); missing for the grid backend"),
+    "particle_count": ("1", "1", "number of fluid particles"),
+    "wall_clock": ("s", "s", "wall-clock seconds since the run started"),
 }
-FIELD_GROUPS = {"eta": ("eta", "surface_crossings"), "h": ("h",), "velocity": ("u", "v", "w"),
-                "phi": ("phi",), "pressure": ("pressure",)}  # fmt: skip
+FIELD_GROUPS = {"eta": (N.ETA, N.CROSSINGS), "h": (N.H,), "velocity": (N.U, N.V, N.W),
+                "phi": (N.PHI,), "pressure": (N.PRESSURE,)}  # fmt: skip
+# local tank coordinates in m: CF's projection coordinates are the nearest standard names
+# (they also keep CF checkers from taking x and y for longitude and latitude)
+HORIZONTAL_STANDARD_NAMES = {N.X: "projection_x_coordinate", N.Y: "projection_y_coordinate"}
 
 
 def _to_file_order(a):
-    """(nx, ny, nz) solver order to CF (z, y, x); (nx, ny) to (y, x)."""
-    return np.ascontiguousarray(np.asarray(a).T)
+    """(nx, ny, nz) solver order to CF (z, y, x); (nx, ny) to (y, x); NaN becomes missing."""
+    a = np.ascontiguousarray(np.asarray(a).T)
+    return np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
+
+
+def _time_coordinate(ds, name, long_name):
+    t = ds.createVariable(name, "f8", (name,))
+    t.standard_name = "time"
+    t.long_name = long_name
+    t.units = TIME_UNITS
+    t.units_metadata = TIME_UNITS_METADATA
+    t.calendar = CALENDAR
+    t.axis = "T"
+    return t
 
 
 class NetCDFWriter:
@@ -115,58 +145,61 @@ class NetCDFWriter:
     def _define(self, ds, backend, device, warp_version, history):
         spec = self.case.spec
         dom = spec.domain
+        two_d = dom.dimensions == 2
         ds.Conventions = "CF-1.12"
         ds.title = spec.title or self.case.name
         ds.institution = "gridwaves"
         ds.source = f"gridwaves {__version__}, backend {backend}, warp-lang {warp_version}, device {device}"
         ds.history = history
         ds.references = "seed paper: controllable swells and breaking waves as a body force; see docs/wave_model.md"
-        ds.comment = "2D cases have y of length 1. z is height above the tank floor; still water at still_water_level."
+        ds.comment = (
+            "2D cases have y of length 1 (at y = 0). z is height above the tank floor; still water at "
+            "still_water_level. See docs/output_format.md."
+        )
         ds.case = self.case.to_toml()
         ds.case_name = self.case.name
         ds.backend = backend
         ds.dimensions_of_case = dom.dimensions
         ds.still_water_level = spec.water.level
 
-        ds.createDimension("time", None)
-        ds.createDimension("nv", 2)
+        ds.createDimension(N.TIME, None)
+        ds.createDimension(N.BOUNDS, 2)
         h = dom.cell_size
         for name, n, axis, extra in (
-            ("x", self.nx, "X", dict(long_name="x at cell centres (along the tank)")),
-            ("y", self.ny, "Y", dict(long_name="y at cell centres (across the tank)")),
-            ("z", self.nz, "Z", dict(long_name="height above the tank floor at cell centres", positive="up")),
+            (N.X, self.nx, "X", dict(long_name="x at cell centres (along the tank)")),
+            (N.Y, self.ny, "Y", dict(long_name="y at cell centres (across the tank)")),
+            (N.Z, self.nz, "Z", dict(long_name="height above the tank floor at cell centres", positive="up")),
         ):
             ds.createDimension(name, n)
             c = ds.createVariable(name, "f8", (name,))
-            c[:] = (np.arange(n) + 0.5) * h if not (name == "y" and dom.dimensions == 2) else [0.0]
+            b = ds.createVariable(f"{name}_bnds", "f8", (name, N.BOUNDS))
+            if name == N.Y and two_d:
+                c[:] = [0.0]
+                b[:] = [[-0.5 * h, 0.5 * h]]
+            else:
+                c[:] = (np.arange(n) + 0.5) * h
+                b[:] = np.stack([np.arange(n) * h, (np.arange(n) + 1) * h], axis=1)
             c.units = "m"
             c.axis = axis
             c.bounds = f"{name}_bnds"
+            if name in HORIZONTAL_STANDARD_NAMES:
+                c.standard_name = HORIZONTAL_STANDARD_NAMES[name]
             for k, v in extra.items():
                 setattr(c, k, v)
-            b = ds.createVariable(f"{name}_bnds", "f8", (name, "nv"))
-            b[:] = np.stack([np.arange(n) * h, (np.arange(n) + 1) * h], axis=1)
-            if name == "y" and dom.dimensions == 2:
-                b[:] = [[-0.5 * h, 0.5 * h]]
 
-        t = ds.createVariable("time", "f8", ("time",))
-        t.standard_name = "time"
-        t.long_name = "simulated time"
-        t.units = TIME_UNITS
-        t.calendar = CALENDAR
-        t.axis = "T"
+        _time_coordinate(ds, N.TIME, "simulated time")
 
         from ..geometry import solid_distance
 
         xs = (np.arange(self.nx) + 0.5) * h
-        ys = (np.arange(self.ny) + 0.5) * h if dom.dimensions == 3 else np.zeros(1)
+        ys = (np.arange(self.ny) + 0.5) * h if not two_d else np.zeros(1)
         zs = (np.arange(self.nz) + 0.5) * h
-        bed = ds.createVariable("bed_elevation", "f4", ("y", "x"))
+        bed = ds.createVariable(N.BED, "f4", (N.Y, N.X))
         bed[:] = np.broadcast_to(spec.bed.elevation(xs), (self.ny, self.nx))
         bed.long_name = "bed elevation above the tank floor"
         bed.units = "m"
         Z, Y, X = np.meshgrid(zs, ys, xs, indexing="ij")
-        mask = ds.createVariable("solid_mask", "i1", ("z", "y", "x"), compression="zlib", complevel=4)
+        mask = ds.createVariable(N.SOLID, "i1", (N.Z, N.Y, N.X), compression="zlib", complevel=4)
         mask[:] = (solid_distance(self.case, X, Y, Z) < 0).astype(np.int8)
         mask.long_name = "cell centre inside a solid (bed or block)"
         mask.flag_values = np.array([0, 1], dtype=np.int8)
@@ -175,59 +208,69 @@ class NetCDFWriter:
         for name in self.variables:
             dims, dtype, attrs = {**SURFACE_VARIABLES, **VOLUME_VARIABLES}[name]
             chunks = (1,) + tuple(len(ds.dimensions[d]) for d in dims[1:])
-            fill = netCDF4.default_fillvals[dtype] if dtype != "i2" else None
+            # crossings are defined in every column, so they need no missing value
+            fill = netCDF4.default_fillvals[dtype] if dtype == "f4" else False
             var = ds.createVariable(name, dtype, dims, compression="zlib", complevel=4, shuffle=True,
                                     chunksizes=chunks, fill_value=fill)  # fmt: skip
             for k, v in attrs.items():
                 setattr(var, k, v)
+            if name == N.PHI:
+                var.units = PHI_UNITS.get(backend, "1")
 
-        for name, (units, long_name) in DIAGNOSTICS.items():
-            var = ds.createVariable(name, "f8", ("time",))
-            var.units = units
+        for name, (units3, units2, long_name) in DIAGNOSTICS.items():
+            var = ds.createVariable(name, "f8", (N.TIME,), fill_value=netCDF4.default_fillvals["f8"])
+            var.units = units2 if two_d else units3
             var.long_name = long_name
 
         gauges = spec.output.gauges
         if gauges:
-            ds.createDimension("station", len(gauges))
-            ds.createDimension("gauge_time", None)
-            sid = ds.createVariable("station_name", str, ("station",))
+            ds.createDimension(N.STATION, len(gauges))
+            ds.createDimension(N.GAUGE_TIME, None)
+            sid = ds.createVariable(N.STATION_NAME, str, (N.STATION,))
             for i in range(len(gauges)):
                 sid[i] = f"gauge{i}"
             sid.cf_role = "timeseries_id"
             sid.long_name = "gauge name"
-            for k, axis in enumerate(("x", "y")):
-                v = ds.createVariable(f"station_{axis}", "f8", ("station",))
+            for k, name in enumerate((N.STATION_X, N.STATION_Y)):
+                v = ds.createVariable(name, "f8", (N.STATION,))
                 v[:] = [g[k] if k < len(g) else 0.0 for g in gauges]
                 v.units = "m"
-                v.long_name = f"gauge {axis}"
-            gt = ds.createVariable("gauge_time", "f8", ("gauge_time",))
-            gt.standard_name = "time"
-            gt.units = TIME_UNITS
-            gt.calendar = CALENDAR
-            gt.long_name = "simulated time of each gauge sample (every step)"
-            ge = ds.createVariable("gauge_eta", "f4", ("gauge_time", "station"), chunksizes=(1024, len(gauges)))
+                v.standard_name = HORIZONTAL_STANDARD_NAMES[(N.X, N.Y)[k]]
+                v.long_name = f"gauge {'xy'[k]}"
+            _time_coordinate(ds, N.GAUGE_TIME, "simulated time of each gauge sample (every step)")
+            # the unlimited element dimension must lead (CF 9.3.1)
+            ge = ds.createVariable(N.GAUGE_ETA, "f4", (N.GAUGE_TIME, N.STATION), chunksizes=(1024, len(gauges)),
+                                   fill_value=netCDF4.default_fillvals["f4"])  # fmt: skip
             ge.standard_name = "sea_surface_height_above_mean_sea_level"
             ge.long_name = "free-surface elevation at the gauges, every time step"
             ge.units = "m"
-            ge.coordinates = "station_x station_y station_name"
-            ds.gauge_feature_type = "timeSeries (station, gauge_time)"
+            ge.coordinates = f"{N.STATION_X} {N.STATION_Y} {N.STATION_NAME}"
+            # featureType is a file-wide attribute in CF and this file also holds gridded
+            # fields, so the gauges name their feature type in an attribute of their own
+            ds.gauge_feature_type = f"timeSeries ({N.STATION}, {N.GAUGE_TIME})"
 
         if "particles" in self.fields:
-            ds.createDimension("obs", None)
-            for axis in ("x", "y", "z"):
-                v = ds.createVariable(f"particle_{axis}", "f4", ("obs",), compression="zlib", chunksizes=(65536,))
+            ds.createDimension(N.OBS, None)
+            for axis, name in zip("xyz", N.PARTICLE_POSITION):
+                v = ds.createVariable(name, "f4", (N.OBS,), compression="zlib", chunksizes=(65536,))
                 v.units = "m"
-                v.long_name = f"particle {axis}"
-            for axis, std in (("u", "sea_water_x_velocity"), ("v", "sea_water_y_velocity"),
-                              ("w", "upward_sea_water_velocity")):  # fmt: skip
-                v = ds.createVariable(f"particle_{axis}", "f4", ("obs",), compression="zlib", chunksizes=(65536,))
+                v.long_name = f"particle {axis} position"
+            for axis, name, std in zip("uvw", N.PARTICLE_VELOCITY, ("sea_water_x_velocity", "sea_water_y_velocity",
+                                                                     "upward_sea_water_velocity")):  # fmt: skip
+                v = ds.createVariable(name, "f4", (N.OBS,), compression="zlib", chunksizes=(65536,))
                 v.units = "m s-1"
                 v.standard_name = std
-            for name, long_name in (("frame_start", "first obs of the frame"), ("frame_count", "particles in the frame")):
-                v = ds.createVariable(name, "i8", ("time",))
-                v.long_name = long_name
-                v.units = "1"
-            ds.particle_layout = "indexed ragged: frame n holds obs frame_start[n] .. frame_start[n] + frame_count[n] - 1"
+                v.long_name = f"particle {axis} velocity"
+            start = ds.createVariable(N.FRAME_START, "i8", (N.TIME,))
+            start.long_name = "index along obs of the frame's first particle"
+            count = ds.createVariable(N.FRAME_COUNT, "i8", (N.TIME,))
+            count.long_name = "number of particles in the frame"
+            # a CF count variable: each frame's particles are one contiguous block of obs
+            count.sample_dimension = N.OBS
+            ds.particle_layout = (
+                "contiguous ragged array by frame: frame n holds obs frame_start[n] .. frame_start[n] + "
+                "frame_count[n] - 1"
+            )
 
     # ---- appending -----------------------------------------------------------------
 
@@ -243,17 +286,19 @@ class NetCDFWriter:
         Args:
             time: simulated time (s).
             frame: dict of arrays in solver order, (nx, ny) for surface variables and
-                (nx, ny, nz) for volume variables; keys from the case's fields.
+                (nx, ny, nz) for volume variables; keys from the case's fields. NaN
+                is stored as missing.
             diagnostics: dict with keys of ``DIAGNOSTICS`` (missing ones are filled).
-            particles: dict with "position" and "velocity", (N, 3) arrays, or None.
+            particles: dict with "position" and "velocity", (N, 3) arrays, or None
+                (stored as a frame of no particles).
         """
         try:
             ds = netCDF4.Dataset(self.path, "a")
         except OSError as exc:
             raise UserError(f"cannot append to output file {self.path}: {exc.strerror or exc}") from None
         try:
-            n = len(ds.dimensions["time"])
-            ds["time"][n] = time
+            n = len(ds.dimensions[N.TIME])
+            ds[N.TIME][n] = time
             for name in self.variables:
                 ds[name][n] = _to_file_order(frame[name])
             for name in DIAGNOSTICS:
@@ -261,22 +306,24 @@ class NetCDFWriter:
                 if value is not None and np.isfinite(value):
                     ds[name][n] = value
             if self._gauge_t:
-                m = len(ds.dimensions["gauge_time"])
+                m = len(ds.dimensions[N.GAUGE_TIME])
                 k = len(self._gauge_t)
-                ds["gauge_time"][m : m + k] = self._gauge_t
-                ds["gauge_eta"][m : m + k, :] = np.stack(self._gauge_eta)
+                ds[N.GAUGE_TIME][m : m + k] = self._gauge_t
+                ds[N.GAUGE_ETA][m : m + k, :] = np.ma.masked_invalid(np.stack(self._gauge_eta))
                 self._gauge_t.clear()
                 self._gauge_eta.clear()
-            if "particles" in self.fields and particles is not None:
-                start = len(ds.dimensions["obs"])
-                pos, vel = particles["position"], particles["velocity"]
-                count = pos.shape[0]
-                for k, axis in enumerate(("x", "y", "z")):
-                    ds[f"particle_{axis}"][start : start + count] = pos[:, k]
-                for k, axis in enumerate(("u", "v", "w")):
-                    ds[f"particle_{axis}"][start : start + count] = vel[:, k]
-                ds["frame_start"][n] = start
-                ds["frame_count"][n] = count
+            if "particles" in self.fields:
+                start = len(ds.dimensions[N.OBS])
+                count = 0
+                if particles is not None:
+                    pos, vel = particles["position"], particles["velocity"]
+                    count = pos.shape[0]
+                    for k, name in enumerate(N.PARTICLE_POSITION):
+                        ds[name][start : start + count] = pos[:, k]
+                    for k, name in enumerate(N.PARTICLE_VELOCITY):
+                        ds[name][start : start + count] = vel[:, k]
+                ds[N.FRAME_START][n] = start
+                ds[N.FRAME_COUNT][n] = count
             ds.sync()
         except OSError as exc:
             raise UserError(f"writing {self.path} failed (disk full?): {exc.strerror or exc}") from None

@@ -1,0 +1,43 @@
+"""Names of the dimensions and variables in gridwaves output files.
+
+The writer (``netcdf.py``) and the readers (``gridwaves.analysis``) both use these, so
+a rename happens in one place. docs/output_format.md describes each one.
+"""
+
+# dimensions and their coordinates; 2D cases have y of length 1
+TIME = "time"
+X = "x"
+Y = "y"
+Z = "z"
+BOUNDS = "nv"
+
+# static fields
+BED = "bed_elevation"
+SOLID = "solid_mask"
+
+# surface fields per frame, (time, y, x)
+ETA = "eta"
+H = "h"
+CROSSINGS = "surface_crossings"
+
+# volume fields per frame, (time, z, y, x)
+U = "u"
+V = "v"
+W = "w"
+PHI = "phi"
+PRESSURE = "pressure"
+
+# wave gauges: a CF timeSeries sampled every step
+STATION = "station"
+STATION_NAME = "station_name"
+STATION_X = "station_x"
+STATION_Y = "station_y"
+GAUGE_TIME = "gauge_time"
+GAUGE_ETA = "gauge_eta"
+
+# particles: one contiguous block of obs per frame
+OBS = "obs"
+FRAME_START = "frame_start"
+FRAME_COUNT = "frame_count"
+PARTICLE_POSITION = ("particle_x", "particle_y", "particle_z")
+PARTICLE_VELOCITY = ("particle_u", "particle_v", "particle_w")
