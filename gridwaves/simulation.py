@@ -106,14 +106,13 @@ class Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=duration, unit="s sim", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s "
-                            "[{elapsed}<{remaining}{postfix}]", leave=True)  # fmt: skip
+            self.bar = tqdm(total=duration, unit="s sim", mininterval=0.5, leave=True,
+                            bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")  # fmt: skip
 
     def update(self, t, steps, wall):
         if self.bar is not None:
-            self.bar.n = min(t, self.bar.total)
             self.bar.set_postfix_str(f"{steps / max(wall, 1e-9):.1f} steps/s", refresh=False)
-            self.bar.refresh()
+            self.bar.update(min(t, self.bar.total) - self.bar.n)  # redraws at most every mininterval
 
     def close(self):
         if self.bar is not None:

@@ -1,0 +1,281 @@
+"""The free surface as a level set phi at cell centres (negative in water), rebuilt from
+the particles every step and redistanced.
+
+1. Particle level set (Zhu and Bridson 2005): phi(x) = |x - xbar| - r, with xbar the
+   kernel-weighted mean of the particle positions within R = 1.5 dx,
+   k(s) = max(0, 1 - s^2)^3, s = |x - x_p| / R, and r the particle radius.
+2. Redistancing: cells next to a sign change keep their value; every other cell gets
+   the distance through its same-sign neighbours by Jacobi iterations of the Godunov
+   upwind solution of |grad phi| = 1 (as fast sweeping does, in parallel), out to a band
+   of ``band`` cells; beyond it phi is clamped to +-band dx.
+3. Into the solids: a cell inside a solid and within half a cell of the water is
+   marked wet (phi = -dx / 2), so the walls and the bed are not mistaken for a free
+   surface (Batty's variational free-surface solver does the same).
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .layout import Grid, cell_key, sample
+
+wp.set_module_options({"enable_backward": False})
+
+FAR = 1.0e6
+SMOOTHING_PASSES = 1
+
+
+@wp.func
+def mirror_index(c: int, n: int):
+    if c < 0:
+        return -c - 1
+    if c >= n:
+        return 2 * n - 1 - c
+    return c
+
+
+@wp.func
+def mirror_coord(x: float, c: int, n: int, dx: float):
+    if c < 0:
+        return -x
+    if c >= n:
+        return 2.0 * float(n) * dx - x
+    return x
+
+
+@wp.kernel
+def particle_level_set(
+    g: Grid,
+    radius: float,
+    x: wp.array(dtype=wp.vec3),
+    cell_start: wp.array(dtype=wp.int32),
+    cell_end: wp.array(dtype=wp.int32),
+    far: float,
+    phi: wp.array3d(dtype=float),
+):
+    i, j, k = wp.tid()
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    support = 1.5 * g.dx
+    jl = j - 1
+    jh = j + 1
+    if g.dim == 2:
+        jl = 0
+        jh = 0
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    sw = float(0.0)
+    sx = wp.vec3(0.0)
+    for ci in range(i - 1, i + 2):
+        for cj in range(jl, jh + 1):
+            for ck in range(k - 1, k + 2):
+                # Beyond a tank wall, read the mirror image of the cells inside: without
+                # it the mean position next to a wall leans inwards and the surface dips there.
+                src = wp.vec3i(mirror_index(ci, g.nx), mirror_index(cj, g.ny), mirror_index(ck, g.nz))
+                key = cell_key(g, src)
+                for p in range(cell_start[key], cell_end[key]):
+                    xp = wp.vec3(mirror_coord(x[p][0], ci, g.nx, g.dx), x[p][1], mirror_coord(x[p][2], ck, g.nz, g.dx))
+                    if g.dim == 3:
+                        xp = wp.vec3(xp[0], mirror_coord(x[p][1], cj, g.ny, g.dx), xp[2])
+                    s = wp.length(xp - xc) / support
+                    if s < 1.0:
+                        q = 1.0 - s * s
+                        wgt = q * q * q
+                        sw += wgt
+                        sx += wgt * xp
+    if sw > 0.0:
+        phi[i, j, k] = wp.length(xc - sx / sw) - radius
+    else:
+        phi[i, j, k] = far
+
+
+@wp.func
+def is_interface(g: Grid, phi: wp.array3d(dtype=float), i: int, j: int, k: int):
+    s = phi[i, j, k] < 0.0
+    if i > 0 and (phi[i - 1, j, k] < 0.0) != s:
+        return True
+    if i < g.nx - 1 and (phi[i + 1, j, k] < 0.0) != s:
+        return True
+    if k > 0 and (phi[i, j, k - 1] < 0.0) != s:
+        return True
+    if k < g.nz - 1 and (phi[i, j, k + 1] < 0.0) != s:
+        return True
+    if g.dim == 3:
+        if j > 0 and (phi[i, j - 1, k] < 0.0) != s:
+            return True
+        if j < g.ny - 1 and (phi[i, j + 1, k] < 0.0) != s:
+            return True
+    return False
+
+
+@wp.kernel
+def mark_interface(g: Grid, phi: wp.array3d(dtype=float), far: float, fixed: wp.array3d(dtype=wp.int8),
+                   dist: wp.array3d(dtype=float)):  # fmt: skip
+    """Start of redistancing: |phi| kept next to the surface, 'far' elsewhere."""
+    i, j, k = wp.tid()
+    if is_interface(g, phi, i, j, k):
+        fixed[i, j, k] = wp.int8(1)
+        dist[i, j, k] = wp.abs(phi[i, j, k])
+    else:
+        fixed[i, j, k] = wp.int8(0)
+        dist[i, j, k] = far
+
+
+@wp.func
+def same_sign_min(g: Grid, phi: wp.array3d(dtype=float), dist: wp.array3d(dtype=float), s: bool,
+                  i: int, j: int, k: int, far: float):  # fmt: skip
+    """Smallest distance of a same-sign neighbour on each axis (far where there is none)."""
+    a = far
+    b = far
+    c = far
+    if i > 0 and (phi[i - 1, j, k] < 0.0) == s:
+        a = wp.min(a, dist[i - 1, j, k])
+    if i < g.nx - 1 and (phi[i + 1, j, k] < 0.0) == s:
+        a = wp.min(a, dist[i + 1, j, k])
+    if k > 0 and (phi[i, j, k - 1] < 0.0) == s:
+        c = wp.min(c, dist[i, j, k - 1])
+    if k < g.nz - 1 and (phi[i, j, k + 1] < 0.0) == s:
+        c = wp.min(c, dist[i, j, k + 1])
+    if g.dim == 3:
+        if j > 0 and (phi[i, j - 1, k] < 0.0) == s:
+            b = wp.min(b, dist[i, j - 1, k])
+        if j < g.ny - 1 and (phi[i, j + 1, k] < 0.0) == s:
+            b = wp.min(b, dist[i, j + 1, k])
+    return wp.vec3(a, b, c)
+
+
+@wp.func
+def eikonal_update(n: wp.vec3, h: float, dim: int, far: float):
+    """Godunov upwind solution of |grad d| = 1 from the per-axis neighbour minima n."""
+    a = n[0]
+    b = n[2]
+    c = n[1]
+    if dim == 2:
+        c = far
+    # sort a <= b <= c
+    if a > b:
+        t = a
+        a = b
+        b = t
+    if b > c:
+        t = b
+        b = c
+        c = t
+    if a > b:
+        t = a
+        a = b
+        b = t
+    if a >= far:
+        return far
+    d = a + h
+    if d > b:
+        d = 0.5 * (a + b + wp.sqrt(wp.max(2.0 * h * h - (a - b) * (a - b), 0.0)))
+        if d > c:
+            s = a + b + c
+            q = s * s - 3.0 * (a * a + b * b + c * c - h * h)
+            d = (s + wp.sqrt(wp.max(q, 0.0))) / 3.0
+    return d
+
+
+@wp.kernel
+def redistance_sweep(g: Grid, phi: wp.array3d(dtype=float), fixed: wp.array3d(dtype=wp.int8),
+                     src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float), far: float):  # fmt: skip
+    i, j, k = wp.tid()
+    if fixed[i, j, k] == wp.int8(1):
+        dst[i, j, k] = src[i, j, k]
+        return
+    s = phi[i, j, k] < 0.0
+    n = same_sign_min(g, phi, src, s, i, j, k, far)
+    dst[i, j, k] = wp.min(src[i, j, k], eikonal_update(n, g.dx, g.dim, far))
+
+
+@wp.kernel
+def finish_redistance(g: Grid, band: float, dist: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
+    i, j, k = wp.tid()
+    d = wp.min(dist[i, j, k], band)
+    if phi[i, j, k] < 0.0:
+        phi[i, j, k] = -d
+    else:
+        phi[i, j, k] = d
+
+
+@wp.kernel
+def smooth_near_surface(g: Grid, src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float)):
+    """One pass of neighbour averaging (weight 1/2 on the cell) within two cells of the surface."""
+    i, j, k = wp.tid()
+    c = src[i, j, k]
+    if wp.abs(c) > 2.0 * g.dx:
+        dst[i, j, k] = c
+        return
+    s = float(0.0)
+    n = int(0)
+    if i > 0:
+        s += src[i - 1, j, k]
+        n += 1
+    if i < g.nx - 1:
+        s += src[i + 1, j, k]
+        n += 1
+    if k > 0:
+        s += src[i, j, k - 1]
+        n += 1
+    if k < g.nz - 1:
+        s += src[i, j, k + 1]
+        n += 1
+    if g.dim == 3:
+        if j > 0:
+            s += src[i, j - 1, k]
+            n += 1
+        if j < g.ny - 1:
+            s += src[i, j + 1, k]
+            n += 1
+    dst[i, j, k] = 0.5 * c + 0.5 * s / float(n)
+
+
+@wp.kernel
+def wet_solid_cells(g: Grid, nodes: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
+    i, j, k = wp.tid()
+    if phi[i, j, k] < 0.5 * g.dx:
+        xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+        if g.dim == 2:
+            xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+        if sample(nodes, g, 4, xc) < 0.0:
+            phi[i, j, k] = wp.min(phi[i, j, k], -0.5 * g.dx)
+
+
+class LevelSet:
+    """The level set and its scratch arrays."""
+
+    def __init__(self, grid: Grid, band_cells, device):
+        shape = (grid.nx, grid.ny, grid.nz)
+        self.grid = grid
+        self.device = device
+        self.band_cells = band_cells
+        self.phi = wp.zeros(shape, dtype=float, device=device)
+        self._fixed = wp.zeros(shape, dtype=wp.int8, device=device)
+        self._d0 = wp.zeros(shape, dtype=float, device=device)
+        self._d1 = wp.zeros(shape, dtype=float, device=device)
+
+    def build(self, particles, radius, nodes):
+        g = self.grid
+        shape = self.phi.shape
+        far = FAR
+        wp.launch(particle_level_set, dim=shape,
+                  inputs=[g, radius, particles.x, particles.cell_start, particles.cell_end, far, self.phi],
+                  device=self.device)  # fmt: skip
+        self.redistance()
+        for _ in range(SMOOTHING_PASSES):
+            wp.launch(smooth_near_surface, dim=shape, inputs=[g, self.phi, self._d0], device=self.device)
+            wp.copy(self.phi, self._d0)
+        if SMOOTHING_PASSES:
+            self.redistance()
+        wp.launch(wet_solid_cells, dim=shape, inputs=[g, nodes, self.phi], device=self.device)
+
+    def redistance(self):
+        g = self.grid
+        shape = self.phi.shape
+        wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, FAR, self._fixed, self._d0], device=self.device)
+        src, dst = self._d0, self._d1
+        for _ in range(self.band_cells):
+            wp.launch(redistance_sweep, dim=shape, inputs=[g, self.phi, self._fixed, src, dst, FAR],
+                      device=self.device)  # fmt: skip
+            src, dst = dst, src
+        wp.launch(finish_redistance, dim=shape, inputs=[g, self.band_cells * g.dx, src, self.phi],
+                  device=self.device)  # fmt: skip

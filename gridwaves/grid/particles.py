@@ -1,0 +1,158 @@
+"""FLIP particles: seeding and the per-step sort by cell.
+
+Particles are seeded 2^dim per water cell (one per sub-cell, jittered by up to a
+quarter of the sub-cell so that the lattice does not imprint on the flow) and carry
+position, velocity, rest height z0 (their initial z: the wave model's dz = z - z0
+needs it) and, for APIC, the affine velocity of each component.
+
+Every step the particles are sorted by cell (radix sort on the cell index) and each
+cell's range in the sorted order is recorded, so that transfers and the level set can
+gather from neighbouring cells without atomics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from ..geometry import initial_velocity, initial_water
+from .layout import Grid, cell_key, cell_of
+
+wp.set_module_options({"enable_backward": False})
+
+
+def seed_particles(case, grid: Grid, per_cell=None, band=None):
+    """Jittered particle positions (N, 3), velocities (N, 3) and rest heights (N,).
+
+    Args:
+        case: the Case.
+        grid: the MAC grid.
+        per_cell: particles per cell, default 2^dim; rounded to a whole number per axis.
+        band: if given, keep only particles within this height (m) below the initial
+            surface (narrow-band mode).
+    """
+    rng = np.random.default_rng(case.spec.seed)
+    dim = grid.dim
+    per_cell = per_cell or 2**dim
+    per_axis = max(1, round(per_cell ** (1.0 / dim)))
+    dx = grid.dx
+    sub = (np.arange(per_axis) + 0.5) / per_axis
+    if dim == 2:
+        oi, ok = np.meshgrid(sub, sub, indexing="ij")
+        offsets = np.stack([oi.ravel(), np.full(oi.size, 0.5), ok.ravel()], axis=1)
+    else:
+        oi, oj, ok = np.meshgrid(sub, sub, sub, indexing="ij")
+        offsets = np.stack([oi.ravel(), oj.ravel(), ok.ravel()], axis=1)
+    jitter = 0.25 / per_axis
+    out_x, out_v, out_z0 = [], [], []
+    jk = np.stack(np.meshgrid(np.arange(grid.ny), np.arange(grid.nz), indexing="ij"), axis=-1).reshape(-1, 2)
+    surface = None
+    if band is not None:
+        from ..geometry import solitary_profile
+
+        surface = case.spec.water.level + solitary_profile(case, (np.arange(grid.nx) + 0.5) * dx)[0]
+    for i in range(grid.nx):  # one slab of cells at a time
+        cells = np.column_stack([np.full(len(jk), i), jk])
+        lattice = (cells[:, None, :] + offsets[None, :, :]).reshape(-1, 3) * dx
+        shake = rng.uniform(-jitter, jitter, size=lattice.shape) * dx
+        if dim == 2:
+            shake[:, 1] = 0.0
+        # Within two cells of the initial surface, jitter only horizontally: a vertical
+        # jitter there would start the run with a rough surface, i.e. with spurious
+        # capillary-scale waves of a tenth of a cell.
+        below_top = initial_water(case, lattice[:, 0], lattice[:, 1], lattice[:, 2] + 2.0 * dx)
+        shake[:, 2] *= below_top
+        pos = lattice + shake
+        keep = initial_water(case, lattice[:, 0], lattice[:, 1], lattice[:, 2])
+        if surface is not None:
+            keep &= pos[:, 2] > surface[i] - band
+        pos = pos[keep]
+        if len(pos) == 0:
+            continue
+        u, v, w = initial_velocity(case, pos[:, 0], pos[:, 1], pos[:, 2])
+        out_x.append(pos.astype(np.float32))
+        out_v.append(np.stack([u, v, w], axis=1).astype(np.float32))
+        out_z0.append(pos[:, 2].astype(np.float32))
+    if not out_x:
+        return np.zeros((0, 3), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.float32)
+    return np.concatenate(out_x), np.concatenate(out_v), np.concatenate(out_z0)
+
+
+@wp.kernel
+def cell_keys_kernel(g: Grid, x: wp.array(dtype=wp.vec3), keys: wp.array(dtype=wp.int32),
+                     order: wp.array(dtype=wp.int32)):  # fmt: skip
+    p = wp.tid()
+    keys[p] = cell_key(g, cell_of(g, x[p]))
+    order[p] = p
+
+
+@wp.kernel
+def cell_ranges_kernel(keys: wp.array(dtype=wp.int32), n: int, start: wp.array(dtype=wp.int32),
+                       end: wp.array(dtype=wp.int32)):  # fmt: skip
+    p = wp.tid()
+    key = keys[p]
+    if p == 0 or keys[p - 1] != key:
+        start[key] = p
+    if p == n - 1 or keys[p + 1] != key:
+        end[key] = p + 1
+
+
+@wp.kernel
+def gather_vec3(src: wp.array(dtype=wp.vec3), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.vec3)):
+    p = wp.tid()
+    dst[p] = src[order[p]]
+
+
+@wp.kernel
+def gather_float(src: wp.array(dtype=float), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=float)):
+    p = wp.tid()
+    dst[p] = src[order[p]]
+
+
+class ParticleSet:
+    """Device arrays of the particles, with capacity for the radix sort (2N)."""
+
+    def __init__(self, x, v, z0, grid: Grid, device, apic=False, capacity=None):
+        n = len(x)
+        cap = max(capacity or n, 1)
+        self.device = device
+        self.grid = grid
+        self.count = n
+        self.apic = apic
+        self.capacity = cap
+        self.x = wp.zeros(cap, dtype=wp.vec3, device=device)
+        self.v = wp.zeros(cap, dtype=wp.vec3, device=device)
+        self.z0 = wp.zeros(cap, dtype=float, device=device)
+        if n:
+            self.x.assign(np.pad(x, ((0, cap - n), (0, 0))))
+            self.v.assign(np.pad(v, ((0, cap - n), (0, 0))))
+            self.z0.assign(np.pad(z0, (0, cap - n)))
+        # APIC: the affine velocity of u, v and w, one gradient vector each
+        self.c = [wp.zeros(cap if apic else 1, dtype=wp.vec3, device=device) for _ in range(3)]
+        self.keys = wp.zeros(2 * cap, dtype=wp.int32, device=device)
+        self.order = wp.zeros(2 * cap, dtype=wp.int32, device=device)
+        ncell = grid.nx * grid.ny * grid.nz
+        self.cell_start = wp.zeros(ncell, dtype=wp.int32, device=device)
+        self.cell_end = wp.zeros(ncell, dtype=wp.int32, device=device)
+        self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=device)
+        self._scratch_float = wp.zeros(cap, dtype=float, device=device)
+
+    def _permute(self, arr, scratch, kernel):
+        n = self.count
+        wp.launch(kernel, dim=n, inputs=[arr, self.order, scratch], device=self.device)
+        wp.copy(arr, scratch, count=n)
+
+    def sort_by_cell(self):
+        """Reorder all particle arrays by cell and fill cell_start / cell_end."""
+        n = self.count
+        self.cell_start.zero_()
+        self.cell_end.zero_()
+        if n == 0:
+            return
+        wp.launch(cell_keys_kernel, dim=n, inputs=[self.grid, self.x, self.keys, self.order], device=self.device)
+        wp.utils.radix_sort_pairs(self.keys, self.order, n)
+        for arr in [self.x, self.v] + (self.c if self.apic else []):
+            self._permute(arr, self._scratch_vec, gather_vec3)
+        self._permute(self.z0, self._scratch_float, gather_float)
+        wp.launch(cell_ranges_kernel, dim=n, inputs=[self.keys, n, self.cell_start, self.cell_end],
+                  device=self.device)  # fmt: skip

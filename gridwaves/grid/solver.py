@@ -1,0 +1,323 @@
+"""The FLIP/level-set solver: one step is a short list of named phases.
+
+    sort particles by cell
+    particles -> faces (velocity, rest height)          transfer.particles_to_faces
+    body forces: gravity, waves, sponges                forces.add_body_forces
+    level set from the particles, redistanced           levelset.LevelSet.build
+    pressure projection (ghost fluid, solid weights)    pressure.*, multigrid / amg
+    extrapolate into the air, free slip at solids       extrapolation, boundaries
+    faces -> particles (FLIP/PIC blend or APIC)         transfer.grid_to_particles
+    advect particles (RK2), push out of solids          advection.advect_particles
+
+Units: SI. Time step from ``stable_dt``: dt = cfl dx / (u_max + sqrt(dx a_max)), with
+a_max gravity plus the peak wave acceleration (Bridson, "Fluid Simulation for Computer
+Graphics", 2nd ed., section 3.2).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time as _time
+
+import numpy as np
+import warp as wp
+
+from .. import reduce
+from ..geometry import solid_distance
+from ..simulation import Problem
+from ..waves import load_waves
+from ..waves.forcing import upload_waves
+from . import amg
+from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
+from .boundaries import constrain_velocity_kernel, upload_solids
+from .extrapolation import extrapolate, valid_where_mass
+from .forces import add_body_forces, pack_sponges
+from .layout import make_grid
+from .levelset import LevelSet
+from .multigrid import MultigridPCG
+from .particles import ParticleSet, seed_particles
+from .pressure import build_system, divergence_rhs, mark_active, subtract_gradient
+from .sampling import cell_centre_velocity, sample_columns, water_fraction
+from .transfer import grid_to_particles, particles_to_faces
+
+EXTRAPOLATION_LAYERS = 4
+# Particle radius of the Zhu-Bridson level set, in cells: calibrated so that a still pool
+# seeded 2^dim per cell puts phi = 0 at its true surface (tests/physics/test_grid_rest.py).
+PARTICLE_RADIUS = {2: 0.457, 3: 0.46}
+PHASES = ("sort", "transfer", "forces", "level_set", "pressure", "extrapolate", "advect")
+
+
+class FlipSolver:
+    """FLIP/level-set free-surface solver on a MAC grid (2D or 3D), on any Warp device.
+
+    Args:
+        case: the validated Case.
+        device: a Warp device.
+    """
+
+    backend = "grid"
+
+    def __init__(self, case, device):
+        spec = case.spec
+        dom = spec.domain
+        self.case = case
+        self.device = device
+        self.dim = dom.dimensions
+        self.grid = g = make_grid(dom.shape, dom.cell_size, dom.dimensions)
+        self.shape = (g.nx, g.ny, g.nz)
+        self.dx = g.dx
+        self.rho = spec.water.density
+        self.gravity = dom.gravity
+        self.cfl = spec.time.cfl
+        self.max_speed_bound = spec.output.max_speed
+        gs = spec.grid
+        self.flip_ratio = gs.flip_ratio
+        self.apic = gs.transfer == "apic"
+        self.tolerance = gs.tolerance
+        self.max_iterations = gs.max_iterations
+        solver = gs.pressure_solver
+        if solver == "auto":
+            solver = "mgpcg" if device.is_cuda else "amg"
+        self.pressure_solver = solver
+        self.time = 0.0
+        self.step_index = 0
+        self.last_dt = spec.time.max_dt
+        self.timing = False
+        self.phase_seconds = {name: [] for name in PHASES}
+
+        with wp.ScopedDevice(device):
+            self.nodes, self.weights = upload_solids(case, g, device)
+            x, v, z0 = seed_particles(case, g, gs.particles_per_cell)
+            self.particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
+            ppc = gs.particles_per_cell or 2**self.dim
+            self.particle_volume = g.dx**self.dim / ppc
+            self.radius = PARTICLE_RADIUS[self.dim] * g.dx * (2**self.dim / ppc) ** (1.0 / self.dim)
+            face_shapes = [(g.nx + 1, g.ny, g.nz), (g.nx, g.ny + 1, g.nz), (g.nx, g.ny, g.nz + 1)]
+            zeros = lambda s, t=float: wp.zeros(s, dtype=t, device=device)  # noqa: E731
+            self.vel = [zeros(s) for s in face_shapes]
+            self.vel_old = [zeros(s) for s in face_shapes]
+            self.mass = [zeros(s) for s in face_shapes]
+            self.rest = [zeros(s) for s in face_shapes]
+            self.valid = [zeros(s, wp.int8) for s in face_shapes]
+            self._scratch = [zeros(s) for s in face_shapes]
+            self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
+            self.levelset = LevelSet(g, gs.band_cells + 2, device)
+            self.active = zeros(self.shape, wp.int8)
+            self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
+            self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
+            self.waves = load_waves(case)
+            self.wave_table = upload_waves(self.waves, device)
+            sponges, self.sponge_count = pack_sponges(case)
+            self.sponges = wp.array(sponges, dtype=wp.vec3, device=device)
+            self.flags = zeros(3, wp.int32)
+            self.offender = zeros(3, wp.int32)
+            self.speed = zeros(1)
+            margin = 0.01 * g.dx
+            L = (g.nx * g.dx, g.ny * g.dx, g.nz * g.dx)
+            self.box_lo = wp.vec3(margin, 0.5 * g.dx if self.dim == 2 else margin, margin)
+            self.box_hi = wp.vec3(L[0] - margin, 0.5 * g.dx if self.dim == 2 else L[1] - margin, L[2] - margin)
+            self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
+            self.last_iterations = 0
+            self.last_residual = 0.0
+            # the state at t = 0: faces and level set from the seeded particles
+            self.particles.sort_by_cell()
+            self._particles_to_faces()
+            self.levelset.build(self.particles, self.radius, self.nodes)
+            self._measure_speed()
+
+    # ---- phases --------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _phase(self, name):
+        if not self.timing:
+            yield
+            return
+        wp.synchronize_device(self.device)
+        t0 = _time.perf_counter()
+        yield
+        wp.synchronize_device(self.device)
+        self.phase_seconds[name].append(_time.perf_counter() - t0)
+
+    def _launch(self, kernel, dim, inputs):
+        wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
+
+    def _components(self):
+        return (0, 1, 2) if self.dim == 3 else (0, 2)
+
+    def _particles_to_faces(self):
+        pt = self.particles
+        for c in self._components():
+            self._launch(particles_to_faces, self.vel[c].shape,
+                         [self.grid, c, int(self.apic), pt.x, pt.v, pt.z0, pt.c[c], pt.cell_start, pt.cell_end,
+                          self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
+
+    def _add_body_forces(self, dt):
+        dom = self.case.spec.domain
+        for c in self._components():
+            self._launch(add_body_forces, self.vel[c].shape,
+                         [self.grid, c, self.time, dt, self.gravity, self.wave_table, self.sponges, self.sponge_count,
+                          dom.length, dom.width, self.mass[c], self.rest[c], self.vel[c]])  # fmt: skip
+
+    def _project(self, dt):
+        g = self.grid
+        wu, wv, ww = self.weights
+        u, v, w = self.vel
+        self._launch(mark_active, self.shape, [g, self.levelset.phi, wu, wv, ww, self.active])
+        self._launch(build_system, self.shape,
+                     [g, self.levelset.phi, self.active, wu, wv, ww, self.diag, self.cx, self.cy, self.cz])  # fmt: skip
+        self._launch(divergence_rhs, self.shape, [g, self.active, wu, wv, ww, u, v, w, self.rhs])
+        if self.mg is not None:
+            self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
+            its, rel = self.mg.solve(self.rhs, self.q, self.tolerance, self.max_iterations)
+        else:
+            q, its, rel = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
+                                    self.rhs.numpy(), self.q.numpy(), self.tolerance, self.max_iterations)  # fmt: skip
+            self.q.assign(q)
+        self.last_iterations, self.last_residual = its, rel
+        for c in self._components():
+            self._launch(subtract_gradient, self.vel[c].shape,
+                         [g, c, self.levelset.phi, self.active, self.weights[c], self.q, self.vel[c], self.valid[c]])
+
+    def _extrapolate_and_constrain(self):
+        for c in self._components():
+            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS)  # fmt: skip
+        u, v, w = self.vel
+        for c in self._components():
+            wp.copy(self._scratch[c], self.vel[c])
+        for c in self._components():
+            # reads the unconstrained copies, writes the closed faces of component c
+            self._launch(constrain_velocity_kernel, self.vel[c].shape,
+                         [self.grid, c, self.weights[c], self.nodes, self._scratch[0], self._scratch[1],
+                          self._scratch[2], self.vel[c]])  # fmt: skip
+
+    def _grid_to_particles(self):
+        pt = self.particles
+        u, v, w = self.vel
+        uo, vo, wo = self.vel_old
+        self._launch(grid_to_particles, pt.count,
+                     [self.grid, self.flip_ratio, int(self.apic), u, v, w, uo, vo, wo, pt.x, pt.v,
+                      pt.c[0], pt.c[1], pt.c[2]])  # fmt: skip
+
+    def _advect(self, dt):
+        pt = self.particles
+        u, v, w = self.vel
+        self.flags.zero_()
+        self.offender.zero_()
+        self._launch(advect_particles, pt.count,
+                     [self.grid, dt, u, v, w, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound,
+                      pt.x, pt.v, self.flags, self.offender])  # fmt: skip
+
+    def _measure_speed(self):
+        self.speed.zero_()
+        if self.particles.count:
+            reduce.max_norm(self.particles.v[: self.particles.count], self.speed)
+
+    # ---- the interface used by gridwaves.simulation -------------------------------------
+
+    def step(self, dt):
+        """Advance by dt (s)."""
+        with wp.ScopedDevice(self.device):
+            with self._phase("sort"):
+                self.particles.sort_by_cell()
+            with self._phase("transfer"):
+                self._particles_to_faces()
+            with self._phase("extrapolate"):
+                # the FLIP increment u_new - u_old must compare like with like near the
+                # surface, so u_old is the particle velocity extrapolated as u_new will be
+                for c in self._components():
+                    self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
+                    extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                                EXTRAPOLATION_LAYERS)  # fmt: skip
+                    wp.copy(self.vel_old[c], self.vel[c])
+            with self._phase("forces"):
+                self._add_body_forces(dt)
+            with self._phase("level_set"):
+                self.levelset.build(self.particles, self.radius, self.nodes)
+            with self._phase("pressure"):
+                self._project(dt)
+            with self._phase("extrapolate"):
+                self._extrapolate_and_constrain()
+            with self._phase("transfer"):
+                self._grid_to_particles()
+            with self._phase("advect"):
+                self._advect(dt)
+                self._measure_speed()
+        self.time += dt
+        self.last_dt = dt
+        self.step_index += 1
+        return {"iterations": self.last_iterations, "residual": self.last_residual}
+
+    def stable_dt(self):
+        u_max = float(self.speed.numpy()[0])
+        a_max = self.gravity + self.peak_wave_acceleration
+        return self.cfl * self.dx / (u_max + math.sqrt(self.dx * a_max))
+
+    def health(self):
+        flags = self.flags.numpy()
+        if not flags.any():
+            if not math.isfinite(self.last_residual) or self.last_residual > 1e3:
+                return Problem(f"the pressure solve diverged (relative residual {self.last_residual:.3g})")
+            return None
+        who = self.offender.numpy()
+        x = self.particles.x.numpy()
+        for code, cause in ((NONFINITE, "NaN/Inf in a particle's position or velocity"),
+                            (TOO_FAST, f"particle speed above output.max_speed = {self.max_speed_bound} m/s"),
+                            (LEFT_DOMAIN, "a particle jumped more than two cells out of the domain")):  # fmt: skip
+            if flags[code]:
+                where = tuple(float(c) for c in x[who[code]])
+                if not all(map(math.isfinite, where)):
+                    where = None
+                return Problem(f"{cause} ({int(flags[code])} particle(s))", where)
+        return None
+
+    def indicator(self):
+        return self.levelset.phi.numpy()
+
+    def indicator_columns(self, xy):
+        out = wp.zeros((len(xy), self.grid.nz), dtype=float, device=self.device)
+        pts = wp.array(np.asarray(xy, dtype=np.float32), dtype=wp.vec2, device=self.device)
+        wp.launch(sample_columns, dim=out.shape, inputs=[self.grid, self.levelset.phi, pts, out], device=self.device)
+        return out.numpy()
+
+    def _wet(self):
+        return self.levelset.phi.numpy() < 0.0
+
+    def velocity(self):
+        uc, vc, wc = cell_centre_velocity(*(a.numpy() for a in self.vel), self.dim)
+        dry = ~self._wet() | self._solid_cells()
+        return tuple(np.where(dry, np.nan, a).astype(np.float32) for a in (uc, vc, wc))
+
+    def pressure(self):
+        p = self.q.numpy() * self.rho / self.last_dt
+        return np.where(self.active.numpy() == 1, p, np.nan).astype(np.float32)
+
+    def _solid_cells(self):
+        if not hasattr(self, "_solid"):
+            g = self.grid
+            xs = (np.arange(g.nx) + 0.5) * g.dx
+            ys = (np.arange(g.ny) + 0.5) * g.dx if self.dim == 3 else np.zeros(1)
+            zs = (np.arange(g.nz) + 0.5) * g.dx
+            X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+            self._solid = solid_distance(self.case, X, Y, Z) < 0
+        return self._solid
+
+    def particles(self):
+        n = self.particles.count
+        return {"position": self.particles.x.numpy()[:n], "velocity": self.particles.v.numpy()[:n]}
+
+    def diagnostics(self):
+        phi = self.levelset.phi.numpy()
+        fluid = ~self._solid_cells()
+        cell = self.dx**self.dim
+        frac = np.where(fluid, water_fraction(phi, self.dx), 0.0)
+        uc, vc, wc = cell_centre_velocity(*(a.numpy() for a in self.vel), self.dim)
+        ke = 0.5 * self.rho * float(np.sum(frac * (uc**2 + vc**2 + wc**2))) * cell
+        return {
+            "water_volume": float(frac.sum()) * cell,
+            "kinetic_energy": ke,
+            "max_speed": float(self.speed.numpy()[0]),
+            "particle_count": self.particles.count,
+            "density_error": math.nan,
+        }

@@ -1,0 +1,81 @@
+"""Block reductions in Warp: dot products and maxima accumulated in float64.
+
+``wp.utils.array_inner`` accumulates float32 in float32, which loses the digits a
+pressure solve to 1e-5 needs on millions of cells. Each block here sums a chunk in
+float64 registers, reduces across its threads with a tile sum and adds one value
+per block to the result. The same code runs on the CPU, where a block is one thread.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+CHUNK = 4096
+BLOCK = 256
+
+
+@wp.kernel
+def _dot(a: wp.array(dtype=wp.float32), b: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float64)):
+    blk, lane = wp.tid()
+    stride = wp.block_dim()
+    start = blk * CHUNK
+    stop = wp.min(start + CHUNK, a.shape[0])
+    acc = wp.float64(0.0)
+    i = start + lane
+    while i < stop:
+        acc += wp.float64(a[i]) * wp.float64(b[i])
+        i += stride
+    wp.tile_atomic_add(out, wp.tile_sum(wp.tile(acc)))
+
+
+@wp.kernel
+def _max_abs(a: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float32)):
+    blk, lane = wp.tid()
+    stride = wp.block_dim()
+    start = blk * CHUNK
+    stop = wp.min(start + CHUNK, a.shape[0])
+    acc = float(0.0)
+    i = start + lane
+    while i < stop:
+        acc = wp.max(acc, wp.abs(a[i]))
+        i += stride
+    m = wp.tile_max(wp.tile(acc))
+    if lane == 0:
+        wp.atomic_max(out, 0, m[0])
+
+
+@wp.kernel
+def _max_norm_vec3(a: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.float32)):
+    blk, lane = wp.tid()
+    stride = wp.block_dim()
+    start = blk * CHUNK
+    stop = wp.min(start + CHUNK, a.shape[0])
+    acc = float(0.0)
+    i = start + lane
+    while i < stop:
+        acc = wp.max(acc, wp.length(a[i]))
+        i += stride
+    m = wp.tile_max(wp.tile(acc))
+    if lane == 0:
+        wp.atomic_max(out, 0, m[0])
+
+
+def _blocks(n):
+    return max(1, (n + CHUNK - 1) // CHUNK)
+
+
+def dot(a, b, out):
+    """out[0] += sum(a * b), in float64; a and b flat float32 arrays (zero ``out`` first)."""
+    wp.launch_tiled(_dot, dim=[_blocks(a.shape[0])], inputs=[a, b, out], block_dim=BLOCK, device=a.device)
+
+
+def max_abs(a, out):
+    """out[0] = max(out[0], max |a|) for a flat float32 array."""
+    wp.launch_tiled(_max_abs, dim=[_blocks(a.shape[0])], inputs=[a, out], block_dim=BLOCK, device=a.device)
+
+
+def max_norm(a, out):
+    """out[0] = max(out[0], max |a_i|) for a vec3 array."""
+    wp.launch_tiled(_max_norm_vec3, dim=[_blocks(a.shape[0])], inputs=[a, out], block_dim=BLOCK, device=a.device)
