@@ -34,7 +34,8 @@ def main():
     for i, wave in enumerate(ds.gridwaves.waves):
         # the crest path is a distance along the wave's direction: back to x
         path = ds.gridwaves.crest_path(i)
-        ax.plot(wave.origin[0] + path * math.cos(math.radians(wave.direction)), path.t, "k--", label=f"{wave.name} crest")
+        x = wave.origin[0] + path * math.cos(math.radians(wave.direction))
+        ax.plot(x, path.t, "k--", label=f"{wave.name} crest")
     onset = ds.gridwaves.breaking_onset() if "surface_crossings" in ds else None
     if onset is not None:
         ax.plot(onset.x, onset.time, "y*", ms=14, mec="k", label=f"breaking onset, t = {onset.time:.2f} s")
