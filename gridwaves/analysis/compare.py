@@ -23,7 +23,6 @@ import numpy as np
 from ..errors import UserError
 from ..output import names as N
 from ..waves import load_waves
-from . import figures
 from .crest import celerity, crest_height, crest_path
 from .dataset import case_of, open_output
 from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
@@ -42,7 +41,10 @@ def case_differences(ds_a, ds_b):
     """
     tables = []
     for ds in (ds_a, ds_b):
-        raw = tomllib.loads(ds.attrs["case"])
+        try:
+            raw = tomllib.loads(ds.attrs["case"])
+        except tomllib.TOMLDecodeError as exc:
+            raise UserError(f"the case stored in {ds.encoding.get('source', 'a file')} is not valid TOML: {exc}") from None
         tables.append({k: v for k, v in raw.items() if k not in BACKEND_TABLES})
     out = []
     _diff(tables[0], tables[1], "", out)
@@ -99,6 +101,9 @@ def compare_files(a, b, out_dir, allow_different_cases=False):
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
     with open_output(a) as ds_a, open_output(b) as ds_b:
+        for path, ds in ((a, ds_a), (b, ds_b)):
+            if N.ETA not in ds:
+                raise UserError(f"{path} has no eta: compare needs 'eta' in output.fields of the case")
         differences = case_differences(ds_a, ds_b)
         if differences and not allow_different_cases:
             shown = "; ".join(f"{k}: {va!r} vs {vb!r}" for k, va, vb in differences[:SHOWN_DIFFERENCES])
@@ -118,6 +123,8 @@ def compare_files(a, b, out_dir, allow_different_cases=False):
 
 
 def _compare(a, b, ds_a, ds_b, differences, out):
+    from . import figures  # matplotlib loads here, not with every import of gridwaves.analysis
+
     labels = (_label(a, ds_a), _label(b, ds_b))
     times = common_times(ds_a, ds_b)
     eta_a, eta_b, regridded = regrid_to_coarser(at_times(ds_a[N.ETA], times), at_times(ds_b[N.ETA], times))
@@ -179,9 +186,10 @@ def _arrays(series):
 
 def _where_max(diff):
     """Time and place of the largest |b - a| of eta."""
-    if not np.isfinite(diff.values).any():
+    values = diff.transpose(N.TIME, N.Y, N.X).values
+    if not np.isfinite(values).any():
         return None
-    k, j, i = np.unravel_index(int(np.nanargmax(diff.transpose(N.TIME, N.Y, N.X).values)), diff.shape)
+    k, j, i = np.unravel_index(int(np.nanargmax(values)), values.shape)
     return {"time": _number(diff[N.TIME][k]), "x": _number(diff[N.X][i]), "y": _number(diff[N.Y][j])}
 
 
