@@ -198,14 +198,16 @@ def _waves(ds_a, ds_b, times):
     out = []
     for i in range(n):
         pa, pb = (at_times(crest_path(ds, i), times) for ds in (ds_a, ds_b))
-        ha, hb = (at_times(crest_height(ds, i), times) for ds in (ds_a, ds_b))
+        # the highest crest on each file's own frames; interpolation in time would clip it
+        native_a, native_b = crest_height(ds_a, i), crest_height(ds_b, i)
+        ha, hb = at_times(native_a, times), at_times(native_b, times)
         ca, cb = (celerity(ds, i) for ds in (ds_a, ds_b))
         out.append({
             "index": i,
             "name": pa.attrs["wave"],
             "celerity": _pair(ca, cb),
             "celerity_samples": {"a": ca.attrs["samples"], "b": cb.attrs["samples"]},
-            "crest_height_max": _pair(_nanmax(ha), _nanmax(hb)),
+            "crest_height_max": _pair(_nanmax(native_a), _nanmax(native_b)),
             "crest_position_rms_difference": _number(rms_difference(pa, pb)),
             "crest_position_max_abs_difference": _number(max_abs_difference(pa, pb)),
             "crest_height_rms_difference": _number(rms_difference(ha, hb)),

@@ -32,7 +32,7 @@ def _track(ds, wave, window, min_height):
     height = np.full(t.shape, np.nan)
     last = None  # (time, position) of the last crest found
     for k, tk in enumerate(t):
-        if tk < w.start_time:
+        if tk < w.start_time - 1e-9:  # frame times carry the round-off of summed steps
             continue
         if last is None:
             guess = float(w.crest_position(tk))

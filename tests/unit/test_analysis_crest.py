@@ -89,6 +89,16 @@ def test_celerity_can_be_fitted_over_part_of_the_track(two_waves):
     assert c.item() == pytest.approx(SPEED, rel=2e-3)
 
 
+def test_a_crest_that_falls_far_behind_the_forcing_is_still_followed(tmp_path):
+    """At half the forcing speed the crest ends 1 m behind the forcing crest, beyond the
+    search window around it: the track keeps up because it starts from the last crest."""
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=1.0", "time.max_dt=0.01", 'output.fields=["eta"]'])
+    ds = xr.open_dataset(write_run(tmp_path / "slow.nc", case, solitary_surface(0.2, HEIGHT, 0.2, 1.0, 0.5))).load()
+    path = ds.gridwaves.crest_path()
+    np.testing.assert_allclose(path.values, 0.5 + 1.0 * path["t"].values, atol=0.2 * CELL)
+    assert ds.gridwaves.celerity().item() == pytest.approx(1.0, rel=2e-3)
+
+
 def test_an_oblique_crest_in_3d_is_tracked_along_its_direction(tmp_path):
     case = case_from_toml("""
         [domain]
