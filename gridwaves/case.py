@@ -247,7 +247,7 @@ class GridSettings(_Table):
     tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(1.0e-5, description="pressure relative residual")
     max_iterations: int = Field(500, ge=1, description="pressure solver iteration limit")
     pressure_solver: Literal["auto", "mgpcg", "amg"] = Field(
-        "auto", description="auto: Warp MGPCG on a GPU, scipy + pyamg on the CPU"
+        "auto", description="auto: Warp MGPCG on any device; amg: scipy CG with a pyamg preconditioner (CPU)"
     )
     narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface")
     band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")

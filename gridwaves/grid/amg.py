@@ -35,7 +35,7 @@ def assemble(diag, cx, cy, cz):
         rows += [a, b]
         cols += [b, a]
         vals += [v, v]
-    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+    A = sp.csr_matrix((np.concatenate(vals).astype(np.float64), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(cells.size, cells.size))  # fmt: skip
     return A, cells
 
@@ -50,7 +50,7 @@ def solve(diag, cx, cy, cz, b, x0, tol, max_iterations):
     bnorm = np.linalg.norm(rhs)
     if bnorm == 0.0:
         return x.reshape(b.shape).astype(np.float32), 0, 0.0
-    ml = pyamg.smoothed_aggregation_solver(A.astype(np.float64), symmetry="symmetric", max_coarse=200)
+    ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=200)
     residuals = []
     sol = ml.solve(rhs, x0=x0.ravel()[cells].astype(np.float64), tol=tol, maxiter=max_iterations, accel="cg",
                    residuals=residuals)  # fmt: skip

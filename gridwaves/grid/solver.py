@@ -78,7 +78,9 @@ class FlipSolver:
         self.max_iterations = gs.max_iterations
         solver = gs.pressure_solver
         if solver == "auto":
-            solver = "mgpcg" if device.is_cuda else "amg"
+            # Measured on the 2-core CPU machine, the Warp MGPCG on the CPU device beat
+            # scipy + pyamg at every size tried (pyamg's setup dominates each step).
+            solver = "mgpcg"
         self.pressure_solver = solver
         self.time = 0.0
         self.step_index = 0
@@ -89,7 +91,7 @@ class FlipSolver:
         with wp.ScopedDevice(device):
             self.nodes, self.weights = upload_solids(case, g, device)
             x, v, z0 = seed_particles(case, g, gs.particles_per_cell)
-            self.particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
+            self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
             ppc = gs.particles_per_cell or 2**self.dim
             self.particle_volume = g.dx**self.dim / ppc
             self.radius = PARTICLE_RADIUS[self.dim] * g.dx * (2**self.dim / ppc) ** (1.0 / self.dim)
@@ -121,9 +123,9 @@ class FlipSolver:
             self.last_iterations = 0
             self.last_residual = 0.0
             # the state at t = 0: faces and level set from the seeded particles
-            self.particles.sort_by_cell()
+            self.flip_particles.sort_by_cell()
             self._particles_to_faces()
-            self.levelset.build(self.particles, self.radius, self.nodes)
+            self.levelset.build(self.flip_particles, self.radius, self.nodes)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -146,7 +148,7 @@ class FlipSolver:
         return (0, 1, 2) if self.dim == 3 else (0, 2)
 
     def _particles_to_faces(self):
-        pt = self.particles
+        pt = self.flip_particles
         for c in self._components():
             self._launch(particles_to_faces, self.vel[c].shape,
                          [self.grid, c, int(self.apic), pt.x, pt.v, pt.z0, pt.c[c], pt.cell_start, pt.cell_end,
@@ -193,7 +195,7 @@ class FlipSolver:
                           self._scratch[2], self.vel[c]])  # fmt: skip
 
     def _grid_to_particles(self):
-        pt = self.particles
+        pt = self.flip_particles
         u, v, w = self.vel
         uo, vo, wo = self.vel_old
         self._launch(grid_to_particles, pt.count,
@@ -201,7 +203,7 @@ class FlipSolver:
                       pt.c[0], pt.c[1], pt.c[2]])  # fmt: skip
 
     def _advect(self, dt):
-        pt = self.particles
+        pt = self.flip_particles
         u, v, w = self.vel
         self.flags.zero_()
         self.offender.zero_()
@@ -211,8 +213,8 @@ class FlipSolver:
 
     def _measure_speed(self):
         self.speed.zero_()
-        if self.particles.count:
-            reduce.max_norm(self.particles.v[: self.particles.count], self.speed)
+        if self.flip_particles.count:
+            reduce.max_norm(self.flip_particles.v[: self.flip_particles.count], self.speed)
 
     # ---- the interface used by gridwaves.simulation -------------------------------------
 
@@ -220,7 +222,7 @@ class FlipSolver:
         """Advance by dt (s)."""
         with wp.ScopedDevice(self.device):
             with self._phase("sort"):
-                self.particles.sort_by_cell()
+                self.flip_particles.sort_by_cell()
             with self._phase("transfer"):
                 self._particles_to_faces()
             with self._phase("extrapolate"):
@@ -234,7 +236,7 @@ class FlipSolver:
             with self._phase("forces"):
                 self._add_body_forces(dt)
             with self._phase("level_set"):
-                self.levelset.build(self.particles, self.radius, self.nodes)
+                self.levelset.build(self.flip_particles, self.radius, self.nodes)
             with self._phase("pressure"):
                 self._project(dt)
             with self._phase("extrapolate"):
@@ -261,7 +263,7 @@ class FlipSolver:
                 return Problem(f"the pressure solve diverged (relative residual {self.last_residual:.3g})")
             return None
         who = self.offender.numpy()
-        x = self.particles.x.numpy()
+        x = self.flip_particles.x.numpy()
         for code, cause in ((NONFINITE, "NaN/Inf in a particle's position or velocity"),
                             (TOO_FAST, f"particle speed above output.max_speed = {self.max_speed_bound} m/s"),
                             (LEFT_DOMAIN, "a particle jumped more than two cells out of the domain")):  # fmt: skip
@@ -304,8 +306,8 @@ class FlipSolver:
         return self._solid
 
     def particles(self):
-        n = self.particles.count
-        return {"position": self.particles.x.numpy()[:n], "velocity": self.particles.v.numpy()[:n]}
+        n = self.flip_particles.count
+        return {"position": self.flip_particles.x.numpy()[:n], "velocity": self.flip_particles.v.numpy()[:n]}
 
     def diagnostics(self):
         phi = self.levelset.phi.numpy()
@@ -318,6 +320,6 @@ class FlipSolver:
             "water_volume": float(frac.sum()) * cell,
             "kinetic_energy": ke,
             "max_speed": float(self.speed.numpy()[0]),
-            "particle_count": self.particles.count,
+            "particle_count": self.flip_particles.count,
             "density_error": math.nan,
         }

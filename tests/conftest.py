@@ -1,0 +1,43 @@
+"""Shared test helpers: the CPU Warp device, case loading, and running a solver."""
+
+from pathlib import Path
+
+import pytest
+
+CASES = Path(__file__).resolve().parents[1] / "cases"
+
+
+@pytest.fixture(scope="session")
+def cpu():
+    from gridwaves.device import init_warp
+
+    wp = init_warp()
+    return wp.get_device("cpu")
+
+
+def case_with(name, *overrides):
+    from gridwaves.case import load_case
+
+    return load_case(CASES / name, list(overrides))
+
+
+def advance(solver, until, max_dt=None):
+    """Step a solver to time ``until`` as the simulation loop would, checking health."""
+    cap = max_dt or solver.case.spec.time.max_dt
+    while solver.time < until - 1e-9:
+        solver.step(min(solver.stable_dt(), cap, until - solver.time))
+        problem = solver.health()
+        assert problem is None, problem
+
+
+def run_to_file(case, backend, path, device):
+    """Run a whole case through the shared loop and writer; returns the open xarray Dataset."""
+    import xarray as xr
+
+    from gridwaves.output.netcdf import NetCDFWriter
+    from gridwaves.simulation import make_solver, run
+
+    solver = make_solver(case, backend, device)
+    writer = NetCDFWriter(path, case, backend, "cpu", case.spec.output.fields, "test")
+    run(solver, case, writer, progress=False)
+    return xr.open_dataset(path), solver
