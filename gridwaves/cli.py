@@ -58,6 +58,23 @@ def build_parser():
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
 
+    p = sub.add_parser("bench", help="time a backend's phases on a device, print them and write JSON")
+    p.add_argument("--backend", choices=BACKENDS, default="grid")
+    p.add_argument("--size", type=int, default=64, help="grid: cells per side (default 64)")
+    p.add_argument("--dim", type=int, choices=(2, 3), default=3, help="grid: 2D or 3D (default 3)")
+    p.add_argument("--particles", type=int, default=100_000, help="sph: particle count (default 100000)")
+    p.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
+    p.add_argument("--pressure-solver", choices=("mgpcg", "amg"), default=None, help="grid: force a pressure solver")
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
+    p.add_argument("--json", default=None, help="JSON file (default: bench_<backend>_<size>.json here)")
+
+    p = sub.add_parser("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
+    p.add_argument("a", help="first output file (NetCDF)")
+    p.add_argument("b", help="second output file (NetCDF), a run of the same case")
+    p.add_argument("--out", required=True, help="folder for metrics.json, summary.md and the figures (created if missing)")
+    p.add_argument("--allow-different-cases", action="store_true",
+                   help="compare files whose cases differ beyond [grid] and [sph]")  # fmt: skip
+
     sub.add_parser("schema", help="print the case file format (markdown)")
     return parser
 
@@ -103,7 +120,46 @@ def cmd_run(args):
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
+def cmd_bench(args):
+    import json
+
+    from .device import resolve_device
+
+    if args.steps < 1:
+        raise UserError(f"--steps {args.steps}: must be at least 1")
+    device = resolve_device(args.device)
+    if args.backend == "grid":
+        if args.size < 8:
+            raise UserError(f"--size {args.size}: must be at least 8 cells per side")
+        from .grid.bench import bench_grid, format_report
+
+        result = bench_grid(args.size, device, dim=args.dim, steps=args.steps, pressure_solver=args.pressure_solver)
+        label = f"{args.dim}d_{args.size}"
+        print(format_report(result))
+    else:
+        if args.particles < 1000:
+            raise UserError(f"--particles {args.particles}: must be at least 1000")
+        from .sph.bench import bench_sph
+
+        result = bench_sph(args.particles, device, steps=args.steps)
+        label = str(args.particles)
+        print(json.dumps(result, indent=2))
+    out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
+    out.write_text(json.dumps(result, indent=2))
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def cmd_compare(args):
+    from .analysis.compare import compare_files
+
+    metrics = compare_files(args.a, args.b, args.out, allow_different_cases=args.allow_different_cases)
+    print((Path(args.out) / "summary.md").read_text())
+    print(f"wrote {args.out}: metrics.json, summary.md, {', '.join(metrics['figures'])}")
+    return EXIT_OK
+
+
+COMMANDS = {"bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
 
 
 def main(argv=None):

@@ -3,8 +3,11 @@
 P2G (particles to grid) uses the trilinear tent kernel. Each face gathers the
 particles of the cells its kernel reaches (2 x 3 x 3 in 3D, 2 x 3 in 2D) from the
 cell-sorted particle arrays, so no atomics are needed and the result is the same on
-every run. Besides momentum it gathers the particles' rest heights z0, so that the
-wave force on a face sees the same dz as the particles around it.
+every run. Besides momentum it gathers the particles' vertical displacements
+dz = z - z0 and stores the face's rest height as z_face - mean(dz): averaging the
+displacement, a smooth field, rather than z0 itself keeps the face's dz equal to its
+particles' even where they are unevenly spread, so the wave force on a face is the
+force its particles feel.
 
 G2P (grid to particles) blends FLIP and PIC, v = r (v_p + du(x_p)) + (1 - r) u(x_p),
 with r the case's flip_ratio (Zhu and Bridson 2005), or, for APIC (Jiang et al.
@@ -71,11 +74,11 @@ def particles_to_faces(
                             val += wp.dot(affine[p], xf - x[p])
                         sw += wgt
                         sv += wgt * val
-                        sz += wgt * z0[p]
+                        sz += wgt * (x[p][2] - z0[p])
     mass[i, j, k] = sw
     if sw > 0.0:
         vel[i, j, k] = sv / sw
-        rest[i, j, k] = sz / sw
+        rest[i, j, k] = xf[2] - sz / sw
     else:
         vel[i, j, k] = 0.0
         rest[i, j, k] = xf[2]

@@ -1,0 +1,42 @@
+"""Solids on the grid: fractional face weights, and no water inside solids."""
+
+import numpy as np
+
+from tests.conftest import advance, case_with
+
+
+def test_face_weights_of_a_sloped_bed(cpu):
+    from gridwaves.grid.boundaries import upload_solids
+    from gridwaves.grid.layout import make_grid
+
+    # a 1:2 slope z = 0.5 (x - 0.1) from x = 0.1: the open fraction of each w-face
+    # (the horizontal segment [x_i, x_i+1] at height z_k) is known exactly
+    case = case_with("dam_break_2d.toml", "bed.profile=[[0.1, 0.0], [0.5, 0.2]]")
+    g = make_grid(case.spec.domain.shape, case.spec.domain.cell_size, 2)
+    nodes, (wu, wv, ww) = upload_solids(case, g, cpu)
+    ww = ww.numpy()[:, 0, :]
+    wu = wu.numpy()[:, 0, :]
+    h = g.dx
+    for i, k in [(30, 4), (40, 10), (50, 20), (60, 30)]:
+        x0, x1, z = i * h, (i + 1) * h, k * h
+        bed_x = 0.1 + 2.0 * z  # where the bed reaches height z
+        exact = np.clip((bed_x - x0) / h, 0.0, 1.0)  # open part lies left of the bed
+        assert abs(ww[i, k] - exact) < 0.02, (i, k, ww[i, k], exact)
+    assert np.all(wu[0] == 0) and np.all(wu[-1] == 0)  # tank walls are closed
+    assert np.all(ww[:, 0] == 0)
+
+
+def test_no_water_enters_blocks_or_the_bed(cpu):
+    from gridwaves.geometry import solid_distance
+    from gridwaves.grid import make_solver
+
+    case = case_with("dam_break_2d.toml", "bed.profile=[[0.3, 0.0], [0.6, 0.1]]",
+                     "block=[{min=[0.22, 0.0], max=[0.27, 0.06]}]")  # fmt: skip
+    s = make_solver(case, cpu)
+    worst = 0.0
+    for t in np.arange(0.05, 0.351, 0.05):
+        advance(s, t)
+        x = s.particles()["position"]
+        worst = min(worst, solid_distance(case, x[:, 0], x[:, 1], x[:, 2]).min())
+    # particles are pushed back out every step; at most a sliver of a cell inside
+    assert worst > -0.1 * s.dx, worst

@@ -1,0 +1,50 @@
+"""The level set built from particles, and its redistancing (grid backend)."""
+
+import numpy as np
+
+from tests.conftest import case_with
+
+
+def disc_solver(cpu, radius=0.1, centre=(0.25, 0.25)):
+    """A solver whose water is a disc: its level set should be |x - c| - R."""
+    from gridwaves.grid import make_solver
+
+    case = case_with("dam_break_2d.toml", "domain.length=0.5", "domain.height=0.5", "domain.cell_size=0.01",
+                     "column=[]", "water.level=0.0",
+                     f"column=[{{min=[{centre[0] - radius}, {centre[1] - radius}], max=[{centre[0] + radius}, "
+                     f"{centre[1] + radius}]}}]")  # fmt: skip
+    s = make_solver(case, cpu)
+    x = s.flip_particles.x.numpy()
+    n = s.flip_particles.count
+    inside = np.hypot(x[:n, 0] - centre[0], x[:n, 2] - centre[1]) < radius
+    keep = x[:n][inside]
+    s.flip_particles.count = len(keep)
+    s.flip_particles.x.assign(np.pad(keep, ((0, x.shape[0] - len(keep)), (0, 0))))
+    s.flip_particles.sort_by_cell()
+    s.levelset.build(s.flip_particles, s.radius, s.nodes)
+    return s
+
+
+def test_level_set_of_a_disc_is_its_signed_distance(cpu):
+    s = disc_solver(cpu)
+    phi = s.levelset.phi.numpy()[:, 0, :]
+    h = s.dx
+    xs = (np.arange(phi.shape[0]) + 0.5) * h
+    X, Z = np.meshgrid(xs, xs, indexing="ij")
+    exact = np.hypot(X - 0.25, Z - 0.25) - 0.1
+    near = np.abs(exact) < 2 * h
+    # the zero crossing sits within a fraction of a cell of the circle
+    assert np.abs(phi[near] - exact[near]).max() < 0.5 * h
+    band = (np.abs(exact) > 2 * h) & (np.abs(exact) < 4 * h)
+    assert np.abs(phi[band] - exact[band]).max() < 0.6 * h
+    # redistanced: |grad phi| = 1 in the band on either side
+    gx, gz = np.gradient(phi, h)
+    ring = (np.abs(exact) > 1.5 * h) & (np.abs(exact) < 3.5 * h) & (np.hypot(X - 0.25, Z - 0.25) > 0.02)
+    assert np.abs(np.hypot(gx, gz)[ring] - 1.0).mean() < 0.1
+
+
+def test_level_set_is_clamped_to_its_band(cpu):
+    s = disc_solver(cpu)
+    phi = s.levelset.phi.numpy()
+    band = s.levelset.band_cells * s.dx
+    assert phi.max() <= band + 1e-6 and phi.min() >= -band - 1e-6
