@@ -113,7 +113,7 @@ def mark_interface(g: Grid, phi: wp.array3d(dtype=float), far: float, fixed: wp.
     i, j, k = wp.tid()
     if is_interface(g, phi, i, j, k):
         fixed[i, j, k] = wp.int8(1)
-        dist[i, j, k] = wp.abs(phi[i, j, k])
+        dist[i, j, k] = wp.min(wp.abs(phi[i, j, k]), g.dx)  # a cell next to the surface is within a cell of it
     else:
         fixed[i, j, k] = wp.int8(0)
         dist[i, j, k] = far
@@ -253,13 +253,15 @@ class LevelSet:
         self._d0 = wp.zeros(shape, dtype=float, device=device)
         self._d1 = wp.zeros(shape, dtype=float, device=device)
 
-    def build(self, particles, radius, nodes):
+    def build(self, particles, radius, nodes, merge=None):
+        """Rebuild phi from the particles; ``merge(phi)`` may then replace parts of it (narrow band)."""
         g = self.grid
         shape = self.phi.shape
-        far = FAR
         wp.launch(particle_level_set, dim=shape,
-                  inputs=[g, radius, particles.x, particles.cell_start, particles.cell_end, far, self.phi],
+                  inputs=[g, radius, particles.x, particles.cell_start, particles.cell_end, FAR, self.phi],
                   device=self.device)  # fmt: skip
+        if merge is not None:
+            merge(self.phi)
         self.redistance()
         for _ in range(SMOOTHING_PASSES):
             wp.launch(smooth_near_surface, dim=shape, inputs=[g, self.phi, self._d0], device=self.device)

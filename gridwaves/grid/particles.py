@@ -137,6 +137,29 @@ class ParticleSet:
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=device)
         self._scratch_float = wp.zeros(cap, dtype=float, device=device)
 
+    def reserve(self, n):
+        """Grow the arrays (by half again) so that at least n particles fit."""
+        if n <= self.capacity:
+            return
+        cap = int(1.5 * n)
+        dev = self.device
+
+        def grown(arr, dtype, size):
+            new = wp.zeros(size, dtype=dtype, device=dev)
+            wp.copy(new, arr, count=min(arr.shape[0], size))
+            return new
+
+        self.x = grown(self.x, wp.vec3, cap)
+        self.v = grown(self.v, wp.vec3, cap)
+        self.z0 = grown(self.z0, float, cap)
+        if self.apic:
+            self.c = [grown(a, wp.vec3, cap) for a in self.c]
+        self.keys = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
+        self.order = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
+        self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=dev)
+        self._scratch_float = wp.zeros(cap, dtype=float, device=dev)
+        self.capacity = cap
+
     def _permute(self, arr, scratch, kernel):
         n = self.count
         wp.launch(kernel, dim=n, inputs=[arr, self.order, scratch], device=self.device)

@@ -1,5 +1,6 @@
 """The FLIP/level-set solver: one step is a short list of named phases.
 
+    [narrow band: resample particles, advect the deep water]   narrow_band.NarrowBand
     sort particles by cell
     particles -> faces (velocity, rest height)          transfer.particles_to_faces
     body forces: gravity, waves, sponges                forces.add_body_forces
@@ -36,6 +37,7 @@ from .forces import add_body_forces, pack_sponges
 from .layout import make_grid
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
+from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets
 from .particles import ParticleSet, seed_particles
 from .pressure import build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import cell_centre_velocity, sample_columns, water_fraction
@@ -45,7 +47,7 @@ EXTRAPOLATION_LAYERS = 4
 # Particle radius of the Zhu-Bridson level set, in cells: calibrated so that a still pool
 # seeded 2^dim per cell puts phi = 0 at its true surface (tests/physics/test_grid_rest.py).
 PARTICLE_RADIUS = {2: 0.457, 3: 0.46}
-PHASES = ("sort", "transfer", "forces", "level_set", "pressure", "extrapolate", "advect")
+PHASES = ("narrow_band", "sort", "transfer", "forces", "level_set", "pressure", "extrapolate", "advect")
 
 
 class FlipSolver:
@@ -82,9 +84,10 @@ class FlipSolver:
             # scipy + pyamg at every size tried (pyamg's setup dominates each step).
             solver = "mgpcg"
         self.pressure_solver = solver
+        self.narrow_band = gs.narrow_band == "on" or (gs.narrow_band == "auto" and self.dim == 3)
         self.time = 0.0
         self.step_index = 0
-        self.last_dt = spec.time.max_dt
+        self.last_dt = 0.0
         self.timing = False
         self.phase_seconds = {name: [] for name in PHASES}
 
@@ -123,9 +126,20 @@ class FlipSolver:
             self.last_iterations = 0
             self.last_residual = 0.0
             # the state at t = 0: faces and level set from the seeded particles
+            self.band = None
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
             self.levelset.build(self.flip_particles, self.radius, self.nodes)
+            if self.narrow_band:
+                self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
+                self._advected = [zeros(s) for s in face_shapes]
+                # the deep water keeps the initial velocity that all particles gave the faces
+                wp.copy(self.band.phi, self.levelset.phi)
+                for c in self._components():
+                    wp.copy(self._advected[c], self.vel[c])
+                self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
+                self.flip_particles.sort_by_cell()
+                self._particles_to_faces()
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -153,6 +167,28 @@ class FlipSolver:
             self._launch(particles_to_faces, self.vel[c].shape,
                          [self.grid, c, int(self.apic), pt.x, pt.v, pt.z0, pt.c[c], pt.cell_start, pt.cell_end,
                           self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
+            if self.band is not None:
+                self._launch(fill_faces_without_particles, self.vel[c].shape,
+                             [self.grid, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
+                              self.vel[c], self.rest[c]])  # fmt: skip
+
+    def _advance_deep_water(self):
+        """Narrow band, at the start of a step: the grid carries the deep water by the last step's flow."""
+        band = self.band
+        dt = self.last_dt
+        u, v, w = self.vel
+        band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, self.step_index)
+        self.flip_particles.sort_by_cell()
+        for c in self._components():
+            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], self._advected[c]])
+        band.advect_level_set(dt, self.vel, self.levelset.phi)
+        band.advect_displacement(dt, self.vel)
+        band.finish_displacement(dt, self.vel, self.flip_particles)
+
+    def _merge_deep_level_set(self, phi):
+        from .levelset import FAR
+
+        self._launch(merge_level_sets, phi.shape, [self.grid, self.band.deep - self.dx, self.band.phi, FAR, phi])
 
     def _add_body_forces(self, dt):
         dom = self.case.spec.domain
@@ -221,8 +257,12 @@ class FlipSolver:
     def step(self, dt):
         """Advance by dt (s)."""
         with wp.ScopedDevice(self.device):
-            with self._phase("sort"):
-                self.flip_particles.sort_by_cell()
+            if self.band is not None:
+                with self._phase("narrow_band"):
+                    self._advance_deep_water()
+            else:
+                with self._phase("sort"):
+                    self.flip_particles.sort_by_cell()
             with self._phase("transfer"):
                 self._particles_to_faces()
             with self._phase("extrapolate"):
@@ -236,7 +276,8 @@ class FlipSolver:
             with self._phase("forces"):
                 self._add_body_forces(dt)
             with self._phase("level_set"):
-                self.levelset.build(self.flip_particles, self.radius, self.nodes)
+                merge = self._merge_deep_level_set if self.band is not None else None
+                self.levelset.build(self.flip_particles, self.radius, self.nodes, merge)
             with self._phase("pressure"):
                 self._project(dt)
             with self._phase("extrapolate"):

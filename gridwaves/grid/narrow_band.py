@@ -1,0 +1,238 @@
+"""Narrow-band FLIP: particles only within a band below the surface, the deep water on the grid.
+
+After Ferstl, Ando, Wojtan, Westermann and Thuerey 2016, "Narrow band FLIP for liquid
+simulations". Deep water moves smoothly, so it needs no particles: below the band
+the face velocities, the level set and the vertical displacement dz (which the wave
+force needs) are advected on the grid by semi-Lagrangian steps. Each step
+
+1. particles that sank below the band are removed and band cells that ran short of
+   particles get new ones, with the grid's velocity and displacement (z0 = z - dz);
+2. faces that gathered no particle take the advected grid velocity and dz;
+3. the level set is the particles' near the surface and the advected one below;
+4. after the projection, dz on the grid advances by D(dz)/Dt = w, taking the
+   particles' own dz where they are.
+
+Removal and insertion keep the particle arrays dense (a prefix sum gives each kept or
+new particle its slot), so the rest of the solver does not know which mode it runs in.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .layout import Grid, axis_offset, cell_key, cell_of, sample, sample_velocity
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def advect_faces(g: Grid, c: int, dt: float, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float),
+                 w: wp.array3d(dtype=float), src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float)):  # fmt: skip
+    """Semi-Lagrangian step of one velocity component (backtrace by midpoint RK2)."""
+    i, j, k = wp.tid()
+    o = axis_offset(c)
+    p = wp.vec3((float(i) + o[0]) * g.dx, (float(j) + o[1]) * g.dx, (float(k) + o[2]) * g.dx)
+    if g.dim == 2:
+        p = wp.vec3(p[0], 0.5 * g.dx, p[2])
+    mid = p - 0.5 * dt * sample_velocity(u, v, w, g, p)
+    back = p - dt * sample_velocity(u, v, w, g, mid)
+    dst[i, j, k] = sample(src, g, c, back)
+
+
+@wp.kernel
+def advect_centres(g: Grid, dt: float, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float),
+                   w: wp.array3d(dtype=float), src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    p = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        p = wp.vec3(p[0], 0.5 * g.dx, p[2])
+    mid = p - 0.5 * dt * sample_velocity(u, v, w, g, p)
+    back = p - dt * sample_velocity(u, v, w, g, mid)
+    dst[i, j, k] = sample(src, g, 3, back)
+
+
+@wp.kernel
+def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), mass: wp.array3d(dtype=float),
+                                 advected: wp.array3d(dtype=float), displacement: wp.array3d(dtype=float),
+                                 vel: wp.array3d(dtype=float), rest: wp.array3d(dtype=float)):  # fmt: skip
+    """Where no particle reached a face in the water, take the grid's advected velocity and displacement."""
+    i, j, k = wp.tid()
+    if mass[i, j, k] > 0.0:
+        return
+    o = axis_offset(c)
+    p = wp.vec3((float(i) + o[0]) * g.dx, (float(j) + o[1]) * g.dx, (float(k) + o[2]) * g.dx)
+    if g.dim == 2:
+        p = wp.vec3(p[0], 0.5 * g.dx, p[2])
+    if sample(phi, g, 3, p) >= 0.0:
+        return  # air: left to the extrapolation, as in full-particle mode
+    vel[i, j, k] = advected[i, j, k]
+    rest[i, j, k] = p[2] - sample(displacement, g, 3, p)
+    mass[i, j, k] = 1.0e-6  # marks the face as carrying water for the body forces
+
+
+@wp.kernel
+def merge_level_sets(g: Grid, deep: float, advected: wp.array3d(dtype=float), far: float,
+                     phi: wp.array3d(dtype=float)):  # fmt: skip
+    """Particles' level set near the surface, the advected one in the deep water and where no particle is."""
+    i, j, k = wp.tid()
+    a = advected[i, j, k]
+    if a < -deep or phi[i, j, k] >= far:
+        phi[i, j, k] = a
+
+
+@wp.kernel
+def update_displacement(g: Grid, dt: float, w: wp.array3d(dtype=float), advected: wp.array3d(dtype=float),
+                        x: wp.array(dtype=wp.vec3), z0: wp.array(dtype=float), cell_start: wp.array(dtype=wp.int32),
+                        cell_end: wp.array(dtype=wp.int32), out: wp.array3d(dtype=float)):  # fmt: skip
+    """dz per cell: the mean of its particles' z - z0, else advected dz + w dt."""
+    i, j, k = wp.tid()
+    key = cell_key(g, wp.vec3i(i, j, k))
+    n = cell_end[key] - cell_start[key]
+    if n > 0:
+        s = float(0.0)
+        for p in range(cell_start[key], cell_end[key]):
+            s += x[p][2] - z0[p]
+        out[i, j, k] = s / float(n)
+    else:
+        out[i, j, k] = advected[i, j, k] + dt * 0.5 * (w[i, j, k] + w[i, j, k + 1])
+
+
+@wp.kernel
+def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, x: wp.array(dtype=wp.vec3),
+              keep: wp.array(dtype=wp.int32)):  # fmt: skip
+    p = wp.tid()
+    keep[p] = wp.where(sample(phi, g, 3, x[p]) >= -deep, 1, 0)
+
+
+@wp.kernel
+def compact_vec3(src: wp.array(dtype=wp.vec3), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
+                 dst: wp.array(dtype=wp.vec3)):  # fmt: skip
+    p = wp.tid()
+    if keep[p] == 1:
+        dst[slot[p]] = src[p]
+
+
+@wp.kernel
+def compact_float(src: wp.array(dtype=float), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
+                  dst: wp.array(dtype=float)):  # fmt: skip
+    p = wp.tid()
+    if keep[p] == 1:
+        dst[slot[p]] = src[p]
+
+
+@wp.kernel
+def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=wp.int32)):
+    p = wp.tid()
+    wp.atomic_add(counts, cell_key(g, cell_of(g, x[p])), 1)
+
+
+@wp.kernel
+def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
+                     per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
+    """How many particles a band cell needs to get back to per_cell (when it has fewer than half)."""
+    i, j, k = wp.tid()
+    key = cell_key(g, wp.vec3i(i, j, k))
+    need = int(0)
+    ph = phi[i, j, k]
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    if ph < -0.5 * g.dx and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
+        have = counts[key]
+        if 2 * have < per_cell:
+            need = per_cell - have
+    missing[key] = need
+
+
+@wp.kernel
+def spawn_particles(g: Grid, seed: int, start: int, missing: wp.array(dtype=wp.int32),
+                    offset: wp.array(dtype=wp.int32), u: wp.array3d(dtype=float), v: wp.array3d(dtype=float),
+                    w: wp.array3d(dtype=float), displacement: wp.array3d(dtype=float), x: wp.array(dtype=wp.vec3),
+                    vel: wp.array(dtype=wp.vec3), z0: wp.array(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    key = cell_key(g, wp.vec3i(i, j, k))
+    n = missing[key]
+    state = wp.rand_init(seed, key)
+    for m in range(n):
+        p = wp.vec3((float(i) + wp.randf(state)) * g.dx, (float(j) + wp.randf(state)) * g.dx,
+                    (float(k) + wp.randf(state)) * g.dx)  # fmt: skip
+        if g.dim == 2:
+            p = wp.vec3(p[0], 0.5 * g.dx, p[2])
+        slot = start + offset[key] + m
+        x[slot] = p
+        vel[slot] = sample_velocity(u, v, w, g, p)
+        z0[slot] = p[2] - sample(displacement, g, 3, p)
+
+
+class NarrowBand:
+    """The grid-side state of narrow-band mode and its resampling of the particles."""
+
+    def __init__(self, grid: Grid, band_cells, per_cell, seed, device):
+        shape = (grid.nx, grid.ny, grid.nz)
+        n = grid.nx * grid.ny * grid.nz
+        self.grid = grid
+        self.device = device
+        self.deep = band_cells * grid.dx
+        self.per_cell = per_cell
+        self.seed = seed
+        self.phi = wp.zeros(shape, dtype=float, device=device)  # advected level set
+        self.displacement = wp.zeros(shape, dtype=float, device=device)
+        self._scalar = wp.zeros(shape, dtype=float, device=device)
+        self.counts = wp.zeros(n, dtype=wp.int32, device=device)
+        self.missing = wp.zeros(n, dtype=wp.int32, device=device)
+        self.offset = wp.zeros(n, dtype=wp.int32, device=device)
+        self.spawned = 0
+        self.removed = 0
+
+    def _launch(self, kernel, dim, inputs):
+        wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
+
+    def advect_level_set(self, dt, vel, phi):
+        """Start the step's advected level set from the last step's final one."""
+        self._launch(advect_centres, phi.shape, [self.grid, dt, vel[0], vel[1], vel[2], phi, self.phi])
+
+    def advect_displacement(self, dt, vel):
+        self._launch(advect_centres, self._scalar.shape, [self.grid, dt, vel[0], vel[1], vel[2], self.displacement,
+                                                          self._scalar])  # fmt: skip
+
+    def finish_displacement(self, dt, vel, particles):
+        self._launch(update_displacement, self._scalar.shape,
+                     [self.grid, dt, vel[2], self._scalar, particles.x, particles.z0, particles.cell_start,
+                      particles.cell_end, self.displacement])  # fmt: skip
+
+    def resample(self, particles, phi, nodes, vel, step_index):
+        """Remove particles below the band, fill band cells that ran short (arrays stay dense)."""
+        g = self.grid
+        n = particles.count
+        keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots
+        flags, slots = keep[:n], particles.order[:n]
+        if n:
+            self._launch(mark_kept, n, [g, phi, self.deep, particles.x, flags])
+            wp.utils.array_scan(flags, slots, inclusive=False)
+            kept = int(slots[n - 1 : n].numpy()[0] + flags[n - 1 : n].numpy()[0])
+            vectors = [particles.x, particles.v] + (particles.c if particles.apic else [])
+            for arr in vectors:
+                self._launch(compact_vec3, n, [arr, flags, slots, particles._scratch_vec])
+                wp.copy(arr, particles._scratch_vec, count=kept)
+            self._launch(compact_float, n, [particles.z0, flags, slots, particles._scratch_float])
+            wp.copy(particles.z0, particles._scratch_float, count=kept)
+            self.removed += n - kept
+            particles.count = kept
+        self.counts.zero_()
+        if particles.count:
+            self._launch(count_per_cell, particles.count, [g, particles.x, self.counts])
+        shape = (g.nx, g.ny, g.nz)
+        self._launch(missing_per_cell, shape, [g, phi, self.deep, nodes, self.per_cell, self.counts, self.missing])
+        wp.utils.array_scan(self.missing, self.offset, inclusive=False)
+        new = int(self.offset[-1:].numpy()[0] + self.missing[-1:].numpy()[0])
+        if new:
+            particles.reserve(particles.count + new)
+            self._launch(spawn_particles, shape,
+                         [g, self.seed + step_index, particles.count, self.missing, self.offset, vel[0], vel[1], vel[2],
+                          self.displacement, particles.x, particles.v, particles.z0])  # fmt: skip
+            if particles.apic:  # new particles start without an affine part
+                for arr in particles.c:
+                    arr[particles.count : particles.count + new].zero_()
+            particles.count += new
+            self.spawned += new
+
