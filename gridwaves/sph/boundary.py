@@ -2,12 +2,13 @@
 
 Interaction (Akinci et al. 2012, "Versatile rigid-fluid coupling for incompressible
 SPH", ACM TOG 31(4)): a boundary sample b adds Psi_b = rho0 V_b to the density of the
-fluid near it, rho_i = sum_j m_j W_ij + sum_b rho0 V_b W_ib, and takes part in the
-pressure force with the fluid particle's own pressure (pressure mirroring). Samples
-are static; every solid of a case is.
+fluid near it, rho_i = sum_j m_j W_ij + sum_b rho0 V_b W_ib, and its volume enters the
+density rate and the pressure force like a fluid particle's. Samples are static; every
+solid of a case is.
 
-Sampling: two layers, at depths s/2 and 3s/2 below each solid surface (s the particle
-spacing), which fill the kernel support R = 2s of a fluid particle touching the wall:
+Sampling: layers at depths s/2, 3s/2, ... below each solid surface (s the particle
+spacing), as many as fill the kernel support R of a fluid particle touching the wall
+(2 in 3D, 3 in 2D):
 
 - the domain box [0, L] x [0, W] x [0, H] (closed on every side) is wrapped in the fluid
   lattice continued through the walls, so that its flat faces continue the fluid's own
@@ -17,18 +18,24 @@ spacing), which fill the kernel support R = 2s of a fluid particle touching the 
   normal at arc-length spacing about s, with arcs around the vertices where the solid is
   convex, and only where the bed rises above the domain floor.
 
-Volume correction: where samples of different surfaces meet (corners, a block on the
-bed, polyline vertices) the sampling is irregular. Akinci's volume V_b = 1 / delta_b,
-delta_b = sum_k W_bk over the boundary samples k, makes a sample's volume inversely
-proportional to the local sampling density. gridwaves scales it so that a sample in a
-flat two-layer wall gets exactly the fluid particle volume V0:
+Volumes: samples on a lattice (the wall ring, a block) carry the volume of their lattice
+cell, V0 for the ring (the fluid's own volume) and V0 (cell / s^d) for a stretched block
+lattice: a fluid lattice touching them then has exactly the rest density, at flat walls
+and corners alike. The bed samples are irregular (arc lengths, vertex arcs, overlaps with
+the walls), so they get Akinci's volume correction: V_b = 1 / delta_b, delta_b = sum_k
+W_bk over all boundary samples, makes a sample's volume inversely proportional to the
+local sampling density. It is scaled so that a sample in a flat wall of these layers gets
+exactly V0:
 
     V_b = V0 * delta_0 / delta_b,
 
-delta_0 being delta_b of that flat wall. A fluid lattice touching a flat wall then has
-exactly the rest density (raw Akinci volumes give +3 to +5 % there, one surface layer
-+55 %); at the corners of a box the first fluid particle sits within -0.9 % (concave)
-to +2.2 % (convex) of it (docs/sph_solver.md).
+delta_0 being delta_b of that flat wall. Applied to the lattice samples too it would
+leave the first fluid particle at a concave corner 0.9 % under the rest density, which
+is enough for the hydrostatic load to push it into the corner (measured).
+
+The pressure of a sample is not mirrored from one fluid particle but extrapolated from
+all of its fluid neighbours with the hydrostatic correction of Adami, Hu and Adams (2012)
+(pressure.py): with mirroring alone a still tank cannot carry its weight at the walls.
 """
 
 from __future__ import annotations
@@ -38,13 +45,21 @@ import math
 import numpy as np
 import warp as wp
 
-from ..geometry import bed_distance
-from .kernels import SphKernel, kernel_values, kernel_w
+from ..geometry import bed_distance, solid_distance
+from .kernels import SUPPORT_SPACINGS, SphKernel, kernel_values, kernel_w
 from .neighbours import CellGrid, cell_of, row_range, search_rows
 
 wp.set_module_options({"enable_backward": False})
 
-LAYERS = (0.5, 1.5)  # sample depths below the surface, in spacings
+
+def layer_depths(dimensions):
+    """Sample depths below a solid surface (in spacings): enough layers to fill the support
+    of a fluid particle touching it."""
+    return tuple(k + 0.5 for k in range(int(math.ceil(SUPPORT_SPACINGS[dimensions]))))
+
+
+LATTICE = 1.0  # volume scale (cell / s^d) of a sample on the fluid lattice
+CORRECTED = 0.0  # marks an irregular sample whose volume comes from Akinci's correction
 
 
 @wp.struct
@@ -55,24 +70,24 @@ class BoundarySamples:
     volume: wp.array(dtype=float)  # V_b (m^d)
 
 
-def _axis_sets(extents, spacing):
-    """Per axis: the fluid lattice inside [0, extent] and the two wall layers on each side."""
+def _axis_sets(extents, spacing, depths):
+    """Per axis: the fluid lattice inside [0, extent] and the wall layers on each side."""
     sets = []
     for extent in extents:
         n = int(math.floor(extent / spacing + 1e-6))
         inside = (np.arange(n) + 0.5) * spacing
-        below = -np.array(LAYERS[::-1]) * spacing
-        above = extent + np.array(LAYERS) * spacing
+        below = -np.array(depths[::-1]) * spacing
+        above = extent + np.array(depths) * spacing
         sets.append((inside, np.concatenate([below, above])))
     return sets
 
 
-def domain_samples(extents, spacing):
+def domain_samples(extents, spacing, depths):
     """Samples wrapping the box [0, e_0] x ... (one extent per axis), as (n, len(extents)).
 
     Each outside point is produced once: by the first axis along which it lies outside
     the box (earlier axes inside, later axes anywhere)."""
-    sets = _axis_sets(extents, spacing)
+    sets = _axis_sets(extents, spacing, depths)
     blocks = []
     for a in range(len(extents)):
         axes = []
@@ -88,21 +103,27 @@ def domain_samples(extents, spacing):
     return np.concatenate(blocks)
 
 
-def block_samples(box, spacing):
-    """Two layers inside an axis-aligned box, on a lattice stretched to fit its faces."""
+def block_samples(box, spacing, depths):
+    """Layers inside an axis-aligned box, on a lattice stretched to fit its faces.
+
+    Returns:
+        (points, cell): the samples and their lattice cell volume in units of s^d.
+    """
     axes, depth = [], []
+    cell = 1.0
     for lo, hi in zip(box.min, box.max):
         n = max(1, round((hi - lo) / spacing))
         i = np.arange(n)
         axes.append(lo + (i + 0.5) * (hi - lo) / n)
         depth.append(np.minimum(i, n - 1 - i))  # layer index from the nearest face
+        cell *= (hi - lo) / n / spacing
     grids = np.meshgrid(*axes, indexing="ij")
     layer = np.minimum.reduce(np.meshgrid(*depth, indexing="ij"))
-    keep = layer < len(LAYERS)
-    return np.stack([g[keep] for g in grids], axis=1)
+    keep = layer < len(depths)
+    return np.stack([g[keep] for g in grids], axis=1), cell
 
 
-def bed_samples(case, spacing):
+def bed_samples(case, spacing, depths):
     """(x, z) samples of the bed above the domain floor, within [0, length]."""
     spec = case.spec
     length = spec.domain.length
@@ -119,7 +140,7 @@ def bed_samples(case, spacing):
     for p0, t, n, ln in zip(pts0, tangent, normal, seg_len):
         k = max(1, round(ln / spacing))
         along = (np.arange(k) + 0.5) * ln / k
-        for depth in LAYERS:
+        for depth in depths:
             out.append(p0 + along[:, None] * t + depth * spacing * n)
     # arcs around vertices where the path turns left, i.e. the solid on its right is convex
     for k in range(len(tangent) - 1):
@@ -131,7 +152,7 @@ def bed_samples(case, spacing):
         a1 = math.atan2(normal[k][1], normal[k][0])
         a2 = math.atan2(normal[k + 1][1], normal[k + 1][0])
         sweep = (a2 - a1) % (2 * math.pi)
-        for depth in LAYERS:
+        for depth in depths:
             r = depth * spacing
             m = int(math.floor(sweep * r / spacing))
             if m < 1:
@@ -145,35 +166,54 @@ def bed_samples(case, spacing):
 
 
 def sample_solids(case, spacing):
-    """Every boundary sample of the case as an (n, 3) array (y = 0 in 2D)."""
+    """Every boundary sample of the case.
+
+    Returns:
+        (points, scale): (n, 3) positions (y = 0 in 2D) and (n,) volume scales, the
+        lattice cell volume in units of s^d, or CORRECTED for the bed samples.
+    """
     dom = case.spec.domain
-    if dom.dimensions == 2:
-        xz = [domain_samples((dom.length, dom.height), spacing), bed_samples(case, spacing)]
-        xz += [block_samples(box, spacing) for box in case.spec.block]
-        xz = np.concatenate(xz)
-        return np.stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]], axis=1)
-    parts = [domain_samples((dom.length, dom.width, dom.height), spacing)]
-    parts += [block_samples(box, spacing) for box in case.spec.block]
-    bed = bed_samples(case, spacing)
-    if len(bed):
+    three_d = dom.dimensions == 3
+    extents = (dom.length, dom.width, dom.height) if three_d else (dom.length, dom.height)
+    depths = layer_depths(dom.dimensions)
+    parts = [(domain_samples(extents, spacing, depths), LATTICE)]
+    parts += [block_samples(box, spacing, depths) for box in case.spec.block]
+    bed = bed_samples(case, spacing, depths)
+    if three_d and len(bed):
         ys = (np.arange(int(math.floor(dom.width / spacing + 1e-6))) + 0.5) * spacing
-        X = np.repeat(bed[:, 0], len(ys))
-        Z = np.repeat(bed[:, 1], len(ys))
-        Y = np.tile(ys, len(bed))
-        parts.append(np.stack([X, Y, Z], axis=1))
-    return np.concatenate(parts)
+        bed = np.stack([np.repeat(bed[:, 0], len(ys)), np.tile(ys, len(bed)), np.repeat(bed[:, 1], len(ys))], axis=1)
+    parts.append((bed, CORRECTED))
+    pts = np.concatenate([p.reshape(-1, len(extents)) for p, _ in parts])
+    scale = np.concatenate([np.full(len(p), c) for p, c in parts])
+    if not three_d:
+        pts = np.stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]], axis=1)
+    # drop samples buried deeper than the layers (a wall under a raised bed, a block in the
+    # bed): no fluid particle reaches them
+    keep = fluid_region_distance(case, pts) > -len(depths) * spacing
+    return pts[keep], scale[keep]
+
+
+def fluid_region_distance(case, pts):
+    """Signed distance (m) to the region water may occupy (inside the domain box, outside the
+    bed and blocks), negative in solids; exact in solids near it, a bound deeper in."""
+    dom = case.spec.domain
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    walls = [x, dom.length - x, z, dom.height - z]
+    if dom.dimensions == 3:
+        walls += [y, dom.width - y]
+    return np.minimum(np.minimum.reduce(walls), solid_distance(case, x, y, z))
 
 
 def flat_wall_density(kern: SphKernel, spacing, dimensions, device):
-    """delta_0: sum_k W_bk of a sample in a flat two-layer wall on the lattice (m^-d)."""
-    n = np.arange(-3, 4) * spacing
+    """delta_0: sum_k W_bk of a sample in the first layer of a flat lattice wall (m^-d)."""
+    n = np.arange(-4, 5) * spacing
     if dimensions == 2:
         lateral = np.stack([n, np.zeros_like(n)], axis=1)
     else:
         X, Y = np.meshgrid(n, n, indexing="ij")
         lateral = np.stack([X.ravel(), Y.ravel()], axis=1)
     offsets = []
-    for dz in (0.0, spacing):  # its own layer and the other one
+    for dz in np.arange(len(layer_depths(dimensions))) * spacing:  # its own layer and those below
         offsets.append(np.column_stack([lateral[:, 0], lateral[:, 1] if dimensions == 3 else np.zeros(len(lateral)),
                                         np.full(len(lateral), dz)]))  # fmt: skip
     w, _ = kernel_values(kern, np.concatenate(offsets), device)
@@ -182,10 +222,18 @@ def flat_wall_density(kern: SphKernel, spacing, dimensions, device):
 
 @wp.kernel
 def corrected_volumes(
-    x: wp.array(dtype=wp.vec3), grid: CellGrid, kern: SphKernel, flat_volume: float, volume: wp.array(dtype=float)
+    x: wp.array(dtype=wp.vec3),
+    grid: CellGrid,
+    kern: SphKernel,
+    fluid_volume: float,
+    flat_density: float,
+    volume: wp.array(dtype=float),
 ):
-    """V_b = V0 delta_0 / delta_b, with ``flat_volume`` = V0 delta_0 (Akinci et al. 2012, Eq. 4, normalised)."""
+    """V_b = V0 delta_0 / delta_b (Akinci et al. 2012, Eq. 4, normalised) for the samples
+    marked CORRECTED (volume 0 on entry); lattice samples keep their volume."""
     b = wp.tid()
+    if volume[b] > 0.0:
+        return
     xb = x[b]
     c = cell_of(grid, xb)
     delta = float(0.0)
@@ -193,17 +241,17 @@ def corrected_volumes(
         first, last = row_range(grid, c, row)
         for k in range(first, last):
             delta += kernel_w(xb - x[k], kern)
-    volume[b] = flat_volume / delta
+    volume[b] = fluid_volume * flat_density / delta
 
 
-def make_boundary(case, spacing, kern, fluid_volume, grid, device):
-    """Sample the case's solids, sort the samples into ``grid`` (a ``UniformGrid``) and
-    give them corrected volumes.
+def make_boundary(points, scale, spacing, dimensions, kern, fluid_volume, grid, device):
+    """Sort the samples ``points`` (from ``sample_solids``, with their volume ``scale``)
+    into ``grid`` (a ``UniformGrid``) and give them their volumes.
 
     Returns:
         BoundarySamples on ``device``; ``grid.start`` then holds their cell ranges.
     """
-    pts = sample_solids(case, spacing).astype(np.float32)
+    pts = np.asarray(points, dtype=np.float32)
     n = len(pts)
     x_unsorted = wp.array(pts, dtype=wp.vec3, device=device)
     grid.sort(x_unsorted, n)
@@ -211,8 +259,8 @@ def make_boundary(case, spacing, kern, fluid_volume, grid, device):
     grid.bin(n)
     samples = BoundarySamples()
     samples.x = wp.array(pts[order], dtype=wp.vec3, device=device)
-    samples.volume = wp.zeros(n, dtype=float, device=device)
-    delta0 = flat_wall_density(kern, spacing, case.spec.domain.dimensions, device)
-    wp.launch(corrected_volumes, dim=n, inputs=[samples.x, grid.grid, kern, fluid_volume * delta0, samples.volume],
+    samples.volume = wp.array((fluid_volume * np.asarray(scale)[order]).astype(np.float32), dtype=float, device=device)
+    delta0 = flat_wall_density(kern, spacing, dimensions, device)
+    wp.launch(corrected_volumes, dim=n, inputs=[samples.x, grid.grid, kern, fluid_volume, delta0, samples.volume],
               device=device)  # fmt: skip
     return samples

@@ -99,39 +99,35 @@ def compute_density(
 
 
 @wp.kernel
-def predict_density(
+def predict_source(
     x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
     fluid_volume: float,
     boundary: BoundarySamples,
     kern: SphKernel,
+    v: wp.array(dtype=wp.vec3),
     density: wp.array(dtype=float),
-    factor: wp.array(dtype=float),
     clock: wp.array(dtype=float),
     density_weight: float,
     min_neighbours: int,
     source: wp.array(dtype=float),
-    error: wp.array(dtype=float),
-    kappa_step: wp.array(dtype=float),
 ):
-    """The compression the velocities v would cause over one step dt, and the DFSPH
-    pressure increment that removes it (Bender and Koschier 2017, Eqs. 8 and 12):
+    """The compression the velocities v alone would cause over one step dt, the source
+    term of the pressure solves (Bender and Koschier 2017, Eqs. 8 and 12):
 
-        source_i = w (rho_hat_i - 1) + dt D rho_hat_i / Dt      (w = 1: density, 0: divergence)
-        error_i  = max(source_i, 0)                              compression only
-        kappa_i  = alpha_i error_i / dt^2                        (m^2 s^-2)
+        w = 1 (constant density):   s_i = rho_hat_i - 1 + dt D rho_hat_i / Dt
+        w = 0 (divergence-free):    s_i = max(dt D rho_hat_i / Dt, 0)
 
-    With w = 0 (the divergence solve) particles with fewer than ``min_neighbours``
-    neighbours are skipped, as in SPlisHSPlasH: a deficient neighbourhood (the free
-    surface) has a spurious divergence.
+    In the divergence solve particles with fewer than ``min_neighbours`` neighbours get
+    s_i = 0, as in SPlisHSPlasH: at a free surface the deficient neighbourhood shows a
+    spurious divergence.
     """
     i = wp.tid()
-    dt = clock[0]
-    s = density_weight * (density[i] - 1.0) + dt * divergence_at(i, lists, x, v, fluid_volume, boundary, kern)
+    s = clock[0] * divergence_at(i, lists, x, v, fluid_volume, boundary, kern)
+    if density_weight > 0.0:
+        s += density_weight * (density[i] - 1.0)
+    else:
+        s = wp.max(s, 0.0)
     if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
         s = 0.0
-    e = wp.max(s, 0.0)
     source[i] = s
-    error[i] = e
-    kappa_step[i] = factor[i] * e / (dt * dt)

@@ -14,9 +14,13 @@ so that the integral of W over the plane (2D) or space (3D) is 1, and
     grad W(r) = (6 sigma / R) * q (3 q - 2) * r / |r|     q <= 1/2
               = -(6 sigma / R) * (1 - q)^2 * r / |r|     1/2 < q <= 1.
 
-gridwaves uses R = 2 particle spacings (SPlisHSPlasH's default of four particle radii):
-26 neighbours on a cubic lattice in 3D, 8 on a square lattice in 2D. The dimension enters
-only through sigma, so one compiled function serves 2D and 3D.
+The support is R = 2 particle spacings in 3D (SPlisHSPlasH's default of four particle
+radii: 26 neighbours on a cubic lattice) and R = 2.5 spacings in 2D (20 neighbours on a
+square lattice). With R = 2s a 2D particle has 8 neighbours; measured on a still tank,
+that leaves the pressure solve too few equations per particle and the lattice too loose:
+wall layers and bed rows slide out of line at 15 cm/s within 0.1 s, against 2 to 6 cm/s
+with 2.5 spacings at the same step. The dimension enters only through sigma and R, so one
+compiled function serves 2D and 3D.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-SUPPORT_SPACINGS = 2.0  # support radius R in particle spacings
+SUPPORT_SPACINGS = {2: 2.5, 3: 2.0}  # support radius R in particle spacings, by dimension
 
 
 @wp.struct
@@ -42,7 +46,7 @@ class SphKernel:
 
 def make_kernel(spacing: float, dimensions: int) -> SphKernel:
     """The kernel for particles ``spacing`` apart in ``dimensions`` (2 or 3) dimensions."""
-    radius = SUPPORT_SPACINGS * spacing
+    radius = SUPPORT_SPACINGS[dimensions] * spacing
     if dimensions == 3:
         sigma = 8.0 / (math.pi * radius**3)
     else:
@@ -116,6 +120,6 @@ def lattice_offsets(spacing: float, dimensions: int, reach: int):
 def lattice_volume(kern: SphKernel, spacing: float, dimensions: int, device) -> float:
     """Particle volume V0 = 1 / sum_j W(x_i - x_j) over a full lattice, so that lattice
     particles have exactly the rest density (m^d). Within 0.1% of spacing^d for this kernel."""
-    reach = int(math.ceil(SUPPORT_SPACINGS)) + 1
+    reach = int(math.ceil(SUPPORT_SPACINGS[dimensions])) + 1
     w, _ = kernel_values(kern, lattice_offsets(spacing, dimensions, reach), device)
     return float(1.0 / w.sum())

@@ -27,9 +27,10 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})
 
 # List capacities per particle (fluid, boundary). A disordered fluid has on average
-# (4/3) pi 2^3 = 33.5 neighbours in 3D and pi 2^2 = 12.6 in 2D within R = 2 spacings; a
-# particle at a three-wall corner sees about 30 boundary samples in 3D.
-CAPACITY = {2: (32, 24), 3: (80, 64)}
+# (4/3) pi 2^3 = 33.5 neighbours in 3D (R = 2 spacings) and pi 2.5^2 = 19.6 in 2D
+# (R = 2.5 spacings); a particle in a three-wall corner sees about 30 boundary samples in
+# 3D, one in a 2D corner about 24.
+CAPACITY = {2: (48, 40), 3: (80, 64)}
 
 
 @wp.struct

@@ -1,0 +1,80 @@
+"""The fluid particles' state on the device, and its reordering by cell.
+
+All per-particle arrays live here so that sorting by cell (every step) permutes every
+quantity that outlives a step: position, velocity, rest height z0, the particle's
+original index, and the two warm-start pressures. Everything else (density, factor,
+accelerations, solver scratch) is recomputed from those each step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def gather_state(
+    order: wp.array(dtype=int),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    z0: wp.array(dtype=float),
+    ident: wp.array(dtype=int),
+    kappa: wp.array(dtype=float),
+    kappa_div: wp.array(dtype=float),
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    z0_out: wp.array(dtype=float),
+    ident_out: wp.array(dtype=int),
+    kappa_out: wp.array(dtype=float),
+    kappa_div_out: wp.array(dtype=float),
+):
+    i = wp.tid()
+    src = order[i]
+    x_out[i] = x[src]
+    v_out[i] = v[src]
+    z0_out[i] = z0[src]
+    ident_out[i] = ident[src]
+    kappa_out[i] = kappa[src]
+    kappa_div_out[i] = kappa_div[src]
+
+
+class Fluid:
+    """Device arrays of ``count`` fluid particles.
+
+    Attributes:
+        x, v: position (m) and velocity (m/s), vec3 (y = 0 in 2D).
+        z0: rest height, the initial z (m), for the wave force.
+        ident: index of the particle at t = 0 (output order).
+        kappa, kappa_div: pressures of the density and divergence solves, as
+            kappa = rho0 p / rho^2 (m^2 s^-2); warm starts of the next step.
+        density: rho / rho0; factor: DFSPH factor alpha (m^2); compression:
+            max(rho / rho0 - 1, 0); accel: scratch accelerations (m s^-2).
+    """
+
+    SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div")
+
+    def __init__(self, positions, velocities, kappa, device):
+        n = len(positions)
+        self.count = n
+        self.device = device
+        self.x = wp.array(np.asarray(positions, dtype=np.float32), dtype=wp.vec3, device=device)
+        self.v = wp.array(np.asarray(velocities, dtype=np.float32), dtype=wp.vec3, device=device)
+        self.z0 = wp.array(np.asarray(positions, dtype=np.float32)[:, 2].copy(), dtype=float, device=device)
+        self.ident = wp.array(np.arange(n, dtype=np.int32), dtype=int, device=device)
+        self.kappa = wp.array(np.asarray(kappa, dtype=np.float32), dtype=float, device=device)
+        self.kappa_div = wp.zeros(n, dtype=float, device=device)
+        self.density = wp.zeros(n, dtype=float, device=device)
+        self.factor = wp.zeros(n, dtype=float, device=device)
+        self.compression = wp.zeros(n, dtype=float, device=device)
+        self.accel = wp.zeros(n, dtype=wp.vec3, device=device)
+        self._scratch = {name: wp.empty_like(getattr(self, name)) for name in self.SORTED}
+
+    def reorder(self, order: wp.array):
+        """Permute the sorted quantities: particle i takes the state of particle order[i]."""
+        src = [getattr(self, name) for name in self.SORTED]
+        dst = [self._scratch[name] for name in self.SORTED]
+        wp.launch(gather_state, dim=self.count, inputs=[order, *src, *dst], device=self.device)
+        for a, b in zip(src, dst):
+            wp.copy(a, b)  # copy back rather than swap: captured graphs keep array addresses

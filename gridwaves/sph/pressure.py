@@ -1,0 +1,350 @@
+"""The implicit pressure solvers: DFSPH (the default) and IISPH, one Jacobi loop for both.
+
+Both work with kappa_i = rho0 p_i / rho_i^2 (m^2 s^-2), in which the symmetric SPH
+pressure acceleration with Akinci boundaries (pressure mirrored onto boundary samples) is
+
+    a_i = -sum_j V0 (kappa_i + kappa_j) grad W_ij - kappa_i sum_b V_b grad W_ib,      (1)
+
+and solve for the kappa that removes the compression a step would cause. With the source
+s_i (the compression the velocities alone would cause over dt, density.py) and the
+predicted compression with pressures,
+
+    e_i = s_i + dt^2 (A kappa)_i,   (A kappa)_i = sum_j V0 (a_i - a_j) . grad W_ij + sum_b V_b a_i . grad W_ib,
+
+whose diagonal is -1/alpha_i (alpha the DFSPH factor), each iteration computes (1) from the
+current kappa, then updates every particle at once (Jacobi):
+
+    DFSPH  kappa_i <- kappa_i + alpha_i max(e_i, 0) / dt^2           compression only, omega = 1
+    IISPH  kappa_i <- max(kappa_i + omega alpha_i e_i / dt^2, 0)     omega = 0.5
+
+until the mean of max(e_i, 0) is below the tolerance and the minimum number of iterations is
+done; then v += dt a(kappa).
+
+- DFSPH (Bender and Koschier 2017, "Divergence-free SPH for incompressible and viscous
+  fluids", IEEE TVCG 23(3); this is the Jacobi form of SPlisHSPlasH's TimeStepDFSPH, which
+  is equivalent to the paper's per-iteration velocity updates) runs two such solves per
+  step: at constant density, s_i = rho_hat_i - 1 + dt D rho_hat_i/Dt on the predicted
+  velocities, and divergence-free, s_i = max(dt D rho_hat_i/Dt, 0) after the positions and
+  densities were updated, leaving out particles with deficient neighbourhoods.
+- IISPH (Ihmsen et al. 2014, "Implicit incompressible SPH", IEEE TVCG 20(3), in the form
+  of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
+  based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
+
+Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen et
+al. 2014; SPlisHSPlasH). With compression-only updates this decay is what lets DFSPH
+pressures fall again: measured on the dam break, 0.8 lets the column burst (+65 % on the
+front) and 1.0 diverges. SPlisHSPlasH warm-starts only particles whose source is a
+compression; on a lattice at rest the source of interior particles is rounding noise
+around zero, so that rule warm-starts a random half of them and the checkerboard pressure
+blows the still tank up in a few steps: gridwaves warm-starts every particle.
+
+The iteration loops run under ``wp.capture_while``: on a device with conditional graphs
+the whole loop is part of the captured step and the host never waits; elsewhere the
+condition is read on the host after each iteration.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .boundary import BoundarySamples
+from .density import divergence_at, predict_source
+from .integration import CLOCK_DT
+from .kernels import SphKernel, kernel_grad, kernel_w
+from .neighbours import NeighbourLists
+
+wp.set_module_options({"enable_backward": False})
+
+WARM_START = 0.5  # share of the previous step's pressure a solve starts from (SPlisHSPlasH)
+IISPH_OMEGA = 0.5  # Jacobi relaxation (Ihmsen et al. 2014)
+MIN_DENSITY_ITERATIONS = 2
+MIN_DIVERGENCE_ITERATIONS = 1
+# The divergence solve's tolerance, relative to the density tolerance: SPlisHSPlasH's
+# defaults (0.1 % against 0.01 %).
+DIVERGENCE_TOLERANCE_RATIO = 10.0
+
+# slots of the per-solve counters
+DENSITY = 0
+DIVERGENCE = 1
+
+
+@wp.struct
+class BoundaryPressure:
+    """Pressures of the boundary samples extrapolated from the fluid (Adami et al. 2012):
+    kappa_b = weighted_b / weight_b."""
+
+    weighted: wp.array(dtype=float)  # sum_f W_bf (kappa_f + f . (x_b - x_f))
+    weight: wp.array(dtype=float)  # sum_f W_bf
+
+
+@wp.func
+def pressure_acceleration_at(
+    i: int,
+    lists: NeighbourLists,
+    x: wp.array(dtype=wp.vec3),
+    kappa: wp.array(dtype=float),
+    fluid_volume: float,
+    boundary: BoundarySamples,
+    walls: BoundaryPressure,
+    kern: SphKernel,
+):
+    """Eq. (1) at particle i (m s^-2)."""
+    xi = x[i]
+    ki = kappa[i]
+    fluid = wp.vec3(0.0)
+    for k in range(lists.fluid_count[i]):
+        j = lists.fluid[k, i]
+        fluid += (ki + kappa[j]) * kernel_grad(xi - x[j], kern)
+    solid = wp.vec3(0.0)
+    for k in range(lists.boundary_count[i]):
+        b = lists.boundary[k, i]
+        kb = float(0.0)
+        if walls.weight[b] > 0.0:  # a sample just inside R can weigh nothing in float32
+            kb = wp.max(walls.weighted[b] / walls.weight[b], 0.0)  # walls push, never pull
+        solid += (boundary.volume[b] * (ki + kb)) * kernel_grad(xi - boundary.x[b], kern)
+    return -(fluid_volume * fluid + solid)
+
+
+@wp.kernel
+def boundary_weights(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    walls: BoundaryPressure,
+):
+    """weight_b = sum_f W_bf, scattered from the fluid particles' boundary lists."""
+    i = wp.tid()
+    xi = x[i]
+    for k in range(lists.boundary_count[i]):
+        b = lists.boundary[k, i]
+        wp.atomic_add(walls.weight, b, kernel_w(xi - boundary.x[b], kern))
+
+
+@wp.kernel
+def extrapolate_boundary_pressure(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    kappa: wp.array(dtype=float),
+    body: wp.vec3,
+    walls: BoundaryPressure,
+):
+    """weighted_b = sum_f W_bf (kappa_f + body . (x_b - x_f)): the Shepard average of the
+    fluid pressures around b, carried to b through the body force as a hydrostatic
+    pressure would be (Adami, Hu and Adams 2012, Eq. 27, in kappa = p / rho0)."""
+    i = wp.tid()
+    xi = x[i]
+    ki = kappa[i]
+    for k in range(lists.boundary_count[i]):
+        b = lists.boundary[k, i]
+        xb = boundary.x[b]
+        wp.atomic_add(walls.weighted, b, kernel_w(xi - xb, kern) * (ki + wp.dot(body, xb - xi)))
+
+
+@wp.kernel
+def warm_start(kappa: wp.array(dtype=float), share: float):
+    """kappa = share * max(kappa, 0)."""
+    i = wp.tid()
+    kappa[i] = share * wp.max(kappa[i], 0.0)
+
+
+@wp.kernel
+def pressure_acceleration(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    fluid_volume: float,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    walls: BoundaryPressure,
+    kappa: wp.array(dtype=float),
+    accel: wp.array(dtype=wp.vec3),
+):
+    """accel = a(kappa), Eq. (1)."""
+    i = wp.tid()
+    accel[i] = pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
+
+
+@wp.kernel
+def jacobi_update(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    fluid_volume: float,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    clock: wp.array(dtype=float),
+    accel: wp.array(dtype=wp.vec3),
+    source: wp.array(dtype=float),
+    factor: wp.array(dtype=float),
+    min_neighbours: int,
+    omega: float,
+    compression_only: int,
+    kappa: wp.array(dtype=float),
+    error: wp.array(dtype=float),
+):
+    """One Jacobi update of kappa from the accelerations ``accel`` = a(kappa); ``error`` =
+    max(e_i, 0), the compression predicted with kappa before the update."""
+    i = wp.tid()
+    dt = clock[CLOCK_DT]
+    e = source[i] + dt * dt * divergence_at(i, lists, x, accel, fluid_volume, boundary, kern)
+    if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
+        e = 0.0
+    k = kappa[i]
+    if compression_only == 1:
+        error[i] = wp.max(e, 0.0)
+        kappa[i] = k + factor[i] * wp.max(e, 0.0) / (dt * dt)
+    else:
+        # complementarity residual: where the pressure pushes, any density error counts
+        if k > 0.0:
+            error[i] = wp.abs(e)
+        else:
+            error[i] = wp.max(e, 0.0)
+        kappa[i] = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
+
+
+@wp.kernel
+def apply_pressure(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    fluid_volume: float,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    walls: BoundaryPressure,
+    clock: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    v: wp.array(dtype=wp.vec3),
+):
+    """v += dt a(kappa)."""
+    i = wp.tid()
+    v[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
+
+
+@wp.kernel
+def begin_solve(slot: int, iterations: wp.array(dtype=int), keep_going: wp.array(dtype=int)):
+    iterations[slot] = 0
+    keep_going[0] = 1
+
+
+@wp.kernel
+def check_convergence(
+    error_sum: wp.array(dtype=float),
+    count: int,
+    tolerance: float,
+    min_iterations: int,
+    max_iterations: int,
+    slot: int,
+    iterations: wp.array(dtype=int),
+    mean_error: wp.array(dtype=float),
+    keep_going: wp.array(dtype=int),
+):
+    """Count the iteration; go on while below the minimum, or the mean error is above the
+    tolerance, and the limit is not reached."""
+    it = iterations[slot] + 1
+    iterations[slot] = it
+    mean = error_sum[0] / float(count)
+    mean_error[slot] = mean
+    go = int(0)
+    if (it < min_iterations or mean > tolerance) and it < max_iterations:
+        go = 1
+    keep_going[0] = go
+
+
+class PressureSolver:
+    """The Jacobi pressure solves of one method.
+
+    Args:
+        method: "dfsph" or "iisph".
+        fluid: ``particles.Fluid``.
+        lists: ``neighbours.NeighbourLists``.
+        boundary: ``boundary.BoundarySamples``.
+        kern: ``kernels.SphKernel``.
+        fluid_volume: V0 (m^d).
+        clock: the device clock (integration.py).
+        settings: the case's ``SphSettings`` (tolerance, iteration limit).
+        min_neighbours: fewest neighbours for the divergence solve to act on a particle.
+        gravity: (0, 0, -g), the body force that carries pressure into the walls (m s^-2).
+        device: Warp device.
+    """
+
+    def __init__(self, method, fluid, lists, boundary, kern, fluid_volume, clock, settings, min_neighbours, gravity,
+                 device):  # fmt: skip
+        self.method = method
+        self.fluid = fluid
+        self.lists = lists
+        self.boundary = boundary
+        self.kern = kern
+        self.fluid_volume = float(fluid_volume)
+        self.clock = clock
+        self.device = device
+        self.min_neighbours = int(min_neighbours)
+        self.gravity = gravity
+        nb = boundary.x.shape[0]
+        self.walls = BoundaryPressure()
+        self.walls.weighted = wp.zeros(nb, dtype=float, device=device)
+        self.walls.weight = wp.zeros(nb, dtype=float, device=device)
+        self.tolerance = float(settings.density_tolerance)
+        self.divergence_tolerance = DIVERGENCE_TOLERANCE_RATIO * self.tolerance
+        self.max_iterations = int(settings.max_iterations)
+        if method == "dfsph":
+            self.omega, self.compression_only = 1.0, 1
+        else:
+            self.omega, self.compression_only = IISPH_OMEGA, 0
+        n = fluid.count
+        self.source = wp.zeros(n, dtype=float, device=device)
+        self.error = wp.zeros(n, dtype=float, device=device)
+        self.iterations = wp.zeros(2, dtype=int, device=device)
+        self.mean_error = wp.zeros(2, dtype=float, device=device)
+        self._error_sum = wp.zeros(1, dtype=float, device=device)
+        self._keep_going = wp.zeros(1, dtype=int, device=device)
+
+    def correct_density(self):
+        """Constant-density solve on the predicted velocities v* (updates v and kappa)."""
+        self._solve(self.fluid.kappa, 1.0, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS)
+
+    def correct_divergence(self):
+        """Divergence-free solve on the velocities at the new positions (DFSPH; updates v and
+        kappa_div). IISPH has no such stage and leaves the state alone."""
+        if self.method == "dfsph":
+            self._solve(self.fluid.kappa_div, 0.0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
+                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS)  # fmt: skip
+
+    def _geometry(self):
+        """The leading arguments of every neighbour-sum kernel."""
+        return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
+
+    def _solve(self, kappa, density_weight, min_neighbours, body, slot, tolerance, min_iterations):
+        """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls."""
+        f = self.fluid
+        dev = self.device
+        walls = self.walls
+        boundary_args = [f.x, self.lists, self.boundary, self.kern]
+        walls.weight.zero_()
+        wp.launch(boundary_weights, dim=f.count, inputs=[*boundary_args, walls], device=dev)
+
+        def wall_pressures():
+            walls.weighted.zero_()
+            wp.launch(extrapolate_boundary_pressure, dim=f.count, inputs=[*boundary_args, kappa, body, walls],
+                      device=dev)  # fmt: skip
+
+        wp.launch(predict_source, dim=f.count,
+                  inputs=[*self._geometry(), f.v, f.density, self.clock, float(density_weight), int(min_neighbours),
+                          self.source], device=dev)  # fmt: skip
+        wp.launch(warm_start, dim=f.count, inputs=[kappa, WARM_START], device=dev)
+        wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._keep_going], device=dev)
+
+        def iteration():
+            wall_pressures()
+            wp.launch(pressure_acceleration, dim=f.count, inputs=[*self._geometry(), walls, kappa, f.accel],
+                      device=dev)  # fmt: skip
+            wp.launch(jacobi_update, dim=f.count,
+                      inputs=[*self._geometry(), self.clock, f.accel, self.source, f.factor, int(min_neighbours),
+                              self.omega, self.compression_only, kappa, self.error], device=dev)  # fmt: skip
+            wp.utils.array_sum(self.error, out=self._error_sum)
+            wp.launch(check_convergence, dim=1,
+                      inputs=[self._error_sum, f.count, float(tolerance), min_iterations, self.max_iterations, slot,
+                              self.iterations, self.mean_error, self._keep_going], device=dev)  # fmt: skip
+
+        wp.capture_while(self._keep_going, iteration)
+        wall_pressures()
+        wp.launch(apply_pressure, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v], device=dev)

@@ -1,0 +1,164 @@
+"""Grid output: SPH estimates at the cell centres of the case's grid (or any points).
+
+At a point p, over the fluid particles j within the support R:
+
+    c(p) = sum_j V0 W(p - x_j)                          colour field, 1 in the bulk
+    u(p) = sum_j V0 v_j W(p - x_j) / c(p)               Shepard-normalised velocity
+    q(p) = sum_j V0 p_j W(p - x_j) / c(p)               Shepard-normalised pressure
+
+The free-surface indicator is 0.5 - c(p): negative in water, positive in air, zero where
+the kernel is half covered by fluid, which is at a flat surface (gridwaves.surface
+then finds the crossings). The boundary samples are left out of c on purpose, so that
+air above a dry bed reads as air. Where c < 1/2 the point is air: velocity is NaN,
+pressure 0 (gauge); inside solids both are NaN. Particle pressures are
+p_j = (kappa_j + kappa_div_j) rho_j^2 / rho0 (pressure.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .kernels import SphKernel, kernel_w
+from .neighbours import CellGrid, cell_of, row_range, search_rows
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def sample_at(
+    p: wp.vec3,
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    particle_pressure: wp.array(dtype=float),
+    grid: CellGrid,
+    fluid_volume: float,
+    kern: SphKernel,
+):
+    """(colour, Shepard velocity, Shepard pressure) at p; the last two are zero where c = 0."""
+    c = cell_of(grid, p)
+    r2 = kern.radius * kern.radius
+    colour = float(0.0)
+    vel = wp.vec3(0.0)
+    pres = float(0.0)
+    for row in range(search_rows(grid)):
+        first, last = row_range(grid, c, row)
+        for j in range(first, last):
+            d = p - x[j]
+            if wp.dot(d, d) < r2:
+                w = kernel_w(d, kern)
+                colour += w
+                vel += w * v[j]
+                pres += w * particle_pressure[j]
+    if colour > 0.0:
+        vel = vel / colour
+        pres = pres / colour
+    return fluid_volume * colour, vel, pres
+
+
+@wp.kernel
+def particle_pressures(
+    density: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    kappa_div: wp.array(dtype=float),
+    rest_density: float,
+    out: wp.array(dtype=float),
+):
+    """p = rho0 (kappa + kappa_div) (rho / rho0)^2 (Pa)."""
+    i = wp.tid()
+    r = density[i]
+    out[i] = rest_density * (kappa[i] + kappa_div[i]) * r * r
+
+
+@wp.kernel
+def sample_cells(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    particle_pressure: wp.array(dtype=float),
+    grid: CellGrid,
+    fluid_volume: float,
+    kern: SphKernel,
+    cell_size: float,
+    plane: wp.vec3,
+    colour: wp.array3d(dtype=float),
+    velocity: wp.array3d(dtype=wp.vec3),
+    pressure: wp.array3d(dtype=float),
+):
+    """At the cell centres ((i + 1/2) h, (j + 1/2) h, (k + 1/2) h); ``plane`` = (1, 0, 1)
+    puts 2D centres on y = 0."""
+    i, j, k = wp.tid()
+    p = wp.cw_mul(wp.vec3(float(i) + 0.5, float(j) + 0.5, float(k) + 0.5), plane) * cell_size
+    c, u, q = sample_at(p, x, v, particle_pressure, grid, fluid_volume, kern)
+    colour[i, j, k] = c
+    velocity[i, j, k] = u
+    pressure[i, j, k] = q
+
+
+@wp.kernel
+def sample_points(
+    points: wp.array(dtype=wp.vec3),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    particle_pressure: wp.array(dtype=float),
+    grid: CellGrid,
+    fluid_volume: float,
+    kern: SphKernel,
+    colour: wp.array(dtype=float),
+):
+    i = wp.tid()
+    c, u, q = sample_at(points[i], x, v, particle_pressure, grid, fluid_volume, kern)
+    colour[i] = c
+
+
+class GridSampler:
+    """SPH fields at the case's cell centres.
+
+    Args:
+        case: the ``Case``.
+        solid: (nx, ny, nz) bool, True inside solids.
+        device: Warp device.
+    """
+
+    def __init__(self, case, solid, device):
+        dom = case.spec.domain
+        self.device = device
+        self.shape = dom.shape
+        self.cell_size = dom.cell_size
+        self.nz = self.shape[2]
+        self.plane = wp.vec3(1.0, 0.0 if dom.dimensions == 2 else 1.0, 1.0)
+        self.solid = solid
+        self.colour = wp.zeros(self.shape, dtype=float, device=device)
+        self.velocity = wp.zeros(self.shape, dtype=wp.vec3, device=device)
+        self.pressure = wp.zeros(self.shape, dtype=float, device=device)
+
+    def fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
+        """(colour, velocity (nx, ny, nz, 3), pressure) at the cell centres as NumPy arrays,
+        with air and solids masked as the module docstring says."""
+        wp.launch(
+            sample_cells,
+            dim=self.shape,
+            inputs=[x, v, particle_pressure, grid, float(fluid_volume), kern, float(self.cell_size), self.plane,
+                    self.colour, self.velocity, self.pressure],  # fmt: skip
+            device=self.device,
+        )
+        colour = self.colour.numpy()
+        velocity = self.velocity.numpy()
+        pressure = self.pressure.numpy()
+        air = colour < 0.5
+        velocity[air | self.solid] = np.nan
+        pressure[air] = 0.0
+        pressure[self.solid] = np.nan
+        return colour, velocity, pressure
+
+    def column_colour(self, xy, x, v, particle_pressure, grid, fluid_volume, kern):
+        """Colour along the vertical lines through the points xy (n, 2): (n, nz)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        z = (np.arange(self.nz) + 0.5) * self.cell_size
+        y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
+        pts = np.stack(np.broadcast_arrays(xy[:, :1], y[:, None], z[None, :]), axis=-1).reshape(-1, 3)
+        points = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=self.device)
+        colour = wp.zeros(len(pts), dtype=float, device=self.device)
+        wp.launch(sample_points, dim=len(pts),
+                  inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, colour],
+                  device=self.device)  # fmt: skip
+        return colour.numpy().reshape(len(xy), self.nz)

@@ -1,0 +1,347 @@
+"""The SPH solver: one object per run, implementing gridwaves.simulation's interface.
+
+A step (Bender and Koschier 2017, Algorithm 1; IISPH has no divergence stage):
+
+    forces       a = g + wave + viscosity + sponge;   v* = v + dt a
+    density      pressure solve: v* -> v with rho_hat(x + dt v) = 1 to the tolerance
+    walls        no particle may come closer than the clearance to a solid (walls.py)
+    integrate    x += dt v
+    neighbours   sort by cell, bin, neighbour lists
+    density      rho_hat and alpha at the new positions
+    divergence   divergence-free solve on v (DFSPH)
+    state check  max speed, non-finite or escaped particles
+
+so that between steps positions, neighbourhoods, densities and velocities agree; the
+outputs, ``health()`` and ``stable_dt()`` read that state. All data stay on the device;
+a step ends with one small read of its counters (iterations, state check). Where the
+device supports it (CUDA with conditional graphs) the step is captured once as a graph and
+replayed; the step length and time are read by the kernels from a device array.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+
+import numpy as np
+import warp as wp
+
+from ..errors import UserError
+from ..geometry import solid_distance
+from ..simulation import Problem
+from ..waves import load_waves
+from ..waves.forcing import upload_waves
+from .boundary import make_boundary, sample_solids
+from .density import FACTOR_EPSILON, compute_density
+from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
+from .integration import BAD_PARTICLE, N_COUNTERS, NONFINITE, OUTSIDE, WALL_CONTACTS, drift, kick, measure_state
+from .kernels import lattice_volume, make_kernel
+from .neighbours import Neighbours, UniformGrid
+from .particles import Fluid
+from .pressure import DENSITY, DIVERGENCE, PressureSolver
+from .sampling import GridSampler, particle_pressures
+from .seeding import seed_fluid
+from .walls import CLEARANCE, enforce_clearance, make_solids
+
+# Fewest neighbours (fluid and boundary) for the divergence solve to act on a particle:
+# SPlisHSPlasH's 20 in 3D, about 75 % of the lattice's 26; in 2D the same share of the
+# 20 that R = 2.5 spacings gives.
+MIN_NEIGHBOURS = {2: 15, 3: 20}
+# The time step also follows the density solve's iterations (SPlisHSPlasH's "CFL - p"
+# method): shortened by SHRINK after a step that needed more than MANY, lengthened by GROW
+# after one that needed fewer than FEW; the CFL step stays the upper bound.
+ITERATIONS_MANY, ITERATIONS_FEW = 10, 5
+SHRINK, GROW = 0.9, 1.1
+# health(): a mean density error this many times the tolerance, and never below 1 %, is a blow-up
+DENSITY_ERROR_FACTOR = 10.0
+DENSITY_ERROR_FLOOR = 0.01
+
+
+class SphSolver:
+    """Incompressible SPH for one case.
+
+    Args:
+        case: the validated ``Case``.
+        device: Warp device.
+        capture: capture the step as a graph; None (default) does so on CUDA devices with
+            conditional graph support. CPU capture works too (tests use it).
+    """
+
+    def __init__(self, case, device, capture=None):
+        spec = case.spec
+        dom = spec.domain
+        self.case = case
+        self.device = wp.get_device(device)
+        self.dimensions = dom.dimensions
+        self.spacing = float(spec.sph.spacing or dom.cell_size / 2.0)
+        self.rest_density = float(spec.water.density)
+        self.gravity = float(dom.gravity)
+        self.time = 0.0
+        self.step_index = 0
+        self.max_speed = math.nan
+        self._dt_solver = math.inf  # the iteration-controlled bound on the step (s)
+        self._dt_proposed = math.inf
+        self.timings = None  # {phase: [ms, ...]} while profiling (bench.py)
+
+        self.kernel = make_kernel(self.spacing, self.dimensions)
+        self.radius = self.kernel.radius
+        self.fluid_volume = lattice_volume(self.kernel, self.spacing, self.dimensions, self.device)
+        positions, velocities, depths = seed_fluid(case, self.spacing)
+        if len(positions) == 0:
+            raise UserError("the case holds no water for the SPH backend (water.level = 0 and no [[column]])")
+        # hydrostatic start: kappa = rho0 p / rho^2 = g depth at rest density
+        self.fluid = Fluid(positions, velocities, self.gravity * depths, self.device)
+        n = self.fluid.count
+
+        extents = (dom.length, dom.width if self.dimensions == 3 else 0.0, dom.height)
+        self.lower = wp.vec3(0.0, 0.0, 0.0)
+        self.upper = wp.vec3(*extents)
+        margin = self.radius  # the boundary layers reach less than R outside the box
+        grid_args = ([-margin] * 3, [e + margin for e in extents], self.radius, self.dimensions)
+        samples, scale = sample_solids(case, self.spacing)
+        self.boundary_grid = UniformGrid(*grid_args, capacity=len(samples), device=self.device)
+        self.boundary = make_boundary(samples, scale, self.spacing, self.dimensions, self.kernel, self.fluid_volume,
+                                      self.boundary_grid, self.device)  # fmt: skip
+        self.fluid_grid = UniformGrid(*grid_args, capacity=n, device=self.device)
+        self.neighbours = Neighbours(n, self.dimensions, self.device)
+
+        self.solids = make_solids(case, self.device)
+        self.clearance = CLEARANCE * self.spacing
+        self.normal_step = 0.01 * self.spacing
+        self.waves = load_waves(case)
+        self.wave_table = upload_waves(self.waves, self.device)
+        self.sponges = sponge_table(case, self.device)
+        self.plane = wp.vec3(1.0, 0.0 if self.dimensions == 2 else 1.0, 1.0)
+        self.clock = wp.zeros(2, dtype=float, device=self.device)
+        self._clock_host = wp.zeros(2, dtype=float, device="cpu", pinned=self.device.is_cuda)
+
+        self.pressure_solver = PressureSolver(
+            spec.sph.solver, self.fluid, self.neighbours.lists, self.boundary, self.kernel, self.fluid_volume,
+            self.clock, spec.sph, MIN_NEIGHBOURS[self.dimensions], wp.vec3(0.0, 0.0, -self.gravity), self.device,
+        )  # fmt: skip
+        self.factor_floor = FACTOR_EPSILON / self.spacing**2
+        self.density_error_limit = max(DENSITY_ERROR_FACTOR * spec.sph.density_tolerance, DENSITY_ERROR_FLOOR)
+
+        self._max_speed2 = wp.zeros(1, dtype=float, device=self.device)
+        self._counters = wp.zeros(N_COUNTERS, dtype=int, device=self.device)
+        self._compression_sum = wp.zeros(1, dtype=float, device=self.device)
+        self._pressure = wp.zeros(n, dtype=float, device=self.device)
+
+        nx, ny, nz = dom.shape
+        h = dom.cell_size
+        xs, zs = (np.arange(nx) + 0.5) * h, (np.arange(nz) + 0.5) * h
+        ys = (np.arange(ny) + 0.5) * h if self.dimensions == 3 else np.zeros(1)
+        X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
+        self.sampler = GridSampler(case, solid_distance(case, X, Y, Z) < 0.0, self.device)
+
+        # the state between steps: sorted, binned, with neighbourhoods and densities
+        self._update_neighbourhoods()
+        self._compute_density()
+        self._check_state()
+        self._read_counters()
+
+        self._graph = None
+        if capture is None:
+            capture = self.device.is_cuda and wp.is_mempool_enabled(self.device) and wp.is_conditional_graph_supported()
+        if capture:
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._advance()
+            self._graph = cap.graph
+
+    # ---- the step ---------------------------------------------------------------
+
+    def step(self, dt):
+        """Advance by dt (s); returns {"iterations", "divergence_iterations"}."""
+        self._clock_host.numpy()[:] = (dt, self.time)
+        wp.copy(self.clock, self._clock_host)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._advance()
+        self.time += dt
+        self.step_index += 1
+        iterations = self._read_counters()
+        n = int(iterations[DENSITY])
+        if n > ITERATIONS_MANY:
+            self._dt_solver = SHRINK * dt
+        elif n < ITERATIONS_FEW:
+            self._dt_solver = GROW * self._dt_proposed
+        else:
+            self._dt_solver = self._dt_proposed
+        return {
+            "iterations": int(iterations[DENSITY]),
+            "divergence_iterations": int(iterations[DIVERGENCE]),
+            "wall_contacts": int(self._state_counters[WALL_CONTACTS]),
+        }
+
+    def _advance(self):
+        f = self.fluid
+        self._max_speed2.zero_()
+        self._counters.zero_()
+        with self._phase("forces"):
+            self._accelerate()
+            wp.launch(kick, dim=f.count, inputs=[f.v, f.accel, self.clock], device=self.device)
+        with self._phase("pressure"):
+            self.pressure_solver.correct_density()
+        with self._phase("integration"):
+            wp.launch(enforce_clearance, dim=f.count,
+                      inputs=[f.x, f.v, self.solids, self.clock, self.clearance, self.normal_step, self._counters],
+                      device=self.device)  # fmt: skip
+            wp.launch(drift, dim=f.count, inputs=[f.x, f.v, self.clock], device=self.device)
+        with self._phase("neighbours"):
+            self._update_neighbourhoods()
+        with self._phase("pressure"):
+            self._compute_density()
+            self.pressure_solver.correct_divergence()
+        with self._phase("integration"):
+            self._check_state()
+
+    def _accelerate(self):
+        f = self.fluid
+        wp.launch(
+            nonpressure_acceleration,
+            dim=f.count,
+            inputs=[f.x, f.v, f.z0, self.neighbours.lists, self.fluid_volume, self.kernel, self.wave_table,
+                    self.clock, wp.vec3(0.0, 0.0, -self.gravity), self.plane, float(self.case.spec.sph.viscosity),
+                    float(morris_coefficient(self.case)), self.sponges, f.accel],  # fmt: skip
+            device=self.device,
+        )
+
+    def _update_neighbourhoods(self):
+        f = self.fluid
+        self.fluid_grid.sort(f.x, f.count)
+        f.reorder(self.fluid_grid.order)
+        self.fluid_grid.bin(f.count)
+        self.neighbours.build(f.x, self.fluid_grid, self.boundary.x, self.boundary_grid, self.radius)
+
+    def _compute_density(self):
+        f = self.fluid
+        wp.launch(
+            compute_density,
+            dim=f.count,
+            inputs=[f.x, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
+                    f.density, f.factor, f.compression],  # fmt: skip
+            device=self.device,
+        )
+        wp.utils.array_sum(f.compression, out=self._compression_sum)
+
+    def _check_state(self):
+        wp.launch(measure_state, dim=self.fluid.count,
+                  inputs=[self.fluid.x, self.fluid.v, self.lower, self.upper, self._max_speed2, self._counters],
+                  device=self.device)  # fmt: skip
+
+    def _read_counters(self):
+        """The one read-back of a step: iterations, state check, density error."""
+        self.max_speed = float(np.sqrt(max(self._max_speed2.numpy()[0], 0.0)))
+        self._state_counters = self._counters.numpy()
+        self.density_error = float(self._compression_sum.numpy()[0]) / self.fluid.count
+        return self.pressure_solver.iterations.numpy()
+
+    @contextlib.contextmanager
+    def _phase(self, name):
+        if self.timings is None:
+            yield
+            return
+        with wp.ScopedTimer(name, print=False, synchronize=True) as timer:
+            yield
+        self.timings.setdefault(name, []).append(timer.elapsed)
+
+    # ---- the driver's interface ----------------------------------------------------
+
+    def stable_dt(self):
+        """Largest step (s): one that moves no particle more than ``time.cfl`` spacings,
+        the root of v dt + a dt^2 / 2 = cfl s with the largest speed v and the largest body
+        acceleration a (gravity plus the wave peaks); within Morris viscosity's diffusion
+        limit 0.125 R^2 / nu; and within the bound the density solve's iterations set
+        (ITERATIONS_MANY above)."""
+        spec = self.case.spec
+        advance = spec.time.cfl * self.spacing
+        accel = self.gravity + sum(w.peak_ax + w.peak_az for w in self.waves)
+        v = self.max_speed if math.isfinite(self.max_speed) else 0.0
+        dt = 2.0 * advance / (v + math.sqrt(v * v + 2.0 * accel * advance))
+        nu = spec.water.viscosity
+        if nu > 0.0:
+            dt = min(dt, 0.125 * self.radius**2 / nu)
+        self._dt_proposed = min(dt, self._dt_solver)
+        return self._dt_proposed
+
+    def health(self):
+        """A ``Problem`` when the state went bad, else None."""
+        counters = self._state_counters
+        bad = int(counters[BAD_PARTICLE])
+        if counters[NONFINITE]:
+            return Problem(f"{int(counters[NONFINITE])} particle(s) with a NaN or Inf position or velocity",
+                           self._location(bad))  # fmt: skip
+        if counters[OUTSIDE]:
+            return Problem(f"{int(counters[OUTSIDE])} particle(s) left the domain", self._location(bad))
+        limit = self.case.spec.output.max_speed
+        if self.max_speed > limit:
+            return Problem(f"speed {self.max_speed:.3g} m/s exceeds output.max_speed = {limit} m/s",
+                           self._fastest())  # fmt: skip
+        if self.density_error > self.density_error_limit:
+            return Problem(f"mean density error {100 * self.density_error:.3g} % exceeds "
+                           f"{100 * self.density_error_limit:.3g} %")  # fmt: skip
+        if self.neighbours.lists.overflow.numpy()[0]:
+            return Problem("a particle has more neighbours than its list holds (the fluid is compressed)")
+        return None
+
+    def _location(self, i):
+        return tuple(float(c) for c in self.fluid.x.numpy()[i])
+
+    def _fastest(self):
+        v = self.fluid.v.numpy()
+        return self._location(int(np.argmax(np.einsum("ij,ij->i", v, v))))
+
+    def _sample_grid(self):
+        f = self.fluid
+        wp.launch(particle_pressures, dim=f.count,
+                  inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
+        return self.sampler.fields(f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume, self.kernel)
+
+    def indicator(self):
+        """0.5 - colour field at the cell centres, (nx, ny, nz)."""
+        colour, _, _ = self._sample_grid()
+        return (0.5 - colour).astype(np.float32)
+
+    def indicator_columns(self, xy):
+        """0.5 - colour field along the vertical lines through xy (n, 2): (n, nz)."""
+        f = self.fluid
+        colour = self.sampler.column_colour(xy, f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume,
+                                            self.kernel)  # fmt: skip
+        return (0.5 - colour).astype(np.float32)
+
+    def velocity(self):
+        """(u, v, w) at the cell centres, NaN in air and solids (m/s)."""
+        _, vel, _ = self._sample_grid()
+        return vel[..., 0], vel[..., 1], vel[..., 2]
+
+    def pressure(self):
+        """Pressure at the cell centres (Pa): 0 in air, NaN in solids."""
+        return self._sample_grid()[2]
+
+    def particles(self):
+        """Positions and velocities, (N, 3) in the particles' initial order."""
+        order = np.argsort(self.fluid.ident.numpy())
+        return {"position": self.fluid.x.numpy()[order], "velocity": self.fluid.v.numpy()[order]}
+
+    def particle_pressure(self):
+        """Pressure (Pa) of each particle, in the particles' initial order."""
+        f = self.fluid
+        wp.launch(particle_pressures, dim=f.count,
+                  inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
+        return self._pressure.numpy()[np.argsort(f.ident.numpy())]
+
+    def diagnostics(self):
+        """water_volume: sum m / max(rho, rho0) (m^3, m^2 per m in 2D), kinetic energy
+        (J, J/m in 2D), max_speed (m/s), particle_count, density_error (mean max(rho/rho0 - 1, 0))."""
+        f = self.fluid
+        v = f.v.numpy().astype(np.float64)
+        density = f.density.numpy().astype(np.float64)
+        mass = self.rest_density * self.fluid_volume
+        return {
+            "water_volume": float(np.sum(self.fluid_volume / np.maximum(density, 1.0))),
+            "kinetic_energy": float(0.5 * mass * np.sum(v * v)),
+            "max_speed": self.max_speed,
+            "particle_count": f.count,
+            "density_error": self.density_error,
+        }
