@@ -65,6 +65,8 @@ def build_parser():
     p.add_argument("--particles", type=int, default=100_000, help="sph: particle count (default 100000)")
     p.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     p.add_argument("--pressure-solver", choices=("mgpcg", "amg"), default=None, help="grid: force a pressure solver")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="grid: override a value of the benchmark case, e.g. --set grid.narrow_band=off")  # fmt: skip
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
     p.add_argument("--json", default=None, help="JSON file (default: bench_<backend>_<size>.json here)")
 
@@ -133,7 +135,8 @@ def cmd_bench(args):
             raise UserError(f"--size {args.size}: must be at least 8 cells per side")
         from .grid.bench import bench_grid, format_report
 
-        result = bench_grid(args.size, device, dim=args.dim, steps=args.steps, pressure_solver=args.pressure_solver)
+        result = bench_grid(args.size, device, dim=args.dim, steps=args.steps, pressure_solver=args.pressure_solver,
+                            overrides=args.overrides)  # fmt: skip
         label = f"{args.dim}d_{args.size}"
         print(format_report(result))
     else:

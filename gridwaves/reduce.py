@@ -79,3 +79,22 @@ def max_abs(a, out):
 def max_norm(a, out):
     """out[0] = max(out[0], max |a_i|) for a vec3 array."""
     wp.launch_tiled(_max_norm_vec3, dim=[_blocks(a.shape[0])], inputs=[a, out], block_dim=BLOCK, device=a.device)
+
+
+@wp.kernel
+def _sum(a: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float64)):
+    blk, lane = wp.tid()
+    stride = wp.block_dim()
+    start = blk * CHUNK
+    stop = wp.min(start + CHUNK, a.shape[0])
+    acc = wp.float64(0.0)
+    i = start + lane
+    while i < stop:
+        acc += wp.float64(a[i])
+        i += stride
+    wp.tile_atomic_add(out, wp.tile_sum(wp.tile(acc)))
+
+
+def total(a, out):
+    """out[0] += sum(a), in float64, for a flat float32 array (zero ``out`` first)."""
+    wp.launch_tiled(_sum, dim=[_blocks(a.shape[0])], inputs=[a, out], block_dim=BLOCK, device=a.device)

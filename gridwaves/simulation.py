@@ -9,6 +9,7 @@ object with this interface (the loop knows nothing else about it):
     step(dt) -> dict          advance by dt; returns per-step stats, e.g. {"iterations": 12}
     health() -> Problem|None  NaN/Inf, speed past the bound, particles lost
     indicator() -> array      (nx, ny, nz) free-surface indicator at cell centres, < 0 in water
+                              (NumPy, or a Warp array on the solver's ``device``)
     indicator_columns(xy)     (n, nz) the same along the vertical lines through points xy (n, 2)
     velocity() -> (u, v, w)   (nx, ny, nz) arrays at cell centres, m/s (NaN in air and solids)
     pressure() -> array       (nx, ny, nz), Pa
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import NotAvailable, SimulationUnstable, UserError
-from .surface import surface_from_indicator
+from .surface import Surface
 
 BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
 
@@ -44,8 +45,11 @@ class Problem:
 
 def make_solver(case, backend, device):
     """Build the backend's solver for ``case`` on a Warp ``device``."""
+    from .device import init_warp
+
     if backend not in BACKENDS:
         raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
+    init_warp()
     try:
         module = importlib.import_module(BACKENDS[backend])
     except ModuleNotFoundError as exc:
@@ -55,42 +59,15 @@ def make_solver(case, backend, device):
     return module.make_solver(case, device)
 
 
-class Surface:
-    """Turns a solver's indicator into eta, h and crossings on the case's grid."""
-
-    def __init__(self, case):
-        from .geometry import solid_distance
-
-        dom = case.spec.domain
-        nx, ny, nz = dom.shape
-        h = dom.cell_size
-        self.level = case.spec.water.level
-        self.z = (np.arange(nz) + 0.5) * h
-        xs = (np.arange(nx) + 0.5) * h
-        ys = (np.arange(ny) + 0.5) * h if dom.dimensions == 3 else np.zeros(1)
-        X, Y, Z = np.meshgrid(xs, ys, self.z, indexing="ij")
-        self.solid = solid_distance(case, X, Y, Z) < 0
-        self.bed = np.broadcast_to(case.spec.bed.elevation(xs)[:, None], (nx, ny))
-        gauges = case.spec.output.gauges
-        self.gauge_xy = np.array([[g[0], g[1] if len(g) > 1 else 0.0] for g in gauges], dtype=float).reshape(-1, 2)
-        self.gauge_bed = case.spec.bed.elevation(self.gauge_xy[:, 0])
-        gz = np.broadcast_to(self.z, (len(gauges), nz))
-        self.gauge_solid = solid_distance(case, self.gauge_xy[:, :1], self.gauge_xy[:, 1:], gz) < 0
-
-    def fields(self, indicator):
-        return surface_from_indicator(indicator, self.z, self.solid, self.bed, self.level)
-
-    def gauges(self, columns):
-        return surface_from_indicator(columns, self.z, self.gauge_solid, self.gauge_bed, self.level)[0]
-
-
 def collect_frame(solver, surface, fields):
     """The arrays of one output frame, in solver order."""
     frame = {}
     if {"eta", "h", "phi"} & set(fields):
         ind = solver.indicator()
         eta, h, crossings = surface.fields(ind)
-        frame.update(eta=eta, h=h, surface_crossings=crossings, phi=ind)
+        frame.update(eta=eta, h=h, surface_crossings=crossings)
+        if "phi" in fields:
+            frame["phi"] = ind.numpy() if hasattr(ind, "numpy") else ind
     if "velocity" in fields:
         frame["u"], frame["v"], frame["w"] = solver.velocity()
     if "pressure" in fields:
@@ -130,7 +107,7 @@ def run(solver, case, writer, progress=True, on_frame=None):
     duration = spec.time.duration
     interval = spec.output.interval
     fields = spec.output.fields
-    surface = Surface(case)
+    surface = Surface(case, getattr(solver, "device", "cpu"))
     start = _time.perf_counter()
     bar = Progress(duration, progress)
     dts, iters = [], []

@@ -3,7 +3,7 @@
 Each backend hands over an indicator sampled at the cell centres of the case's grid:
 negative in water, positive in air, crossing zero at the free surface (the grid
 backend's level set; the SPH backend's 0.5 - colour field). Along each vertical
-column this module finds every crossing of the surface and reports
+column a Warp kernel finds every crossing of the surface and reports
 
 - ``eta``: height of the highest crossing above the still-water level (m), NaN where
   the column is dry;
@@ -11,55 +11,121 @@ column this module finds every crossing of the surface and reports
 - ``crossings``: how many times the column crosses the surface: 1 for an ordinary
   surface, 3 or more under an overturning crest (water, air tube, lip, air) or a drop.
 
-Cells inside solids are skipped: the bed and blocks are not free surfaces.
+Cells inside solids take the phase of the cell above them, so the bed and the top of
+a block never count as a free surface. The crossing height is interpolated linearly
+between the two cell centres where the indicator changes sign.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
 
 
-def surface_from_indicator(indicator, z_centres, solid, bed, level):
-    """Surface quantities of every column.
+@wp.kernel
+def column_surface(
+    phi: wp.array3d(dtype=float),
+    solid: wp.array3d(dtype=wp.int8),
+    bed: wp.array2d(dtype=float),
+    z_first: float,
+    dz: float,
+    level: float,
+    eta: wp.array2d(dtype=float),
+    h: wp.array2d(dtype=float),
+    crossings: wp.array2d(dtype=wp.int32),
+):
+    i, j = wp.tid()
+    nz = phi.shape[2]
+    top = nz - 1
+    above = phi[i, j, top] < 0.0 and solid[i, j, top] == wp.int8(0)
+    surface = float(0.0)
+    found = above  # water up to the top cell: the surface is the domain top
+    if above:
+        surface = z_first + (float(top) + 0.5) * dz
+    count = int(0)
+    for n in range(1, nz):
+        k = top - n
+        wet = phi[i, j, k] < 0.0
+        if solid[i, j, k] == wp.int8(1):
+            wet = above
+        if wet != above:
+            count += 1
+            if not found:
+                p0 = phi[i, j, k]
+                p1 = phi[i, j, k + 1]
+                frac = float(0.5)
+                if p0 != p1:
+                    frac = wp.clamp(p0 / (p0 - p1), 0.0, 1.0)
+                surface = z_first + (float(k) + frac) * dz
+                found = True
+        above = wet
+    crossings[i, j] = count
+    if found:
+        eta[i, j] = surface - level
+        h[i, j] = wp.max(surface - bed[i, j], 0.0)
+    else:
+        eta[i, j] = wp.nan
+        h[i, j] = 0.0
+
+
+class Surface:
+    """Computes eta, h and crossings of the case's grid, and at the gauges, on a device.
 
     Args:
-        indicator: (..., nz) array, negative in water; the last axis is z.
-        z_centres: (nz,) cell-centre heights (m).
-        solid: boolean array like ``indicator``, True inside solids; or None.
-        bed: bed elevation (m) per column, broadcastable to ``indicator.shape[:-1]``.
-        level: still-water level (m).
-
-    Returns:
-        (eta, h, crossings) with the column shape ``indicator.shape[:-1]``.
+        case: the Case.
+        device: Warp device holding the indicator (a NumPy indicator is copied there).
     """
-    phi = np.asarray(indicator, dtype=np.float64)
-    z = np.asarray(z_centres, dtype=np.float64)
-    wet = phi < 0.0
-    if solid is not None:
-        # A solid cell takes the phase of the fluid cell above it, so that the bed
-        # never counts as a crossing and a block's top does not either.
-        solid = np.asarray(solid, dtype=bool)
-        wet = wet.copy()
-        for k in range(phi.shape[-1] - 2, -1, -1):
-            wet[..., k] = np.where(solid[..., k], wet[..., k + 1], wet[..., k])
-    change = wet[..., 1:] != wet[..., :-1]
-    crossings = np.count_nonzero(change, axis=-1).astype(np.int16)
 
-    # highest crossing: last k where the phase changes between k and k + 1
-    nz = phi.shape[-1]
-    idx = np.where(change, np.arange(nz - 1), -1).max(axis=-1)
-    has = idx >= 0
-    k = np.clip(idx, 0, nz - 2)
-    p0 = np.take_along_axis(phi, k[..., None], axis=-1)[..., 0]
-    p1 = np.take_along_axis(phi, (k + 1)[..., None], axis=-1)[..., 0]
-    denom = p0 - p1
-    frac = np.where(np.abs(denom) > 1e-30, p0 / np.where(denom == 0, 1.0, denom), 0.5)
-    dz = z[1] - z[0] if nz > 1 else 0.0
-    top = z[k] + np.clip(frac, 0.0, 1.0) * dz
-    full = wet[..., -1]  # water up to the top cell
-    top = np.where(full, z[-1] + 0.5 * dz, top)
-    wet_column = has | full
-    bed = np.broadcast_to(np.asarray(bed, dtype=np.float64), top.shape)
-    eta = np.where(wet_column, top - level, np.nan)
-    h = np.where(wet_column, np.maximum(top - bed, 0.0), 0.0)
-    return eta.astype(np.float32), h.astype(np.float32), crossings
+    def __init__(self, case, device="cpu"):
+        from .device import init_warp
+        from .geometry import solid_distance
+
+        init_warp()  # quiet module-load messages: scripts and child processes start here too
+        dom = case.spec.domain
+        nx, ny, nz = dom.shape
+        self.cell = dom.cell_size
+        self.level = case.spec.water.level
+        self.device = wp.get_device(device)
+        self.z = (np.arange(nz) + 0.5) * self.cell
+        xs = (np.arange(nx) + 0.5) * self.cell
+        ys = (np.arange(ny) + 0.5) * self.cell if dom.dimensions == 3 else np.zeros(1)
+        X, Y, Z = np.meshgrid(xs, ys, self.z, indexing="ij")
+        solid = (solid_distance(case, X, Y, Z) < 0).astype(np.int8)
+        bed = np.broadcast_to(case.spec.bed.elevation(xs)[:, None], (nx, ny)).astype(np.float32)
+        self._solid = wp.array(solid, dtype=wp.int8, device=self.device)
+        self._bed = wp.array(np.ascontiguousarray(bed), dtype=float, device=self.device)
+        self._out = self._outputs((nx, ny))
+        gauges = case.spec.output.gauges
+        self.gauge_xy = np.array([[g[0], g[1] if len(g) > 1 else 0.0] for g in gauges], dtype=float).reshape(-1, 2)
+        n = len(gauges)
+        gz = np.broadcast_to(self.z, (n, nz))
+        gsolid = solid_distance(case, self.gauge_xy[:, :1], self.gauge_xy[:, 1:], gz) < 0
+        self._gauge_solid = wp.array(gsolid.reshape(n, 1, nz).astype(np.int8), dtype=wp.int8, device=self.device)
+        gbed = case.spec.bed.elevation(self.gauge_xy[:, 0]).reshape(n, 1).astype(np.float32)
+        self._gauge_bed = wp.array(gbed, dtype=float, device=self.device)
+        self._gauge_out = self._outputs((n, 1))
+
+    def _outputs(self, shape):
+        return (wp.zeros(shape, dtype=float, device=self.device), wp.zeros(shape, dtype=float, device=self.device),
+                wp.zeros(shape, dtype=wp.int32, device=self.device))  # fmt: skip
+
+    def _run(self, phi, solid, bed, out):
+        if not isinstance(phi, wp.array):
+            phi = wp.array(np.ascontiguousarray(phi, dtype=np.float32), dtype=float, device=self.device)
+        eta, h, crossings = out
+        wp.launch(column_surface, dim=eta.shape,
+                  inputs=[phi, solid, bed, 0.5 * self.cell, self.cell, self.level, eta, h, crossings],
+                  device=self.device)  # fmt: skip
+        # copies: on the CPU device .numpy() is a view of buffers reused for the next call
+        return eta.numpy().copy(), h.numpy().copy(), crossings.numpy().astype(np.int16)
+
+    def fields(self, indicator):
+        """(eta, h, crossings) per column, (nx, ny) NumPy arrays, from an (nx, ny, nz) indicator."""
+        return self._run(indicator, self._solid, self._bed, self._out)
+
+    def gauges(self, columns):
+        """eta at the gauges from their (n, nz) indicator columns."""
+        cols = np.asarray(columns, dtype=np.float32).reshape(len(self.gauge_xy), 1, -1)
+        return self._run(cols, self._gauge_solid, self._gauge_bed, self._gauge_out)[0][:, 0]

@@ -17,7 +17,8 @@ import numpy as np
 import warp as wp
 
 from ..case import load_case
-from ..simulation import Surface, collect_frame
+from ..simulation import collect_frame
+from ..surface import Surface
 from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
@@ -31,9 +32,10 @@ def bench_case(size, dim, overrides=()):
     return load_case(BENCH_CASE, over + list(overrides))
 
 
-def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None):
+def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=()):
     """Time the solver; returns a JSON-ready dict (milliseconds unless named otherwise)."""
-    case = bench_case(size, dim, [f'grid.pressure_solver="{pressure_solver}"'] if pressure_solver else [])
+    extra = [f'grid.pressure_solver="{pressure_solver}"'] if pressure_solver else []
+    case = bench_case(size, dim, extra + list(overrides))
     t0 = time.perf_counter()
     solver = FlipSolver(case, device)
     wp.synchronize_device(device)
@@ -52,7 +54,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         solver.step(dt)
     wp.synchronize_device(device)
     per_step = (time.perf_counter() - t0) / steps
-    surface = Surface(case)
+    surface = Surface(case, device)
+    solver.velocity()  # first call builds cached masks; time a later frame
     t0 = time.perf_counter()
     collect_frame(solver, surface, case.spec.output.fields)
     output = time.perf_counter() - t0
@@ -70,6 +73,7 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "water_cells": int(np.count_nonzero(solver.active.numpy())),
         "particles": solver.flip_particles.count,
         "pressure_solver": solver.pressure_solver,
+        "narrow_band": solver.narrow_band,
         "dt": dt,
         "steps": steps,
         "setup_s": setup,

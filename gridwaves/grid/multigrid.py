@@ -28,7 +28,8 @@ from .layout import Grid, make_grid
 wp.set_module_options({"enable_backward": False})
 
 PRE_SMOOTH = 2
-COARSEST_SWEEPS = 40
+COARSEST_SWEEPS = 60  # even: forward and backward sweeps pair up, keeping the V-cycle symmetric
+COARSEST_CELLS = 512  # coarsen until the grid has at most this many cells
 GALERKIN_SCALE = 0.5
 
 
@@ -84,6 +85,25 @@ def gauss_seidel_colour(g: Grid, colour: int, diag: wp.array3d(dtype=float), cx:
     d = diag[i, j, k]
     if (i + j + k) % 2 == colour and d != 0.0:
         x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
+
+
+@wp.kernel
+def coarsest_solve(g: Grid, sweeps: int, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
+                   cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
+                   x: wp.array3d(dtype=float)):  # fmt: skip
+    """Symmetric Gauss-Seidel (a forward then a backward lexicographic sweep, repeated) on the
+    tiny coarsest grid, in one thread: one launch instead of hundreds of colour sweeps."""
+    for s in range(sweeps):
+        for n in range(g.nx * g.ny * g.nz):
+            m = n
+            if s % 2 == 1:
+                m = g.nx * g.ny * g.nz - 1 - n
+            k = m % g.nz
+            j = (m // g.nz) % g.ny
+            i = m // (g.nz * g.ny)
+            d = diag[i, j, k]
+            if d != 0.0:
+                x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
 
 
 @wp.func
@@ -220,7 +240,7 @@ class MultigridPCG:
         while True:
             nxc, nyc, nzc = coarse_shape(g)
             axes = (nxc, nzc) if g.dim == 2 else (nxc, nyc, nzc)
-            if min(axes) < min_size or (g.nx * g.ny * g.nz) <= 64:
+            if min(axes) < min_size or (g.nx * g.ny * g.nz) <= COARSEST_CELLS:
                 break
             g = make_grid((nxc, nyc, nzc), 2.0 * g.dx, g.dim)
             self.levels.append(Level(g, device))
@@ -229,6 +249,8 @@ class MultigridPCG:
         self.n = n
         self.r, self.z, self.p, self.ap = (wp.zeros(shape, dtype=float, device=device) for _ in range(4))
         self.scalars = wp.zeros(4, dtype=wp.float64, device=device)  # rz, pAp, rz_new, rr
+        self._rz = self.scalars[0:1]
+        self._graphs = {}
 
     def set_matrix(self, diag, cx, cy, cz):
         """Take the fine stencil (copied into level 0) and build the coarse levels."""
@@ -259,8 +281,8 @@ class MultigridPCG:
             wp.launch(restrict_sum, dim=nxt.shape, inputs=[lvl.grid, lvl.r, nxt.b], device=self.device)
         last = self.levels[-1]
         last.x.zero_()
-        self._smooth(last, COARSEST_SWEEPS, (0, 1))
-        self._smooth(last, COARSEST_SWEEPS, (1, 0))
+        wp.launch(coarsest_solve, dim=1, inputs=[last.grid, COARSEST_SWEEPS, last.diag, last.cx, last.cy, last.cz,
+                                                 last.b, last.x], device=self.device)  # fmt: skip
         for lvl, nxt in zip(reversed(self.levels[:-1]), reversed(self.levels[1:])):
             wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, nxt.x, lvl.x], device=self.device)
             self._smooth(lvl, PRE_SMOOTH, (1, 0))
@@ -272,39 +294,66 @@ class MultigridPCG:
         reduce.dot(a.flatten(), b.flatten(), out)
         return out
 
+    def _start(self, b, x):
+        """r = b - A x, z = M r, p = z, rz = r.z; returns ||r||."""
+        top = self.levels[0]
+        wp.launch(residual, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, x, b, self.r],
+                  device=self.device)  # fmt: skip
+        rnorm = float(np.sqrt(self._dot(self.r, self.r, 3).numpy()[0]))
+        self.precondition(self.r, self.z)
+        wp.copy(self.p, self.z)
+        self._dot(self.r, self.z, 0)
+        self._flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
+        return rnorm
+
+    def _iterate(self):
+        """One CG iteration: x and r updated (||r||^2 to slot 3), then the next search direction."""
+        top = self.levels[0]
+        dev = self.device
+        xf, rf, zf, pf, apf = self._flat
+        wp.launch(apply_stencil, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, self.p, self.ap],
+                  device=dev)  # fmt: skip
+        pap = self._dot(self.p, self.ap, 1)
+        wp.launch(cg_update_x_r, dim=self.n, inputs=[self._rz, pap, pf, apf, xf, rf], device=dev)
+        self._dot(self.r, self.r, 3)
+        self.precondition(self.r, self.z)
+        rz_new = self._dot(self.r, self.z, 2)
+        wp.launch(cg_update_p, dim=self.n, inputs=[rz_new, self._rz, zf, pf], device=dev)
+        wp.copy(self._rz, rz_new)
+
+    def _capture(self, b, x):
+        """Record one iteration as a CUDA graph: launch overhead, not bandwidth, bounds a
+        V-cycle's many small coarse-level kernels. The arrays stay put, so it replays."""
+        saved = wp.clone(x)
+        self._start(b, x)
+        self._iterate()  # loads every module before the capture
+        with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+            self._iterate()
+        self._graphs[x.ptr] = capture.graph
+        wp.copy(x, saved)
+
     def solve(self, b, x, tol, max_iterations):
         """Solve A x = b to ||r|| <= tol ||b|| (x holds the initial guess and the result).
 
         Returns:
             (iterations, relative residual).
         """
-        top = self.levels[0]
-        g = top.grid
-        dev = self.device
-        rr = self._dot(b, b, 3)
-        bnorm = float(np.sqrt(rr.numpy()[0]))
+        bnorm = float(np.sqrt(self._dot(b, b, 3).numpy()[0]))
         if bnorm == 0.0:
             x.zero_()
             return 0, 0.0
-        wp.launch(residual, dim=top.shape, inputs=[g, top.diag, top.cx, top.cy, top.cz, x, b, self.r], device=dev)
-        rel = float(np.sqrt(self._dot(self.r, self.r, 3).numpy()[0])) / bnorm
+        if x.ptr not in self._graphs:
+            self._capture(b, x)
+        rel = self._start(b, x) / bnorm
         if rel <= tol:
             return 0, rel
-        self.precondition(self.r, self.z)
-        wp.copy(self.p, self.z)
-        rz = self._dot(self.r, self.z, 0)
-        flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
-        xf, rf, zf, pf, apf = flat
+        graph = self._graphs.get(x.ptr)
         for it in range(1, max_iterations + 1):
-            wp.launch(apply_stencil, dim=top.shape, inputs=[g, top.diag, top.cx, top.cy, top.cz, self.p, self.ap],
-                      device=dev)  # fmt: skip
-            pap = self._dot(self.p, self.ap, 1)
-            wp.launch(cg_update_x_r, dim=self.n, inputs=[rz, pap, pf, apf, xf, rf], device=dev)
-            rel = float(np.sqrt(self._dot(self.r, self.r, 3).numpy()[0])) / bnorm
+            if graph is not None:
+                wp.capture_launch(graph)
+            else:
+                self._iterate()
+            rel = float(np.sqrt(self.scalars[3:4].numpy()[0])) / bnorm
             if rel <= tol:
                 return it, rel
-            self.precondition(self.r, self.z)
-            rz_new = self._dot(self.r, self.z, 2)
-            wp.launch(cg_update_p, dim=self.n, inputs=[rz_new, rz, zf, pf], device=dev)
-            wp.copy(rz, rz_new)
         return max_iterations, rel

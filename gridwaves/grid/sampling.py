@@ -1,8 +1,11 @@
-"""What the grid solver hands to the output: fields at cell centres and gauge columns."""
+"""What the grid solver hands to the output: fields at cell centres, gauge columns, sums.
+
+Everything is computed on the solver's device; only the finished arrays are copied
+to the host, once per frame.
+"""
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 from .layout import Grid, sample
@@ -20,14 +23,52 @@ def sample_columns(g: Grid, phi: wp.array3d(dtype=float), xy: wp.array(dtype=wp.
     out[n, k] = sample(phi, g, 3, wp.vec3(xy[n][0], y, (float(k) + 0.5) * g.dx))
 
 
-def cell_centre_velocity(u, v, w, dim):
-    """Face velocities averaged to cell centres, each (nx, ny, nz)."""
-    uc = 0.5 * (u[:-1] + u[1:])
-    wc = 0.5 * (w[:, :, :-1] + w[:, :, 1:])
-    vc = 0.5 * (v[:, :-1] + v[:, 1:]) if dim == 3 else np.zeros_like(uc)
-    return uc, vc, wc
+@wp.kernel
+def solid_cells(g: Grid, nodes: wp.array3d(dtype=float), out: wp.array3d(dtype=wp.int8)):
+    """1 where the cell centre lies inside a solid."""
+    i, j, k = wp.tid()
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    out[i, j, k] = wp.where(sample(nodes, g, 4, xc) < 0.0, wp.int8(1), wp.int8(0))
 
 
-def water_fraction(phi, dx):
-    """Smeared Heaviside of -phi: the water fraction of each cell (0 to 1)."""
-    return np.clip(0.5 - phi / dx, 0.0, 1.0)
+@wp.func
+def centre_velocity(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
+                    i: int, j: int, k: int):  # fmt: skip
+    vy = float(0.0)
+    if g.dim == 3:
+        vy = 0.5 * (v[i, j, k] + v[i, j + 1, k])
+    return wp.vec3(0.5 * (u[i, j, k] + u[i + 1, j, k]), vy, 0.5 * (w[i, j, k] + w[i, j, k + 1]))
+
+
+@wp.kernel
+def water_velocity(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
+                   phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), uc: wp.array3d(dtype=float),
+                   vc: wp.array3d(dtype=float), wc: wp.array3d(dtype=float)):  # fmt: skip
+    """Face velocities averaged to the centres of water cells; NaN in air and solids."""
+    i, j, k = wp.tid()
+    if phi[i, j, k] >= 0.0 or solid[i, j, k] == wp.int8(1):
+        uc[i, j, k] = wp.nan
+        vc[i, j, k] = wp.nan
+        wc[i, j, k] = wp.nan
+        return
+    c = centre_velocity(g, u, v, w, i, j, k)
+    uc[i, j, k] = c[0]
+    vc[i, j, k] = c[1]
+    wc[i, j, k] = c[2]
+
+
+@wp.kernel
+def water_integrands(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
+                     phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), fraction: wp.array3d(dtype=float),
+                     speed2: wp.array3d(dtype=float)):  # fmt: skip
+    """Per cell: the water fraction, a smeared Heaviside clamp(1/2 - phi/dx, 0, 1) (0 in
+    solids), and that fraction times |u|^2, for the volume and kinetic-energy sums."""
+    i, j, k = wp.tid()
+    f = wp.clamp(0.5 - phi[i, j, k] * g.inv_dx, 0.0, 1.0)
+    if solid[i, j, k] == wp.int8(1):
+        f = 0.0
+    fraction[i, j, k] = f
+    c = centre_velocity(g, u, v, w, i, j, k)
+    speed2[i, j, k] = f * wp.dot(c, c)

@@ -25,7 +25,6 @@ import numpy as np
 import warp as wp
 
 from .. import reduce
-from ..geometry import solid_distance
 from ..simulation import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
@@ -40,7 +39,7 @@ from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets
 from .particles import ParticleSet, seed_particles
 from .pressure import build_system, divergence_rhs, mark_active, subtract_gradient
-from .sampling import cell_centre_velocity, sample_columns, water_fraction
+from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
 from .transfer import grid_to_particles, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
@@ -125,6 +124,8 @@ class FlipSolver:
             self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
             self.last_iterations = 0
             self.last_residual = 0.0
+            self._out = None
+            self._columns = None
             # the state at t = 0: faces and level set from the seeded particles
             self.band = None
             self.flip_particles.sort_by_cell()
@@ -316,50 +317,48 @@ class FlipSolver:
         return None
 
     def indicator(self):
-        return self.levelset.phi.numpy()
+        return self.levelset.phi
 
     def indicator_columns(self, xy):
-        out = wp.zeros((len(xy), self.grid.nz), dtype=float, device=self.device)
-        pts = wp.array(np.asarray(xy, dtype=np.float32), dtype=wp.vec2, device=self.device)
-        wp.launch(sample_columns, dim=out.shape, inputs=[self.grid, self.levelset.phi, pts, out], device=self.device)
-        return out.numpy()
+        if self._columns is None or self._columns.shape[0] != len(xy):
+            self._columns = wp.zeros((len(xy), self.grid.nz), dtype=float, device=self.device)
+            self._column_xy = wp.array(np.asarray(xy, dtype=np.float32), dtype=wp.vec2, device=self.device)
+        wp.launch(sample_columns, dim=self._columns.shape, inputs=[self.grid, self.levelset.phi, self._column_xy,
+                                                                    self._columns], device=self.device)  # fmt: skip
+        return self._columns.numpy().copy()  # the buffer is reused next step
 
-    def _wet(self):
-        return self.levelset.phi.numpy() < 0.0
+    def _cell_arrays(self):
+        """Scratch cell arrays for output (allocated on first use) and the solid cells."""
+        if self._out is None:
+            self._out = [wp.zeros(self.shape, dtype=float, device=self.device) for _ in range(3)]
+            self._solid = wp.zeros(self.shape, dtype=wp.int8, device=self.device)
+            self._launch(solid_cells, self.shape, [self.grid, self.nodes, self._solid])
+        return self._out, self._solid
 
     def velocity(self):
-        uc, vc, wc = cell_centre_velocity(*(a.numpy() for a in self.vel), self.dim)
-        dry = ~self._wet() | self._solid_cells()
-        return tuple(np.where(dry, np.nan, a).astype(np.float32) for a in (uc, vc, wc))
+        out, solid = self._cell_arrays()
+        self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
+        return tuple(a.numpy().copy() for a in out)  # the buffers are reused
 
     def pressure(self):
-        p = self.q.numpy() * self.rho / self.last_dt
+        p = self.q.numpy() * self.rho / max(self.last_dt, 1e-30)
         return np.where(self.active.numpy() == 1, p, np.nan).astype(np.float32)
-
-    def _solid_cells(self):
-        if not hasattr(self, "_solid"):
-            g = self.grid
-            xs = (np.arange(g.nx) + 0.5) * g.dx
-            ys = (np.arange(g.ny) + 0.5) * g.dx if self.dim == 3 else np.zeros(1)
-            zs = (np.arange(g.nz) + 0.5) * g.dx
-            X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
-            self._solid = solid_distance(self.case, X, Y, Z) < 0
-        return self._solid
 
     def particles(self):
         n = self.flip_particles.count
         return {"position": self.flip_particles.x.numpy()[:n], "velocity": self.flip_particles.v.numpy()[:n]}
 
     def diagnostics(self):
-        phi = self.levelset.phi.numpy()
-        fluid = ~self._solid_cells()
+        (fraction, speed2, _), solid = self._cell_arrays()
+        self._launch(water_integrands, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, fraction, speed2])
+        sums = wp.zeros(2, dtype=wp.float64, device=self.device)
+        reduce.total(fraction.flatten(), sums[0:1])
+        reduce.total(speed2.flatten(), sums[1:2])
+        volume, ke = sums.numpy()
         cell = self.dx**self.dim
-        frac = np.where(fluid, water_fraction(phi, self.dx), 0.0)
-        uc, vc, wc = cell_centre_velocity(*(a.numpy() for a in self.vel), self.dim)
-        ke = 0.5 * self.rho * float(np.sum(frac * (uc**2 + vc**2 + wc**2))) * cell
         return {
-            "water_volume": float(frac.sum()) * cell,
-            "kinetic_energy": ke,
+            "water_volume": float(volume) * cell,
+            "kinetic_energy": 0.5 * self.rho * float(ke) * cell,
             "max_speed": float(self.speed.numpy()[0]),
             "particle_count": self.flip_particles.count,
             "density_error": math.nan,

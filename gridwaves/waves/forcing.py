@@ -227,6 +227,9 @@ def upload_waves(waves, device=None) -> WaveTable:
 
 def evaluate_on_device(waves, x, y, z, z0, t, device=None):
     """The Warp model at points, for checks against the NumPy twin: (ax, ay, az) as float32 arrays."""
+    from ..device import init_warp
+
+    init_warp()
     pts = np.stack(np.broadcast_arrays(*(np.asarray(a, dtype=np.float32) for a in (x, y, z))), axis=-1)
     shape = pts.shape[:-1]
     rest = np.broadcast_to(np.asarray(z0, dtype=np.float32), shape)
