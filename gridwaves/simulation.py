@@ -15,6 +15,8 @@ object with this interface (the loop knows nothing else about it):
     pressure() -> array       (nx, ny, nz), Pa
     particles() -> dict       "position", "velocity": (N, 3) arrays
     diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
+    waves                     the resolved Wave objects in use (gridwaves.waves.Wave)
+    set_waves(waves)          replace them from the next step (live control)
 
 The loop shortens steps to land exactly on frame times, samples the gauges after every
 step, checks health after every step and writes frames through ``NetCDFWriter``.

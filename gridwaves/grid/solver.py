@@ -293,6 +293,12 @@ class FlipSolver:
         self.step_index += 1
         return {"iterations": self.last_iterations, "residual": self.last_residual}
 
+    def set_waves(self, waves):
+        """Use ``waves`` (resolved Wave objects) from the next step on."""
+        self.waves = tuple(waves)
+        self.wave_table = upload_waves(self.waves, self.device)
+        self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
+
     def stable_dt(self):
         u_max = float(self.speed.numpy()[0])
         a_max = self.gravity + self.peak_wave_acceleration
