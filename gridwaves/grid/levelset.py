@@ -22,7 +22,6 @@ from .layout import Grid, cell_key, sample
 wp.set_module_options({"enable_backward": False})
 
 FAR = 1.0e6
-SMOOTHING_PASSES = 1
 
 
 @wp.func
@@ -198,38 +197,6 @@ def finish_redistance(g: Grid, band: float, dist: wp.array3d(dtype=float), phi: 
 
 
 @wp.kernel
-def smooth_near_surface(g: Grid, src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float)):
-    """One pass of neighbour averaging (weight 1/2 on the cell) within two cells of the surface."""
-    i, j, k = wp.tid()
-    c = src[i, j, k]
-    if wp.abs(c) > 2.0 * g.dx:
-        dst[i, j, k] = c
-        return
-    s = float(0.0)
-    n = int(0)
-    if i > 0:
-        s += src[i - 1, j, k]
-        n += 1
-    if i < g.nx - 1:
-        s += src[i + 1, j, k]
-        n += 1
-    if k > 0:
-        s += src[i, j, k - 1]
-        n += 1
-    if k < g.nz - 1:
-        s += src[i, j, k + 1]
-        n += 1
-    if g.dim == 3:
-        if j > 0:
-            s += src[i, j - 1, k]
-            n += 1
-        if j < g.ny - 1:
-            s += src[i, j + 1, k]
-            n += 1
-    dst[i, j, k] = 0.5 * c + 0.5 * s / float(n)
-
-
-@wp.kernel
 def wet_solid_cells(g: Grid, nodes: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
     i, j, k = wp.tid()
     if phi[i, j, k] < 0.5 * g.dx:
@@ -263,11 +230,6 @@ class LevelSet:
         if merge is not None:
             merge(self.phi)
         self.redistance()
-        for _ in range(SMOOTHING_PASSES):
-            wp.launch(smooth_near_surface, dim=shape, inputs=[g, self.phi, self._d0], device=self.device)
-            wp.copy(self.phi, self._d0)
-        if SMOOTHING_PASSES:
-            self.redistance()
         wp.launch(wet_solid_cells, dim=shape, inputs=[g, nodes, self.phi], device=self.device)
 
     def redistance(self):
