@@ -25,6 +25,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import BoundarySamples
+from .integration import CLOCK_CORRECTION, CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NeighbourLists
 
@@ -115,17 +116,21 @@ def predict_source(
     """The compression the velocities v alone would cause over one step dt, the source
     term of the pressure solves (Bender and Koschier 2017, Eqs. 8 and 12):
 
-        w = 1 (constant density):   s_i = rho_hat_i - 1 + dt D rho_hat_i / Dt
+        w = 1 (constant density):   s_i = c (rho_hat_i - 1) + dt D rho_hat_i / Dt
         w = 0 (divergence-free):    s_i = max(dt D rho_hat_i / Dt, 0)
+
+    c = ``clock[CLOCK_CORRECTION]`` is 1 for a full step and dt / dt_full for a step the
+    driver shortened to land on an output time: removing the existing compression within
+    a step of a few microseconds would take velocities of metres per second.
 
     In the divergence solve particles with fewer than ``min_neighbours`` neighbours get
     s_i = 0, as in SPlisHSPlasH: at a free surface the deficient neighbourhood shows a
     spurious divergence.
     """
     i = wp.tid()
-    s = clock[0] * divergence_at(i, lists, x, v, fluid_volume, boundary, kern)
+    s = clock[CLOCK_DT] * divergence_at(i, lists, x, v, fluid_volume, boundary, kern)
     if density_weight > 0.0:
-        s += density_weight * (density[i] - 1.0)
+        s += density_weight * clock[CLOCK_CORRECTION] * (density[i] - 1.0)
     else:
         s = wp.max(s, 0.0)
     if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:

@@ -2,7 +2,8 @@
 state check that ``health()`` and ``stable_dt()`` read.
 
 The step length dt lives on the device, ``clock[CLOCK_DT]``, with the time at
-``clock[CLOCK_TIME]``, so that a captured graph replays with each step's own values.
+``clock[CLOCK_TIME]`` and the step's two solver weights (solver.py), so that a captured
+graph replays with each step's own values.
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ wp.set_module_options({"enable_backward": False})
 
 CLOCK_DT = 0
 CLOCK_TIME = 1
+CLOCK_CORRECTION = 2  # share of the existing compression this step removes
+CLOCK_WARM = 3  # factor on the previous step's pressures for the warm start
+CLOCK_SIZE = 4
 
 # slots of the int32 ``counters`` array written by measure_state
 NONFINITE = 0  # particles with a NaN or Inf position or velocity

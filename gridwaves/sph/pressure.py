@@ -31,7 +31,8 @@ done; then v += dt a(kappa).
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
 
 Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen et
-al. 2014; SPlisHSPlasH). With compression-only updates this decay is what lets DFSPH
+al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large pressures of
+a short step (which scale like 1/dt^2) do not carry into a full one. With compression-only updates this decay is what lets DFSPH
 pressures fall again: measured on the dam break, 0.8 lets the column burst (+65 % on the
 front) and 1.0 diverges. SPlisHSPlasH warm-starts only particles whose source is a
 compression; on a lattice at rest the source of interior particles is rounding noise
@@ -49,7 +50,7 @@ import warp as wp
 
 from .boundary import BoundarySamples
 from .density import divergence_at, predict_source
-from .integration import CLOCK_DT
+from .integration import CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NeighbourLists
 
@@ -144,10 +145,10 @@ def extrapolate_boundary_pressure(
 
 
 @wp.kernel
-def warm_start(kappa: wp.array(dtype=float), share: float):
-    """kappa = share * max(kappa, 0)."""
+def warm_start(kappa: wp.array(dtype=float), share: float, clock: wp.array(dtype=float)):
+    """kappa = share * clock[CLOCK_WARM] * max(kappa, 0)."""
     i = wp.tid()
-    kappa[i] = share * wp.max(kappa[i], 0.0)
+    kappa[i] = share * clock[CLOCK_WARM] * wp.max(kappa[i], 0.0)
 
 
 @wp.kernel
@@ -286,10 +287,8 @@ class PressureSolver:
         self.tolerance = float(settings.density_tolerance)
         self.divergence_tolerance = DIVERGENCE_TOLERANCE_RATIO * self.tolerance
         self.max_iterations = int(settings.max_iterations)
-        if method == "dfsph":
-            self.omega, self.compression_only = 1.0, 1
-        else:
-            self.omega, self.compression_only = IISPH_OMEGA, 0
+        # DFSPH: compression-only updates, omega = 1 (SPlisHSPlasH); IISPH: signed, relaxed
+        self.omega, self.compression_only = (1.0, 1) if method == "dfsph" else (IISPH_OMEGA, 0)
         n = fluid.count
         self.source = wp.zeros(n, dtype=float, device=device)
         self.error = wp.zeros(n, dtype=float, device=device)
@@ -300,20 +299,21 @@ class PressureSolver:
 
     def correct_density(self):
         """Constant-density solve on the predicted velocities v* (updates v and kappa)."""
-        self._solve(self.fluid.kappa, 1.0, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS)
+        self._solve(self.fluid.kappa, 1.0, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS,
+                    self.compression_only)  # fmt: skip
 
     def correct_divergence(self):
         """Divergence-free solve on the velocities at the new positions (DFSPH; updates v and
         kappa_div). IISPH has no such stage and leaves the state alone."""
         if self.method == "dfsph":
             self._solve(self.fluid.kappa_div, 0.0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
-                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS)  # fmt: skip
+                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1)  # fmt: skip
 
     def _geometry(self):
         """The leading arguments of every neighbour-sum kernel."""
         return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
 
-    def _solve(self, kappa, density_weight, min_neighbours, body, slot, tolerance, min_iterations):
+    def _solve(self, kappa, density_weight, min_neighbours, body, slot, tolerance, min_iterations, compression_only):
         """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls."""
         f = self.fluid
         dev = self.device
@@ -330,7 +330,7 @@ class PressureSolver:
         wp.launch(predict_source, dim=f.count,
                   inputs=[*self._geometry(), f.v, f.density, self.clock, float(density_weight), int(min_neighbours),
                           self.source], device=dev)  # fmt: skip
-        wp.launch(warm_start, dim=f.count, inputs=[kappa, WARM_START], device=dev)
+        wp.launch(warm_start, dim=f.count, inputs=[kappa, WARM_START, self.clock], device=dev)
         wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._keep_going], device=dev)
 
         def iteration():
@@ -339,7 +339,7 @@ class PressureSolver:
                       device=dev)  # fmt: skip
             wp.launch(jacobi_update, dim=f.count,
                       inputs=[*self._geometry(), self.clock, f.accel, self.source, f.factor, int(min_neighbours),
-                              self.omega, self.compression_only, kappa, self.error], device=dev)  # fmt: skip
+                              self.omega, compression_only, kappa, self.error], device=dev)  # fmt: skip
             wp.utils.array_sum(self.error, out=self._error_sum)
             wp.launch(check_convergence, dim=1,
                       inputs=[self._error_sum, f.count, float(tolerance), min_iterations, self.max_iterations, slot,

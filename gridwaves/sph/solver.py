@@ -34,7 +34,9 @@ from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
 from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
-from .integration import BAD_PARTICLE, N_COUNTERS, NONFINITE, OUTSIDE, WALL_CONTACTS, drift, kick, measure_state
+from .integration import (
+    BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, WALL_CONTACTS, drift, kick, measure_state,
+)  # fmt: skip
 from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
 from .particles import Fluid
@@ -49,9 +51,11 @@ from .walls import CLEARANCE, enforce_clearance, make_solids
 MIN_NEIGHBOURS = {2: 15, 3: 20}
 # The time step also follows the density solve's iterations (SPlisHSPlasH's "CFL - p"
 # method): shortened by SHRINK after a step that needed more than MANY, lengthened by GROW
-# after one that needed fewer than FEW; the CFL step stays the upper bound.
+# after one that needed fewer than FEW, halved after one that stopped at the iteration
+# limit unconverged; the CFL and force steps stay the upper bound.
 ITERATIONS_MANY, ITERATIONS_FEW = 10, 5
-SHRINK, GROW = 0.9, 1.1
+SHRINK, GROW, UNCONVERGED = 0.9, 1.1, 0.5
+FORCE_FACTOR = 0.25  # dt <= 0.25 sqrt(h / a), h = R / 2 (Monaghan 1992)
 # health(): a mean density error this many times the tolerance, and never below 1 %, is a blow-up
 DENSITY_ERROR_FACTOR = 10.0
 DENSITY_ERROR_FLOOR = 0.01
@@ -81,7 +85,7 @@ class SphSolver:
         self.max_speed = math.nan
         self._dt_solver = math.inf  # the iteration-controlled bound on the step (s)
         self._dt_proposed = math.inf
-        self.timings = None  # {phase: [ms, ...]} while profiling (bench.py)
+        self.timings = None  # {phase: [ms, ...]} while profiling (bench.py); steps then run uncaptured
 
         self.kernel = make_kernel(self.spacing, self.dimensions)
         self.radius = self.kernel.radius
@@ -112,8 +116,9 @@ class SphSolver:
         self.wave_table = upload_waves(self.waves, self.device)
         self.sponges = sponge_table(case, self.device)
         self.plane = wp.vec3(1.0, 0.0 if self.dimensions == 2 else 1.0, 1.0)
-        self.clock = wp.zeros(2, dtype=float, device=self.device)
-        self._clock_host = wp.zeros(2, dtype=float, device="cpu", pinned=self.device.is_cuda)
+        self.clock = wp.zeros(CLOCK_SIZE, dtype=float, device=self.device)
+        self._clock_host = wp.zeros(CLOCK_SIZE, dtype=float, device="cpu", pinned=self.device.is_cuda)
+        self._dt_previous = math.inf
 
         self.pressure_solver = PressureSolver(
             spec.sph.solver, self.fluid, self.neighbours.lists, self.boundary, self.kernel, self.fluid_volume,
@@ -137,8 +142,7 @@ class SphSolver:
         # the state between steps: sorted, binned, with neighbourhoods and densities
         self._update_neighbourhoods()
         self._compute_density()
-        self._check_state()
-        self._read_counters()
+        self._measure()
 
         self._graph = None
         if capture is None:
@@ -152,17 +156,18 @@ class SphSolver:
 
     def step(self, dt):
         """Advance by dt (s); returns {"iterations", "divergence_iterations"}."""
-        self._clock_host.numpy()[:] = (dt, self.time)
-        wp.copy(self.clock, self._clock_host)
-        if self._graph is not None:
+        self._upload_clock(dt)
+        if self._graph is not None and self.timings is None:
             wp.capture_launch(self._graph)
-        else:
+        else:  # per-phase timing needs the phases launched one by one
             self._advance()
         self.time += dt
         self.step_index += 1
         iterations = self._read_counters()
         n = int(iterations[DENSITY])
-        if n > ITERATIONS_MANY:
+        if n >= self.pressure_solver.max_iterations:
+            self._dt_solver = UNCONVERGED * dt
+        elif n > ITERATIONS_MANY:
             self._dt_solver = SHRINK * dt
         elif n < ITERATIONS_FEW:
             self._dt_solver = GROW * self._dt_proposed
@@ -173,6 +178,16 @@ class SphSolver:
             "divergence_iterations": int(iterations[DIVERGENCE]),
             "wall_contacts": int(self._state_counters[WALL_CONTACTS]),
         }
+
+    def _upload_clock(self, dt):
+        """dt, the time, the share of the existing compression this step removes (a step
+        shorter than the stable one removes its share only) and the warm-start factor."""
+        full = self._dt_proposed if math.isfinite(self._dt_proposed) else dt
+        correction = min(1.0, dt / full)
+        warm = min(1.0, (self._dt_previous / dt) ** 2)
+        self._clock_host.numpy()[:] = (dt, self.time, correction, warm)
+        wp.copy(self.clock, self._clock_host)
+        self._dt_previous = dt
 
     def _advance(self):
         f = self.fluid
@@ -230,6 +245,14 @@ class SphSolver:
                   inputs=[self.fluid.x, self.fluid.v, self.lower, self.upper, self._max_speed2, self._counters],
                   device=self.device)  # fmt: skip
 
+    def _measure(self):
+        """Check the state as a step ends, outside a step (at the start, or after the state
+        was set from outside)."""
+        self._max_speed2.zero_()
+        self._counters.zero_()
+        self._check_state()
+        self._read_counters()
+
     def _read_counters(self):
         """The one read-back of a step: iterations, state check, density error."""
         self.max_speed = float(np.sqrt(max(self._max_speed2.numpy()[0], 0.0)))
@@ -251,7 +274,8 @@ class SphSolver:
     def stable_dt(self):
         """Largest step (s): one that moves no particle more than ``time.cfl`` spacings,
         the root of v dt + a dt^2 / 2 = cfl s with the largest speed v and the largest body
-        acceleration a (gravity plus the wave peaks); within Morris viscosity's diffusion
+        acceleration a (gravity plus the wave peaks); the force step 0.25 sqrt(h / a) with
+        the smoothing length h = R / 2 (Monaghan 1992); within Morris viscosity's diffusion
         limit 0.125 R^2 / nu; and within the bound the density solve's iterations set
         (ITERATIONS_MANY above)."""
         spec = self.case.spec
@@ -259,6 +283,7 @@ class SphSolver:
         accel = self.gravity + sum(w.peak_ax + w.peak_az for w in self.waves)
         v = self.max_speed if math.isfinite(self.max_speed) else 0.0
         dt = 2.0 * advance / (v + math.sqrt(v * v + 2.0 * accel * advance))
+        dt = min(dt, FORCE_FACTOR * math.sqrt(0.5 * self.radius / accel))
         nu = spec.water.viscosity
         if nu > 0.0:
             dt = min(dt, 0.125 * self.radius**2 / nu)

@@ -29,7 +29,7 @@ def test_particle_wave_acceleration_matches_reference(t):
     f.x.assign(x)
     f.v.fill_(wp.vec3(0.0, 0.0, 0.0))
     s._update_neighbourhoods()
-    s._clock_host.numpy()[:] = (1e-3, t)
+    s._clock_host.numpy()[:] = (1e-3, t, 1.0, 1.0)
     wp.copy(s.clock, s._clock_host)
     s._accelerate()
     a = f.accel.numpy().astype(np.float64)

@@ -1,0 +1,74 @@
+"""Dam break (Martin and Moyce 1952, n^2 = 2) with the SPH backend: the surge front against
+Table 2, the density error, and no leaks after the surge hits the far wall.
+
+One run of cases/dam_break_2d.toml (a = 0.1 m, 3200 particles) to t = 0.4 s serves all
+tests: the front reaches the right wall (Z = 6) at about T = 4.5, t = 0.32 s.
+"""
+
+import numpy as np
+import pytest
+
+from gridwaves.sph.boundary import fluid_region_distance
+from gridwaves.sph.solver import SphSolver
+from tests.conftest import case_with
+
+A = 0.1  # column width (m)
+G = 9.81
+T_PER_S = np.sqrt(2 * G / A)
+# Martin and Moyce (1952), Table 2, n^2 = 2 (shared/validation/martin_moyce_1952.md)
+TABLE = np.array([(0.41, 1.11), (0.84, 1.22), (1.19, 1.44), (1.43, 1.67), (1.63, 1.89), (1.83, 2.11), (1.98, 2.33),
+                  (2.20, 2.56), (2.32, 2.78), (2.51, 3.00), (2.65, 3.22), (2.83, 3.44), (2.98, 3.67), (3.11, 3.89)])  # fmt: skip
+# The experiment's gate took time to open, so it lags an instantaneous release at small T;
+# the shared validation note gives the shift studies use.
+GATE_DELAY_T = 0.175
+
+
+@pytest.fixture(scope="module")
+def run(cpu):
+    case = case_with("dam_break_2d.toml", "time.duration=0.4")
+    s = SphSolver(case, cpu)
+    rec = {"T": [], "Z": [], "error": [], "iterations": [], "contacts": [], "leaks": [], "n": s.fluid.count}
+    while s.time < 0.4 - 1e-9:
+        st = s.step(min(s.stable_dt(), case.spec.time.max_dt, 0.4 - s.time))
+        problem = s.health()
+        assert problem is None, problem
+        x = s.fluid.x.numpy()
+        rec["T"].append(s.time * T_PER_S)
+        rec["Z"].append(x[:, 0].max() / A)
+        rec["error"].append(s.density_error)
+        rec["iterations"].append(st["iterations"])
+        rec["contacts"].append(st["wall_contacts"])
+        if s.time > 0.3:  # the surge is at the far wall and climbing it
+            rec["leaks"].append(int(np.count_nonzero(fluid_region_distance(case, x) < 0.0)))
+    rec["solver"] = s
+    return {k: np.asarray(v) if isinstance(v, list) else v for k, v in rec.items()}
+
+
+def test_front_follows_martin_and_moyce(run):
+    T, Z = run["T"], run["Z"]
+    for t_exp, z_exp in TABLE[(TABLE[:, 0] >= 0.5) & (TABLE[:, 0] <= 3.0)]:
+        z = np.interp(t_exp - GATE_DELAY_T, T, Z)
+        assert abs(z / z_exp - 1.0) < 0.10, f"T = {t_exp}: Z = {z:.3f}, Table 2 {z_exp}"
+
+
+def test_front_speed_needs_no_gate_delay(run):
+    # over 2 <= T <= 3 the front runs at a steady speed that the gate opening no longer affects
+    T, Z = run["T"], run["Z"]
+    sel = (T >= 2.0) & (T <= 3.0)
+    speed = np.polyfit(T[sel], Z[sel], 1)[0]
+    ref = np.polyfit(*TABLE[(TABLE[:, 0] >= 1.95) & (TABLE[:, 0] <= 3.0)].T, 1)[0]
+    assert abs(speed / ref - 1.0) < 0.10, (speed, ref)
+
+
+def test_density_error_and_iterations(run):
+    assert run["error"].max() < 1.0e-3, run["error"].max()
+    assert run["iterations"].max() < run["solver"].pressure_solver.max_iterations
+
+
+def test_no_particle_inside_a_solid_after_the_impact(run):
+    assert len(run["leaks"]) > 20 and run["leaks"].max() == 0
+    x = run["solver"].fluid.x.numpy()
+    assert x[:, 0].max() > 0.6 - 0.01  # the surge did reach the wall
+    # the boundary particles carry the impact; the kinematic wall condition only catches
+    # a few thin-film particles
+    assert run["contacts"].mean() < 0.01 * run["n"]

@@ -1,0 +1,60 @@
+"""A tank of water at rest for 2 s (SPH backend, both pressure solvers): the pressure on the
+bed is hydrostatic and the particles stay where they are.
+
+The instantaneous pressure of the Jacobi solves is noisy (each step corrects the
+compression of the last one), so the bed pressure is the mean of 20 frames over the last
+0.2 s, read from ``pressure()`` at the cell centres as for the grid backend. Known
+shortfalls are marked xfail with what was measured.
+"""
+
+import numpy as np
+import pytest
+
+from gridwaves.sph.solver import SphSolver
+from tests.conftest import advance, case_with
+
+DEPTH = 0.05  # m
+SOLVERS = ["iisph", "dfsph"]
+
+
+@pytest.fixture(scope="module", params=SOLVERS)
+def rested(request):
+    from gridwaves.device import init_warp
+
+    cpu = init_warp().get_device("cpu")
+    case = case_with("swell_2d.toml", "domain.length=0.2", "domain.height=0.1", "domain.cell_size=0.005",
+                     f"water.level={DEPTH}", "wave=[]", "output.gauges=[]", f'sph.solver="{request.param}"')  # fmt: skip
+    s = SphSolver(case, cpu)
+    advance(s, 1.5)
+    x_mid = s.particles()["position"]
+    advance(s, 1.8)
+    bed = []
+    for _ in range(20):
+        advance(s, s.time + 0.01)
+        p = s.pressure()[2:-2, 0, :]  # away from the side walls
+        bed.append(1.5 * p[:, 0] - 0.5 * p[:, 1])  # the two lowest cell centres extrapolated to the bed
+    return {"solver": s, "x_mid": x_mid, "bed": np.mean(bed, axis=0), "method": request.param}
+
+
+@pytest.mark.xfail(reason="the still-water pressure of the Jacobi solves comes in bursts: most frames read 0.7 to 0.8 "
+                   "of rho g d, a few several times it, and 20-frame means land between 0.85 and 1.35 (IISPH, "
+                   "DFSPH); docs/sph_solver.md, 'Still water'")  # fmt: skip
+def test_bed_pressure_is_hydrostatic(rested):
+    expected = 1000.0 * 9.81 * DEPTH
+    ratio = rested["bed"].mean() / expected
+    assert abs(ratio - 1.0) < 0.02, ratio
+    assert rested["solver"].density_error < 1e-3
+
+
+def test_particles_do_not_drift(rested):
+    s = rested["solver"]
+    drift = np.linalg.norm(s.particles()["position"] - rested["x_mid"], axis=1) / (s.time - 1.5)
+    assert drift.max() < 5e-3, f"largest mean speed over the last 0.5 s {drift.max():.2e} m/s"
+
+
+def test_particles_are_still(rested):
+    if rested["method"] == "dfsph":
+        pytest.xfail("DFSPH's particle noise in still water, about 1 to 7 cm/s at the free surface and the walls "
+                     "(docs/sph_solver.md, 'Still water')")  # fmt: skip
+    speed = np.linalg.norm(rested["solver"].particles()["velocity"], axis=1)
+    assert speed.max() < 5e-3, f"max particle speed {speed.max():.2e} m/s"

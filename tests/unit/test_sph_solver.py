@@ -1,0 +1,120 @@
+"""The SPH solver as the simulation loop sees it: health checks, the captured step, the
+interface through the shared loop and writer, the benchmark."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gridwaves.sph.bench import bench_sph
+from gridwaves.sph.solver import SphSolver
+from tests.conftest import case_with, run_to_file
+
+
+@pytest.fixture
+def solver(cpu):
+    return SphSolver(case_with("dam_break_2d.toml", "domain.cell_size=0.01"), cpu)
+
+
+def _set(s, x=None, v=None):
+    if x is not None:
+        s.fluid.x.assign(x.astype(np.float32))
+    if v is not None:
+        s.fluid.v.assign(v.astype(np.float32))
+    s._update_neighbourhoods()
+    s._compute_density()
+    s._measure()
+
+
+def test_health_is_quiet_at_the_start(solver):
+    assert solver.health() is None
+    assert solver.diagnostics()["density_error"] < 1e-5
+
+
+def test_health_reports_nan_with_its_location(solver):
+    v = solver.fluid.v.numpy()
+    v[17] = np.nan
+    where = tuple(solver.fluid.x.numpy()[17])
+    _set(solver, v=v)
+    problem = solver.health()
+    assert "NaN" in problem.cause
+    assert np.allclose(problem.location, where, atol=solver.spacing)
+
+
+def test_health_reports_particles_leaving_the_domain(solver):
+    x = solver.fluid.x.numpy()
+    x[3, 2] = -0.01
+    _set(solver, x=x)
+    problem = solver.health()
+    assert "left the domain" in problem.cause and problem.location[2] == pytest.approx(-0.01)
+
+
+def test_health_reports_speed_past_the_bound(solver):
+    v = solver.fluid.v.numpy()
+    v[5, 0] = 60.0  # output.max_speed is 50 m/s
+    _set(solver, v=v)
+    assert "exceeds output.max_speed" in solver.health().cause
+
+
+def test_health_reports_a_compressed_fluid(solver):
+    x = solver.fluid.x.numpy()
+    x[:, [0, 2]] *= 0.95  # 10 % denser
+    _set(solver, x=x)
+    assert "density error" in solver.health().cause
+
+
+def test_stable_dt_follows_cfl_and_forces(solver):
+    s = solver.spacing
+    dt = solver.stable_dt()
+    # at rest: the force step 0.25 sqrt(h / g), h = R / 2
+    assert dt == pytest.approx(0.25 * math.sqrt(0.5 * solver.radius / 9.81), rel=1e-9)
+    v = solver.fluid.v.numpy()
+    v[0, 0] = 4.0
+    _set(solver, v=v)
+    # a particle at 4 m/s may not advance more than cfl spacings
+    dt = solver.stable_dt()
+    assert 4.0 * dt + 0.5 * 9.81 * dt**2 == pytest.approx(solver.case.spec.time.cfl * s, rel=1e-6)
+
+
+def test_captured_step_matches_uncaptured(cpu):
+    case = case_with("dam_break_2d.toml", "domain.cell_size=0.01")
+    runs = []
+    for capture in (False, True):
+        s = SphSolver(case, cpu, capture=capture)
+        assert (s._graph is not None) == capture
+        its = [s.step(1e-3)["iterations"] for _ in range(6)]
+        runs.append((s.particles()["position"], its))
+    np.testing.assert_allclose(runs[0][0], runs[1][0], atol=1e-7)
+    assert runs[0][1] == runs[1][1]
+
+
+def test_runs_through_the_simulation_loop(cpu, tmp_path):
+    case = case_with("dam_break_2d.toml", "domain.cell_size=0.01", "time.duration=0.04", "output.interval=0.02",
+                     'output.fields=["eta", "h", "velocity", "phi", "pressure", "particles"]', "output.gauges=[[0.05], [0.3]]")  # fmt: skip
+    ds, s = run_to_file(case, "sph", tmp_path / "dam.nc", cpu)
+    assert ds.sizes["time"] == 3 and s.time == pytest.approx(0.04)
+    nx, ny, nz = case.spec.domain.shape
+    assert ds.phi.shape == (3, nz, ny, nx)
+    phi = ds.phi.isel(time=0, y=0).values  # (z, x): water in the column, air beside it
+    assert phi[2, 2] < 0 and phi[2, nx - 2] > 0
+    u = ds.u.isel(time=-1).values
+    assert np.isnan(u[0, 0, nx - 2]) and np.isfinite(u[1, 0, 2])
+    p = ds.pressure.isel(time=-1, y=0).values  # the column's foot, 40 ms after release
+    assert 0.5 * 1000 * 9.81 * 0.2 < p[0, 1] < 1.2 * 1000 * 9.81 * 0.2
+    assert p[nz - 2, nx - 2] == 0.0  # air
+    assert int(ds.particle_count.values[-1]) == s.fluid.count
+    assert np.isfinite(ds.gauge_eta.values).any()
+    d = s.diagnostics()
+    assert set(d) == {"water_volume", "kinetic_energy", "max_speed", "particle_count", "density_error"}
+    assert d["water_volume"] == pytest.approx(0.1 * 0.2, rel=0.02) and d["kinetic_energy"] > 0
+
+
+def test_bench_reports_positive_times(cpu):
+    r = bench_sph(2000, cpu, steps=3)
+    assert 1500 < r["particles"] < 2500 and r["warp_example_particles"] > 1500
+    for key in ("substep_ms", "warp_example_ms_per_substep", "ratio_to_warp_example", "iterations"):
+        assert r[key] > 0, key
+    assert set(r["phases_ms"]) == {"neighbours", "pressure", "forces", "integration"}
+    assert all(v > 0 for v in r["phases_ms"].values())
+    assert r["neighbours"]["same_neighbour_counts"] and r["neighbours"]["hashgrid_ms"] > 0
+    assert r["density_error"] < 1e-3
