@@ -68,6 +68,26 @@ def resolve_device(name: str | None):
     return wp.get_device("cpu")
 
 
+def available_memory(device) -> int:
+    """Free memory (bytes) of a Warp device: the GPU's free memory, or the host's available RAM."""
+    if device.is_cuda:
+        return int(device.free_memory)
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 0  # unknown: the check is skipped
+
+
+def check_memory(needed, device, what):
+    """Refuse a run whose estimate does not fit, with both numbers (exit status 2)."""
+    free = available_memory(device)
+    if free and needed > 0.9 * free:
+        raise UserError(
+            f"{what} needs about {needed / 2**30:.2f} GiB on {device_description(device)}, which has "
+            f"{free / 2**30:.2f} GiB free; make domain.cell_size (or sph.spacing) larger, or use a bigger device"
+        )
+
+
 def device_description(device) -> str:
     """A human name for a Warp device, e.g. 'cuda:0 (NVIDIA H100 80GB HBM3)'."""
     if device.is_cuda:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import importlib
 import math
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class Problem:
 
 def make_solver(case, backend, device):
     """Build the backend's solver for ``case`` on a Warp ``device``."""
-    from .device import init_warp
+    from .device import check_memory, init_warp
 
     if backend not in BACKENDS:
         raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
@@ -58,6 +58,8 @@ def make_solver(case, backend, device):
         if exc.name and exc.name.startswith(BACKENDS[backend]):
             raise NotAvailable(f"the {backend} backend is not part of this installation yet") from None
         raise
+    if hasattr(module, "estimate_memory"):
+        check_memory(module.estimate_memory(case), device, f"the {backend} backend for {case.name}")
     return module.make_solver(case, device)
 
 
@@ -98,8 +100,80 @@ class Progress:
             self.bar.close()
 
 
-def run(solver, case, writer, progress=True, on_frame=None):
+@dataclass
+class Frame:
+    """One output frame as the loop wrote it, handed to the ``on_frame`` callbacks.
+
+    The arrays the case writes are in ``fields`` (solver order, as ``collect_frame``
+    returns them). The accessors give the rest on demand, reading the solver once per
+    frame however many callbacks ask, so a preview and a mesh export of one frame
+    share their velocity and indicator.
+
+    Attributes:
+        index: frame number in the output file (0 is the initial state).
+        time: simulated time (s).
+        fields: the written arrays by variable name (eta, u, phi, ...).
+        diagnostics: the written diagnostics by name.
+        solver: the solver, in the state of this frame.
+        surface: the loop's ``Surface`` (eta, h and crossings from an indicator).
+        cache: values already read from the solver this frame, by accessor name.
+    """
+
+    index: int
+    time: float
+    fields: dict
+    diagnostics: dict
+    solver: object
+    surface: Surface
+    cache: dict = field(default_factory=dict, repr=False)
+
+    def _get(self, name, read):
+        if name not in self.cache:
+            self.cache[name] = read()
+        return self.cache[name]
+
+    def indicator(self):
+        """The free-surface indicator (nx, ny, nz), < 0 in water: NumPy or a Warp array on the solver's device."""
+        if "phi" in self.fields:
+            return self.fields["phi"]
+        return self._get("phi", self.solver.indicator)
+
+    def velocity(self):
+        """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
+        if "u" in self.fields:
+            return self.fields["u"], self.fields["v"], self.fields["w"]
+        return self._get("velocity", self.solver.velocity)
+
+    def eta(self):
+        """Free-surface elevation above still water (nx, ny), m, NaN where dry."""
+        if "eta" in self.fields:
+            return self.fields["eta"]
+        return self._get("eta", lambda: self.surface.fields(self.indicator())[0])
+
+    def particles(self):
+        """The solver's particles: "position" and "velocity", (N, 3) arrays."""
+        return self._get("particles", self.solver.particles)
+
+
+def _callbacks(hooks):
+    """A callback, a sequence of them or None, as a tuple."""
+    if hooks is None:
+        return ()
+    return (hooks,) if callable(hooks) else tuple(hooks)
+
+
+def run(solver, case, writer, progress=True, on_frame=None, before_step=None):
     """Advance ``solver`` to the case's duration, writing frames and gauges.
+
+    Args:
+        solver: a backend's solver (the interface in this module's docstring).
+        case: the ``Case`` it was built from.
+        writer: a ``NetCDFWriter`` for the output file.
+        progress: draw the progress bar.
+        on_frame: a callable ``f(solver, frame)``, or a sequence of them, called after
+            each frame is written with that ``Frame`` (previews, mesh export).
+        before_step: a callable ``f(solver)``, or a sequence of them, called before
+            every step (live control changes the waves there).
 
     Raises:
         SimulationUnstable: a step failed its health check or the step size collapsed;
@@ -113,8 +187,11 @@ def run(solver, case, writer, progress=True, on_frame=None):
     start = _time.perf_counter()
     bar = Progress(duration, progress)
     dts, iters = [], []
+    frame_hooks, step_hooks = _callbacks(on_frame), _callbacks(before_step)
+    written = 0
 
     def frame_out():
+        nonlocal written
         diag = dict(solver.diagnostics())
         diag.update(
             steps=solver.step_index,
@@ -125,11 +202,15 @@ def run(solver, case, writer, progress=True, on_frame=None):
             wall_clock=_time.perf_counter() - start,
         )
         particles = solver.particles() if "particles" in fields else None
-        writer.write_frame(solver.time, collect_frame(solver, surface, fields), diag, particles)
+        arrays = collect_frame(solver, surface, fields)
+        writer.write_frame(solver.time, arrays, diag, particles)
         dts.clear()
         iters.clear()
-        if on_frame is not None:
-            on_frame(solver, diag)
+        frame = Frame(written, solver.time, arrays, diag, solver, surface,
+                      cache={} if particles is None else {"particles": particles})
+        written += 1
+        for hook in frame_hooks:
+            hook(solver, frame)
 
     try:
         if len(surface.gauge_xy):
@@ -137,6 +218,9 @@ def run(solver, case, writer, progress=True, on_frame=None):
         frame_out()
         n_frame = 1
         while solver.time < duration - 1e-9 * duration:
+            # before the step size is chosen: new waves may change the stable step
+            for hook in step_hooks:
+                hook(solver)
             next_frame = min(n_frame * interval, duration)
             dt = min(solver.stable_dt(), spec.time.max_dt, next_frame - solver.time)
             if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:

@@ -120,7 +120,7 @@ class NetCDFWriter:
         command: the command line, for ``history``.
     """
 
-    def __init__(self, path, case, backend, device, fields, warp_version="", command=None):
+    def __init__(self, path, case, backend, device, fields, warp_version="", command=None, resume=None):
         self.path = Path(path)
         self.case = case
         self.fields = tuple(fields)
@@ -131,6 +131,10 @@ class NetCDFWriter:
         self.nx, self.ny, self.nz = dom.shape
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        self._next = {"frame": 0, "gauge": 0, "obs": 0}
+        if resume is not None:
+            self._reopen(resume, f"{now} {command} (resumed)")
+            return
         try:
             ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         except OSError as exc:
@@ -139,6 +143,27 @@ class NetCDFWriter:
             self._define(ds, backend, device, warp_version, f"{now} {command}")
         finally:
             ds.close()
+
+    def _reopen(self, position, history):
+        """Continue a file from a checkpoint's ``position()``: later frames are written over."""
+        try:
+            ds = netCDF4.Dataset(self.path, "a")
+        except OSError as exc:
+            raise UserError(f"cannot reopen output file {self.path} to resume: {exc.strerror or exc}") from None
+        try:
+            stored = getattr(ds, "case", None)
+            if stored is None or stored.strip() != self.case.to_toml().strip():
+                raise UserError(f"{self.path} holds another case than the checkpoint's; give --out the run's own file")
+            if len(ds.dimensions[N.TIME]) < position["frame"]:
+                raise UserError(f"{self.path} has fewer frames than the checkpoint expects: it is not the run's file")
+            ds.history = f"{ds.history}\n{history}"
+        finally:
+            ds.close()
+        self._next = dict(position)
+
+    def position(self):
+        """Where the next frame, gauge sample and particle go (for checkpoints)."""
+        return dict(self._next)
 
     # ---- file layout -------------------------------------------------------------
 
@@ -297,7 +322,7 @@ class NetCDFWriter:
         except OSError as exc:
             raise UserError(f"cannot append to output file {self.path}: {exc.strerror or exc}") from None
         try:
-            n = len(ds.dimensions[N.TIME])
+            n = self._next["frame"]
             ds[N.TIME][n] = time
             for name in self.variables:
                 ds[name][n] = _to_file_order(frame[name])
@@ -306,14 +331,15 @@ class NetCDFWriter:
                 if value is not None and np.isfinite(value):
                     ds[name][n] = value
             if self._gauge_t:
-                m = len(ds.dimensions[N.GAUGE_TIME])
+                m = self._next["gauge"]
                 k = len(self._gauge_t)
                 ds[N.GAUGE_TIME][m : m + k] = self._gauge_t
                 ds[N.GAUGE_ETA][m : m + k, :] = np.ma.masked_invalid(np.stack(self._gauge_eta))
                 self._gauge_t.clear()
                 self._gauge_eta.clear()
+                self._next["gauge"] = m + k
             if "particles" in self.fields:
-                start = len(ds.dimensions[N.OBS])
+                start = self._next["obs"]
                 count = 0
                 if particles is not None:
                     pos, vel = particles["position"], particles["velocity"]
@@ -324,7 +350,9 @@ class NetCDFWriter:
                         ds[name][start : start + count] = vel[:, k]
                 ds[N.FRAME_START][n] = start
                 ds[N.FRAME_COUNT][n] = count
+                self._next["obs"] = start + count
             ds.sync()
+            self._next["frame"] = n + 1
         except OSError as exc:
             raise UserError(f"writing {self.path} failed (disk full?): {exc.strerror or exc}") from None
         finally:

@@ -45,3 +45,13 @@ def test_cuda_requested_without_a_gpu_is_bad_input(tmp_path, capsys):
     status = main(["run", str(CASES / "dam_break_2d.toml"), "--device", "cuda:0", "--out", str(tmp_path / "x.nc")])
     assert status == 2
     assert "no CUDA device" in capsys.readouterr().err
+
+
+def test_a_case_too_big_for_the_device_is_refused_before_allocating(tmp_path, capsys):
+    out = tmp_path / "huge.nc"
+    status = main(["run", str(CASES / "plunging_2d.toml"), "--device", "cpu", "--out", str(out),
+                   "--set", "domain.cell_size=0.0002"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2
+    assert "needs about" in err and "GiB free" in err and "cell_size" in err
+    assert not out.exists()  # nothing half-written under the final name
