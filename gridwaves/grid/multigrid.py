@@ -28,8 +28,11 @@ from .layout import Grid, make_grid
 wp.set_module_options({"enable_backward": False})
 
 PRE_SMOOTH = 2
-COARSEST_SWEEPS = 60  # even: forward and backward sweeps pair up, keeping the V-cycle symmetric
-COARSEST_CELLS = 512  # coarsen until the grid has at most this many cells
+# The coarsest grid (at most COARSEST_CELLS cells) gets this many red-black sweeps, then
+# as many black-red ones, which keeps the V-cycle symmetric. (An exact solve in one
+# thread would walk the cells serially, which on a GPU costs more than these launches.)
+COARSEST_SWEEPS = 10
+COARSEST_CELLS = 512
 GALERKIN_SCALE = 0.5
 
 
@@ -85,25 +88,6 @@ def gauss_seidel_colour(g: Grid, colour: int, diag: wp.array3d(dtype=float), cx:
     d = diag[i, j, k]
     if (i + j + k) % 2 == colour and d != 0.0:
         x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
-
-
-@wp.kernel
-def coarsest_solve(g: Grid, sweeps: int, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
-                   cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
-                   x: wp.array3d(dtype=float)):  # fmt: skip
-    """Symmetric Gauss-Seidel (a forward then a backward lexicographic sweep, repeated) on the
-    tiny coarsest grid, in one thread: one launch instead of hundreds of colour sweeps."""
-    for s in range(sweeps):
-        for n in range(g.nx * g.ny * g.nz):
-            m = n
-            if s % 2 == 1:
-                m = g.nx * g.ny * g.nz - 1 - n
-            k = m % g.nz
-            j = (m // g.nz) % g.ny
-            i = m // (g.nz * g.ny)
-            d = diag[i, j, k]
-            if d != 0.0:
-                x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
 
 
 @wp.func
@@ -281,8 +265,8 @@ class MultigridPCG:
             wp.launch(restrict_sum, dim=nxt.shape, inputs=[lvl.grid, lvl.r, nxt.b], device=self.device)
         last = self.levels[-1]
         last.x.zero_()
-        wp.launch(coarsest_solve, dim=1, inputs=[last.grid, COARSEST_SWEEPS, last.diag, last.cx, last.cy, last.cz,
-                                                 last.b, last.x], device=self.device)  # fmt: skip
+        self._smooth(last, COARSEST_SWEEPS, (0, 1))
+        self._smooth(last, COARSEST_SWEEPS, (1, 0))
         for lvl, nxt in zip(reversed(self.levels[:-1]), reversed(self.levels[1:])):
             wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, nxt.x, lvl.x], device=self.device)
             self._smooth(lvl, PRE_SMOOTH, (1, 0))
