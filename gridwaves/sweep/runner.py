@@ -1,0 +1,315 @@
+"""Running a sweep on dask.distributed: ``gridwaves sweep SWEEP.toml``.
+
+Each member is one dask task. The task starts the member in a fresh process,
+``python -m gridwaves.sweep.member`` (which runs ``gridwaves.simulation.run_case``), and
+waits for it. Why a process per member and not ``run_case`` in the worker itself:
+
+- Warp is imported and initialised only in that process, with the environment the task
+  gives it: ``WARP_CACHE_PATH`` (one kernel cache per worker, so workers that compile at
+  the same time never share a cache directory) and, on a local GPU cluster,
+  ``CUDA_VISIBLE_DEVICES`` (the worker's GPU, which Warp then calls cuda:0). The dask
+  worker never touches CUDA, so nothing depends on how dask starts its processes; the
+  local cluster spawns them anyway (no fork after CUDA initialisation).
+- A member that crashes the process (a segfault, a CUDA error that poisons the context,
+  running out of memory) or runs past the sweep's timeout takes nothing down with it:
+  the worker records it as failed and takes the next member.
+- Every member starts from a clean device, and its GPU memory is returned when it ends.
+
+The process costs a Python and Warp start-up per member (about a second with a warm
+kernel cache), which the timings leave out: ``wall_per_simulated_second`` is measured
+within the run.
+
+Members already finished in the sweep folder (completed or broke, with a file that
+reaches the case duration; unstable, with its file) are not run again, so an interrupted
+sweep resumes where it stopped; failed members run again. The summary is rewritten
+after every member.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+from ..errors import UserError
+from . import status as S
+from .spec import load_sweep
+from .summary import MEMBERS_DIR, SUMMARY_NAME, build_summary, member_paths, write_summary
+
+# how long to wait for a scheduler (and for its first worker) before telling the user
+CONNECT_TIMEOUT_S = 10
+LOG_TAIL_LINES = 8
+
+
+def worker_cache_dir(slot):
+    """The Warp kernel cache of one worker slot.
+
+    Under ``$WARP_CACHE_PATH`` when that is set, else under ``~/.cache/gridwaves``
+    (``$XDG_CACHE_HOME`` honoured), in ``sweep-workers/<host>-<slot>``. It outlives the
+    sweep, so the next sweep on this machine starts with compiled kernels.
+    """
+    root = os.environ.get("WARP_CACHE_PATH")
+    if root is None:
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gridwaves"
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{platform.node()}-{slot}")
+    return Path(root) / "sweep-workers" / name
+
+
+def _worker_slot():
+    """The name of the dask worker running this task ("local" outside dask)."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().name)
+    except (ImportError, ValueError):
+        return "local"
+
+
+def _log_tail(path):
+    try:
+        lines = Path(path).read_text(errors="replace").splitlines()
+    except OSError:
+        return "(no log)"
+    return " | ".join(line.strip() for line in lines[-LOG_TAIL_LINES:] if line.strip()) or "(empty log)"
+
+
+def execute_member(task):
+    """Run one member in its own process and return its status record (the dask task).
+
+    Args:
+        task: dict with ``id``, ``case``, ``output``, ``record``, ``log`` (paths),
+            ``backend``, ``device`` (or None), ``timeout`` (s or None), ``gpu_of_worker``
+            (worker name -> CUDA_VISIBLE_DEVICES entry, local GPU clusters only) and
+            ``parameters``.
+
+    Returns:
+        The record, as also written to ``task["record"]``. Never raises for a member
+        that goes wrong: that is a ``failed`` record.
+    """
+    slot = _worker_slot()
+    env = dict(os.environ)
+    env["WARP_CACHE_PATH"] = str(worker_cache_dir(slot))
+    gpu_of_worker = task.get("gpu_of_worker")
+    if gpu_of_worker:
+        env["CUDA_VISIBLE_DEVICES"] = gpu_of_worker[slot]
+    for name in ("output", "record"):
+        Path(task[name]).unlink(missing_ok=True)  # a fresh start: the writer and the resume check see no old run
+    record = None
+    start = time.monotonic()
+    if not Path(task["case"]).is_file():
+        reason = (f"the member's case {task['case']} is not visible on worker {slot} ({platform.node()}); "
+                  "the sweep folder must be on a filesystem the workers share")  # fmt: skip
+    else:
+        cmd = [sys.executable, "-m", "gridwaves.sweep.member", task["case"], "--backend", task["backend"],
+               "--out", task["output"], "--status", task["record"]]  # fmt: skip
+        if task["device"] is not None:
+            cmd += ["--device", task["device"]]
+        try:
+            with open(task["log"], "w") as log:
+                proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                                      timeout=task["timeout"])  # fmt: skip
+        except subprocess.TimeoutExpired:
+            reason = f"ran past the sweep's timeout of {task['timeout']:g} s and was stopped"
+        else:
+            record = S.read_record(task["record"])
+            reason = (f"the member process exited with status {proc.returncode} without a record; "
+                      f"end of {task['log']}: {_log_tail(task['log'])}")  # fmt: skip
+    if record is None:
+        record = {"status": S.FAILED, "reason": reason}
+        info = S.inspect_output(task["output"], task["duration"])
+        if info is not None:
+            record.update({k: v for k, v in info.items() if k != "complete"})
+    record.update(member=task["id"], backend=task["backend"], parameters=task["parameters"], worker=slot,
+                  duration=task["duration"], process_seconds=round(time.monotonic() - start, 3),
+                  command=task["command"])  # fmt: skip
+    S.write_record(task["record"], record)
+    return record
+
+
+def _visible_gpus():
+    """CUDA_VISIBLE_DEVICES entries of this machine's GPUs, found by Warp in a short-lived process.
+
+    The sweep's own process stays free of CUDA: it only schedules.
+    """
+    probe = "from gridwaves.device import init_warp; print(init_warp().get_cuda_device_count())"
+    env = dict(os.environ, WARP_CACHE_PATH=str(worker_cache_dir("probe")))
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines or not lines[-1].isdigit():
+        raise UserError(f"could not count this machine's GPUs with Warp (exit status {proc.returncode}: "
+                        f"{proc.stderr.strip()[-300:]}); set device = \"cpu\" in the sweep file to use the CPU")
+    count = int(lines[-1])
+    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+    ids = [v.strip() for v in visible.split(",") if v.strip()] if visible else [str(i) for i in range(count)]
+    return ids[:count]
+
+
+def _cpu_count():
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def _cluster(spec, scheduler, workers):
+    """A dask client, the member device, the worker -> GPU map (local GPU clusters) and a description."""
+    from distributed import Client
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise UserError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc}); start one "
+                            "with `dask scheduler` and workers with `dask worker ADDRESS --nthreads 1`, or leave "
+                            "--scheduler out for a local cluster") from None  # fmt: skip
+        try:
+            try:
+                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            except TimeoutError:
+                raise UserError(f"--scheduler {scheduler}: the scheduler has no workers; start them with "
+                                f"`dask worker {scheduler} --nthreads 1` (one per GPU)") from None  # fmt: skip
+            device = {"auto": None, "cpu": "cpu", "cuda": "cuda"}[spec.device]
+            n = len(client.scheduler_info()["workers"])
+            yield client, device, None, f"the dask cluster at {scheduler} ({n} worker{'s' if n != 1 else ''})"
+        finally:
+            client.close()
+        return
+
+    import dask
+    from distributed import LocalCluster
+
+    gpus = [] if spec.device == "cpu" else _visible_gpus()
+    if spec.device == "cuda" and not gpus:
+        raise UserError(f"sweep file {spec.path}: device = \"cuda\" but Warp finds no CUDA device here; "
+                        "use device = \"cpu\" or \"auto\"")  # fmt: skip
+    if gpus:
+        n = workers or len(gpus) * spec.workers_per_gpu
+        gpu_of_worker = {str(i): gpus[i % len(gpus)] for i in range(n)}
+        device, what = "cuda:0", f"{n} worker{'s' if n != 1 else ''} on {len(gpus)} GPU{'s' if len(gpus) != 1 else ''}"
+    else:
+        # Warp runs a CPU kernel on one thread, so one member per core
+        n = workers or _cpu_count()
+        gpu_of_worker, device, what = None, "cpu", f"{n} CPU worker{'s' if n != 1 else ''}"
+    # spawn, not fork: the safe way whatever the parent has initialised (dask's default, made explicit)
+    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               memory_limit=0, silence_logs=logging.ERROR)  # fmt: skip
+    try:
+        with Client(cluster) as client:
+            yield client, device, gpu_of_worker, f"a local cluster of {what}"
+    finally:
+        cluster.close()
+
+
+def _prepare_folder(out_dir, spec):
+    try:
+        (out_dir / MEMBERS_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out_dir}: cannot create the sweep folder: {exc.strerror or exc}") from None
+    if not os.access(out_dir, os.W_OK):
+        raise UserError(f"--out {out_dir}: the folder is not writable")
+    (out_dir / "sweep.toml").write_text(spec.text)
+
+
+def _command(member, files):
+    """The ``gridwaves run`` command that repeats a member by hand."""
+    return f"gridwaves run {files['case']} --backend {member.backend} --out {files['output']}"
+
+
+def _line(done, total, member, record):
+    seconds = record.get("process_seconds")
+    took = f" ({seconds:.0f} s)" if seconds is not None else ""
+    why = f": {record['reason']}" if record.get("reason") else ""
+    return f"[{done}/{total}] {record['status']:<9} {member.label}{took}{why}"
+
+
+def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
+    """Run a sweep file's members on dask.distributed and write its summary.
+
+    Args:
+        path: the sweep file (TOML, docs/sweeps.md).
+        scheduler: address of a running dask scheduler (``tcp://host:8786``); None
+            starts a local cluster: one worker per GPU (times the file's
+            ``workers_per_gpu``), or one per CPU core when there is no GPU or the file
+            says device = "cpu".
+        workers: worker count of the local cluster (not with ``scheduler``).
+        out: the sweep folder; default ``./<sweep name>``.
+        echo: where progress lines go.
+
+    Returns:
+        Path of the summary (``summary.nc`` in the sweep folder).
+
+    Raises:
+        UserError: a bad sweep file, folder or worker count, or an unreachable scheduler.
+    """
+    spec = load_sweep(path)
+    if workers is not None and scheduler is not None:
+        raise UserError("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
+                        "the members: give one or the other")  # fmt: skip
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers {workers}: must be at least 1")
+    out_dir = Path(out).resolve() if out is not None else Path.cwd() / spec.name
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"--out {out_dir}: exists and is not a folder")
+    _prepare_folder(out_dir, spec)
+    summary_path = out_dir / SUMMARY_NAME
+
+    runs = spec.unique_members()
+    records, todo = {}, []
+    for m in runs:
+        files = member_paths(out_dir, m)
+        text = m.case.to_toml()
+        if not files["case"].is_file() or files["case"].read_text() != text:
+            files["case"].write_text(text)
+        record = S.read_record(files["record"])
+        if S.is_finished(record, files["output"], m.case.spec.time.duration):
+            records[m.id] = record
+        else:
+            records[m.id] = None
+            todo.append(m)
+    write_summary(build_summary(spec, records, out_dir), summary_path)
+    echo(f"sweep {spec.name}: {len(spec.members)} cells, {len(runs)} runs; "
+         f"{len(runs) - len(todo)} finished before, {len(todo)} to run; folder {out_dir}")  # fmt: skip
+
+    if todo:
+        from distributed import as_completed
+
+        with _cluster(spec, scheduler, workers) as (client, device, gpu_of_worker, what):
+            echo(f"running on {what}")
+            futures = {}
+            for m in todo:
+                files = member_paths(out_dir, m)
+                task = {"id": m.id, "backend": m.backend, "device": device, "timeout": spec.timeout,
+                        "gpu_of_worker": gpu_of_worker, "parameters": m.parameters,
+                        "duration": m.case.spec.time.duration, "command": _command(m, files),
+                        **{k: str(v) for k, v in files.items()}}  # fmt: skip
+                # a fresh key per submission: a long-lived scheduler must not answer with an old result
+                key = f"gridwaves-member-{m.id}-{uuid.uuid4().hex[:8]}"
+                futures[client.submit(execute_member, task, key=key, pure=False)] = (m, files)
+            for done, future in enumerate(as_completed(futures), 1):
+                m, files = futures[future]
+                try:
+                    record = future.result()
+                except Exception as exc:  # the worker died under it: record it and go on
+                    record = {"status": S.FAILED, "reason": f"its dask worker was lost ({type(exc).__name__}: {exc})",
+                              "member": m.id, "backend": m.backend, "parameters": m.parameters}  # fmt: skip
+                    S.write_record(files["record"], record)
+                records[m.id] = record
+                write_summary(build_summary(spec, records, out_dir), summary_path)
+                echo(_line(done, len(todo), m, record))
+
+    counts = {}
+    for m in runs:
+        status = (records[m.id] or {}).get("status", S.PENDING)
+        counts[status] = counts.get(status, 0) + 1
+    echo(f"sweep {spec.name}: " + ", ".join(f"{counts[s]} {s}" for s in S.STATUSES if s in counts)
+         + f"; wrote {summary_path}")  # fmt: skip
+    return summary_path
