@@ -112,7 +112,7 @@ class SphSolver:
         self.solids = make_solids(case, self.device)
         self.clearance = CLEARANCE * self.spacing
         self.normal_step = 0.01 * self.spacing
-        self.waves = load_waves(case)
+        self.waves = tuple(load_waves(case))
         self.wave_table = upload_waves(self.waves, self.device)
         self.sponges = sponge_table(case, self.device)
         self.plane = wp.vec3(1.0, 0.0 if self.dimensions == 2 else 1.0, 1.0)
@@ -148,9 +148,13 @@ class SphSolver:
         if capture is None:
             capture = self.device.is_cuda and wp.is_mempool_enabled(self.device) and wp.is_conditional_graph_supported()
         if capture:
-            with wp.ScopedCapture(device=self.device) as cap:
-                self._advance()
-            self._graph = cap.graph
+            self._capture()
+
+    def _capture(self):
+        """Record one step as a graph (nothing runs until it is launched)."""
+        with wp.ScopedCapture(device=self.device) as cap:
+            self._advance()
+        self._graph = cap.graph
 
     # ---- the step ---------------------------------------------------------------
 
@@ -322,6 +326,13 @@ class SphSolver:
         wp.launch(particle_pressures, dim=f.count,
                   inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
         return self.sampler.fields(f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume, self.kernel)
+
+    def set_waves(self, waves):
+        """Use ``waves`` (resolved gridwaves.waves.Wave objects) from the next step on."""
+        self.waves = tuple(waves)
+        self.wave_table = upload_waves(self.waves, self.device)
+        if self._graph is not None:  # the graph holds the old table's arrays
+            self._capture()
 
     def indicator(self):
         """0.5 - colour field at the cell centres, (nx, ny, nz)."""

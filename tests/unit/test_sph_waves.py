@@ -10,7 +10,7 @@ from gridwaves.case import load_case
 from gridwaves.device import init_warp
 from gridwaves.sph.seeding import seed_fluid
 from gridwaves.sph.solver import SphSolver
-from gridwaves.waves import evaluate
+from gridwaves.waves import evaluate, load_waves
 
 wp = init_warp()
 CASES = Path(__file__).resolve().parents[2] / "cases"
@@ -44,3 +44,21 @@ def test_particle_wave_acceleration_matches_reference(t):
     # z0 is each particle's initial height
     seeded, _, _ = seed_fluid(case, s.spacing)
     np.testing.assert_allclose(z0, seeded[f.ident.numpy(), 2], atol=1e-6)
+
+
+def test_set_waves_takes_effect_in_captured_steps(cpu):
+    case = load_case(CASES / "plunging_2d.toml", ["domain.cell_size=0.02", "domain.length=3.0", "sponge.0.width=0.5"])
+    waves = load_waves(case)
+
+    def run(capture, *replacements):
+        s = SphSolver(case, cpu, capture=capture)
+        for w in replacements:
+            s.set_waves(w)
+        s.time = 0.5  # the wave's height curve has reached 1
+        for _ in range(5):
+            s.step(2e-3)
+        return s.particles()["position"]
+
+    replaced = run(True, (), waves)  # captured twice over: the graph must hold the last table
+    assert np.abs(replaced - run(False)).max() < 1e-6
+    assert np.abs(replaced - run(True, ())).max() > 1e-5  # and the wave does move the water
