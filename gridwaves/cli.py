@@ -49,6 +49,17 @@ def build_parser():
     p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver (default: grid)")
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
     p.add_argument("--out", default=None, help="output file (default: <case name>_<backend>.nc here)")
+    p.add_argument("--no-preview", dest="preview", action="store_false",
+                   help="draw no previews (default: PNGs in <out stem>_preview/ and an animation <out stem>.gif)")
+    p.add_argument("--preview-every", type=int, default=None, metavar="N",
+                   help="frames between previews (default: about 40 previews in a run)")
+    p.add_argument("--export-mesh", action="store_true",
+                   help="write the free surface of every frame as a PLY mesh in <out stem>_mesh/")
+    p.add_argument("--export-particles", action="store_true",
+                   help="write the particles of every frame as PLY in <out stem>_particles/")
+    p.add_argument("--control", default=None, metavar="FILE",
+                   help="live control: re-read the [[wave]] tables of FILE whenever it changes and use them from "
+                        "the next step (created from the case when missing); writes <out stem>_replay.toml")  # fmt: skip
 
     p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
@@ -116,9 +127,15 @@ def cmd_run(args):
 
     case = load_case(args.case, args.overrides)
     out = _writable_output(args.out or f"{case.name}_{args.backend}.nc")
+    if args.preview_every is not None and args.preview_every < 1:
+        raise UserError(f"--preview-every {args.preview_every}: must be at least 1 (frames)")
+    if args.control is not None:
+        _writable_output(args.control, "--control")
     from .simulation import run_case
 
-    run_case(case, backend=args.backend, device=args.device, out_path=out)
+    run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
+             preview_every=args.preview_every, export_mesh=args.export_mesh, export_particles=args.export_particles,
+             control=args.control)  # fmt: skip
     return EXIT_OK
 
 

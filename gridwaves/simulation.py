@@ -28,6 +28,7 @@ import importlib
 import math
 import time as _time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -245,8 +246,35 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None):
         bar.close()
 
 
-def run_case(case, backend, device=None, out_path=None, progress=True):
-    """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command)."""
+def sibling(out_path, suffix):
+    """A path next to the output file: ``<out stem><suffix>``, e.g. ``run_preview`` or ``run_replay.toml``."""
+    out_path = Path(out_path)
+    return out_path.with_name(out_path.stem + suffix)
+
+
+def run_case(case, backend, device=None, out_path=None, progress=True, previews=True, preview_every=None,
+             export_mesh=False, export_particles=False, control=None):  # fmt: skip
+    """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command).
+
+    Everything but the output file goes next to it, named after its stem:
+
+    Args:
+        case: the ``Case``.
+        backend: "grid" or "sph".
+        device: Warp device name, or None for the first GPU, else the CPU.
+        out_path: the NetCDF file.
+        progress: draw the progress bar.
+        previews: draw PNG previews into ``<stem>_preview/`` and an animation ``<stem>.gif``
+            (or ``.mp4``) at the end.
+        preview_every: frames between previews; default about 40 previews a run.
+        export_mesh: write the free surface of every frame to ``<stem>_mesh/frame_NNNN.ply``.
+        export_particles: write the particles of every frame to ``<stem>_particles/frame_NNNN.ply``.
+        control: a live-control file (``gridwaves.control``); the run then writes the
+            replay case ``<stem>_replay.toml``.
+
+    Returns:
+        The solver, in its final state.
+    """
     import warp as wp
 
     from .device import device_description, resolve_device
@@ -258,11 +286,45 @@ def run_case(case, backend, device=None, out_path=None, progress=True):
         writer = NetCDFWriter(out_path, case, backend, device_description(dev), case.spec.output.fields,
                               warp_version=wp.config.version)  # fmt: skip
         print(f"gridwaves: {backend} backend on {device_description(dev)}, writing {out_path}")
+        on_frame, before_step, notes = [], [], []
+        preview = live = None
+        if previews:
+            from .output.previews import Previews
+
+            preview = Previews(case, sibling(out_path, "_preview"), sibling(out_path, ""), preview_every)
+            on_frame.append(preview)
+            notes.append(f"previews every {preview.every} frame(s) in {preview.folder}")
+        if export_mesh:
+            from .output.meshes import MeshExport
+
+            on_frame.append(MeshExport(case, sibling(out_path, "_mesh")))
+            notes.append(f"surface meshes in {sibling(out_path, '_mesh')}")
+        if export_particles:
+            from .output.meshes import ParticleExport
+
+            on_frame.append(ParticleExport(case, sibling(out_path, "_particles")))
+            notes.append(f"particles in {sibling(out_path, '_particles')}")
+        if control is not None:
+            from .control import LiveControl
+
+            live = LiveControl(control, case, out_path)
+            before_step.append(live)
+            notes.append(f"watching {control} for wave changes")
+        if notes:
+            print("gridwaves: " + "; ".join(notes))
         try:
-            run(solver, case, writer, progress=progress)
+            run(solver, case, writer, progress=progress, on_frame=on_frame, before_step=before_step)
         except SimulationUnstable as exc:
             raise SimulationUnstable(
                 exc.cause + f"; {out_path} keeps the frames written before", exc.time, exc.step, exc.location
             ) from None
+        finally:
+            # what a run leaves is worth keeping when it stops early: the animation of the
+            # frames so far, and the changes made to it
+            if preview is not None and (movie := preview.close()) is not None:
+                print(f"gridwaves: wrote {movie}")
+            if live is not None:
+                print(f"gridwaves: wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
+                      f"({len(live.changes)} change(s))")  # fmt: skip
     print(f"gridwaves: done, {solver.step_index} steps, wrote {out_path}")
     return solver
