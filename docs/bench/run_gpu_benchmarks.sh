@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The benchmarks quoted in the README, as run on the GPU machine (one H100 or H200).
+# Usage: docs/bench/run_gpu_benchmarks.sh OUTDIR [grid|sph|all]   (gridwaves importable, a CUDA device)
+set -uo pipefail
+out=${1:?give an output folder}
+what=${2:-all}
+mkdir -p "$out"
+g="python -m gridwaves"
+if [ "$what" != sph ]; then
+  # pressure-solver iterations under refinement (2D), then the 3D grid solver per phase
+  for n in 64 128 256; do timeout 120 $g bench --backend grid --dim 2 --size "$n" --steps 10 --json "$out/grid_2d_$n.json" | tail -2; done
+  for n in 64 128 256; do
+    timeout 200 $g bench --backend grid --size "$n" --steps 10 --json "$out/grid_3d_${n}_band.json" | head -12
+    timeout 200 $g bench --backend grid --size "$n" --steps 10 --set 'grid.narrow_band="off"' --json "$out/grid_3d_${n}_full.json" | head -12
+  done
+fi
+if [ "$what" != grid ]; then
+  # SPH against Warp's own example at the same particle counts
+  for n in 255000 1000000; do timeout 240 $g bench --backend sph --particles "$n" --steps 20 --json "$out/sph_$n.json" | tail -32; done
+fi
