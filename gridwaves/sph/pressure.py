@@ -48,6 +48,8 @@ from __future__ import annotations
 
 import warp as wp
 
+from .. import reduce
+
 from .boundary import BoundarySamples
 from .density import divergence_at, predict_source
 from .integration import CLOCK_DT, CLOCK_WARM
@@ -229,7 +231,7 @@ def begin_solve(slot: int, iterations: wp.array(dtype=int), keep_going: wp.array
 
 @wp.kernel
 def check_convergence(
-    error_sum: wp.array(dtype=float),
+    error_sum: wp.array(dtype=wp.float64),
     count: int,
     tolerance: float,
     min_iterations: int,
@@ -243,7 +245,7 @@ def check_convergence(
     tolerance, and the limit is not reached."""
     it = iterations[slot] + 1
     iterations[slot] = it
-    mean = error_sum[0] / float(count)
+    mean = float(error_sum[0] / wp.float64(count))
     mean_error[slot] = mean
     go = int(0)
     if (it < min_iterations or mean > tolerance) and it < max_iterations:
@@ -294,7 +296,7 @@ class PressureSolver:
         self.error = wp.zeros(n, dtype=float, device=device)
         self.iterations = wp.zeros(2, dtype=int, device=device)
         self.mean_error = wp.zeros(2, dtype=float, device=device)
-        self._error_sum = wp.zeros(1, dtype=float, device=device)
+        self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
 
     def correct_density(self):
@@ -340,7 +342,10 @@ class PressureSolver:
             wp.launch(jacobi_update, dim=f.count,
                       inputs=[*self._geometry(), self.clock, f.accel, self.source, f.factor, int(min_neighbours),
                               self.omega, compression_only, kappa, self.error], device=dev)  # fmt: skip
-            wp.utils.array_sum(self.error, out=self._error_sum)
+            # gridwaves.reduce allocates nothing (wp.utils.array_sum does, which a CUDA
+            # conditional graph body may not) and sums in float64
+            self._error_sum.zero_()
+            reduce.total(self.error, self._error_sum)
             wp.launch(check_convergence, dim=1,
                       inputs=[self._error_sum, f.count, float(tolerance), min_iterations, self.max_iterations, slot,
                               self.iterations, self.mean_error, self._keep_going], device=dev)  # fmt: skip
