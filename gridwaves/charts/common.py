@@ -14,7 +14,7 @@ BACKEND_MARKERS = {"grid": "o", "sph": "s"}
 # units of the case keys that sweeps commonly vary, by their last path part
 UNITS = {"height": "m", "depth": "m", "celerity": "m/s", "omega": "m per step", "omega_dt": "s", "cell_size": "m",
          "spacing": "m", "cfl": "cells or spacings per step", "max_dt": "s", "duration": "s", "lambda_x": "1/s",
-         "lambda_z": "1/s²", "flip_ratio": "", "band_cells": "cells", "level": "m", "x_break": "m", "x_shoal": "m"}  # fmt: skip
+         "lambda_z": "1/s²", "band_cells": "cells", "level": "m", "x_break": "m", "x_shoal": "m"}
 
 
 def load(sweep_dir):

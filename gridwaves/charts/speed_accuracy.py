@@ -202,7 +202,13 @@ def _scale(ax, axis, values):
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v) & (v > 0)]
     if v.size and v.max() / v.min() >= 10:
+        from matplotlib.ticker import FuncFormatter
+
         (ax.set_xscale if axis == "x" else ax.set_yscale)("log")
+        plain = FuncFormatter(lambda value, _: f"{value:g}")
+        which = ax.xaxis if axis == "x" else ax.yaxis
+        which.set_major_formatter(plain)
+        which.set_minor_formatter(plain)
 
 
 def _draw_panel(ax, sub, column, pareto_column, refs, ylabel):

@@ -213,7 +213,7 @@ def chart_stability(sweep_dir):
     limits_x, limits_y = _limits(ds, x), _limits(ds, y) if y else []
     panels = len(backends) + (1 if len(backends) == 2 else 0)
     height = 4.2 + 0.5 * max(len(values_y), 1)
-    fig = Figure(figsize=(max(5.5, 0.7 * len(values_x) + 2.5) * panels, height), layout="constrained")
+    fig = Figure(figsize=(max(6.5, 0.7 * len(values_x) + 2.5) * panels, height), layout="constrained")
     axes = fig.subplots(1, panels, squeeze=False)[0]
     outcomes = {}
     for ax, backend in zip(axes, backends):
@@ -225,7 +225,7 @@ def chart_stability(sweep_dir):
         limit_lines, notes = _draw_limits(ax, limits_x, limits_y)
         ax.set_title(f"{backend} backend")
     fig.legend(handles=[Patch(facecolor=OUTCOME_COLOURS[o], edgecolor="k", label=f"{OUTCOME_LETTERS[o]}: {o}")
-                        for o in OUTCOME_ORDER] + limit_lines, loc="outside lower left", ncols=2,
+                        for o in OUTCOME_ORDER] + limit_lines, loc="outside lower left", ncols=2 if panels > 1 else 1,
                fontsize="small")  # fmt: skip
     if len(backends) == 2:
         a, b = backends

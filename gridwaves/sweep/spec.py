@@ -173,7 +173,9 @@ def check_key_path(tree, key, where):
             if not isinstance(part, int):
                 raise UserError(f"{where}: key '{key}': {at} is a list; give an entry number, e.g. {at}.0")
             if part >= len(node):
-                raise UserError(f"{where}: key '{key}': the base case has {len(node)} in {at}, numbered from 0")
+                n = len(node)
+                raise UserError(f"{where}: key '{key}': the base case has {n} {'entry' if n == 1 else 'entries'} "
+                                f"in {at}, numbered from 0")  # fmt: skip
         elif isinstance(node, dict):
             if part not in node:
                 names = sorted(str(k) for k in node)
@@ -211,7 +213,8 @@ def _value_list(values, where):
         raise UserError(f"{where}: values must be numbers, strings or booleans (got {bad!r}); "
                         "lists and tables go in [set], which every member shares")  # fmt: skip
     if len(kinds) > 1:
-        raise UserError(f"{where}: values mix {' and '.join(sorted(kinds))}s ({values!r}); use one kind")
+        mixed = " and ".join(k + "s" for k in sorted(kinds))
+        raise UserError(f"{where}: values mix {mixed} ({values!r}); use one kind")
     for a, b in itertools.combinations(values, 2):
         if a == b:
             raise UserError(f"{where}: value {_show(a)} appears twice")
@@ -345,11 +348,6 @@ def load_sweep(path) -> SweepSpec:
         axes.append(Axis(BACKEND_KEY, (BACKEND_KEY,), ((backend,),)))
     seen_keys, seen_names = {}, {}
     for i, a in enumerate(axes):
-        if a.name in RESERVED_NAMES:
-            raise UserError(f"{where}: axis {i}: the name {a.name!r} is taken by the summary; choose another name")
-        if a.name in seen_names:
-            raise UserError(f"{where}: axes {seen_names[a.name]} and {i} are both named {a.name!r}")
-        seen_names[a.name] = i
         for k in a.keys:
             if k in seen_keys:
                 raise UserError(f"{where}: key '{k}' is in axes {seen_keys[k]} and {i}; a key belongs to one axis "
@@ -360,6 +358,12 @@ def load_sweep(path) -> SweepSpec:
             # a zipped key names a coordinate along its axis, so it must not be another axis's name
             if k != a.name and k in [b.name for b in axes]:
                 raise UserError(f"{where}: key '{k}' of axis {i} is also the name of another axis")
+    for i, a in enumerate(axes):
+        if a.name in RESERVED_NAMES:
+            raise UserError(f"{where}: axis {i}: the name {a.name!r} is taken by the summary; choose another name")
+        if a.name in seen_names:
+            raise UserError(f"{where}: axes {seen_names[a.name]} and {i} are both named {a.name!r}")
+        seen_names[a.name] = i
 
     members = _expand(base_raw, case_path, fixed, axes, where)
     if not all("eta" in m.case.spec.output.fields for m in members):

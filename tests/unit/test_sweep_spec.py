@@ -158,3 +158,16 @@ def test_base_case_path_is_relative_to_the_sweep_file(tmp_path):
                                  case="../cases/plunge.toml"))  # fmt: skip
     assert spec.case_path == (tmp_path / "cases" / "plunge.toml").resolve()
     assert spec.members[0].case.name == "plunge"
+
+
+@pytest.mark.parametrize("name, shape, members", [
+    ("dam_break_resolution", (4, 2), 8),
+    ("plunging_resolution", (4, 2), 8),
+    ("stability_height_speed", (6, 5, 2), 60),
+    ("stability_cfl", (6, 3, 2), 36),
+])  # fmt: skip
+def test_shipped_sweep_files_expand_to_valid_members(name, shape, members):
+    spec = load_sweep(CASES / "sweeps" / f"{name}.toml")
+    assert spec.name == name and spec.shape == shape
+    assert len(spec.unique_members()) == members  # no two cells are the same run
+    assert {m.backend for m in spec.members} == {"grid", "sph"}
