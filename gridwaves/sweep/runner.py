@@ -231,6 +231,33 @@ def _line(done, total, member, record):
     return f"[{done}/{total}] {record['status']:<9} {member.label}{took}{why}"
 
 
+def _run_members(client, todo, spec, out_dir, placement, records, summary_path, echo):
+    """Submit the members to run, record each as it ends and rewrite the summary after each."""
+    from distributed import as_completed
+
+    device, gpu_of_worker = placement
+    futures = {}
+    for m in todo:
+        files = member_paths(out_dir, m)
+        task = {"id": m.id, "backend": m.backend, "device": device, "timeout": spec.timeout,
+                "gpu_of_worker": gpu_of_worker, "parameters": m.parameters, "duration": m.case.spec.time.duration,
+                "command": _command(m, files), **{k: str(v) for k, v in files.items()}}  # fmt: skip
+        # a fresh key per submission: a long-lived scheduler must not answer with an old result
+        key = f"gridwaves-member-{m.id}-{uuid.uuid4().hex[:8]}"
+        futures[client.submit(execute_member, task, key=key, pure=False)] = (m, files)
+    for done, future in enumerate(as_completed(futures), 1):
+        m, files = futures[future]
+        try:
+            record = future.result()
+        except Exception as exc:  # the worker died under it: record it and go on
+            record = {"status": S.FAILED, "reason": f"its dask worker was lost ({type(exc).__name__}: {exc})",
+                      "member": m.id, "backend": m.backend, "parameters": m.parameters}  # fmt: skip
+            S.write_record(files["record"], record)
+        records[m.id] = record
+        write_summary(build_summary(spec, records, out_dir), summary_path)
+        echo(_line(done, len(todo), m, record))
+
+
 def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
     """Run a sweep file's members on dask.distributed and write its summary.
 
@@ -259,52 +286,33 @@ def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
     out_dir = Path(out).resolve() if out is not None else Path.cwd() / spec.name
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"--out {out_dir}: exists and is not a folder")
-    _prepare_folder(out_dir, spec)
     summary_path = out_dir / SUMMARY_NAME
-
     runs = spec.unique_members()
     records, todo = {}, []
     for m in runs:
         files = member_paths(out_dir, m)
-        text = m.case.to_toml()
-        if not files["case"].is_file() or files["case"].read_text() != text:
-            files["case"].write_text(text)
         record = S.read_record(files["record"])
         if S.is_finished(record, files["output"], m.case.spec.time.duration):
             records[m.id] = record
         else:
             records[m.id] = None
             todo.append(m)
-    write_summary(build_summary(spec, records, out_dir), summary_path)
     echo(f"sweep {spec.name}: {len(spec.members)} cells, {len(runs)} runs; "
          f"{len(runs) - len(todo)} finished before, {len(todo)} to run; folder {out_dir}")  # fmt: skip
 
-    if todo:
-        from distributed import as_completed
-
-        with _cluster(spec, scheduler, workers) as (client, device, gpu_of_worker, what):
+    with contextlib.ExitStack() as stack:
+        # the cluster first: an unreachable scheduler is reported before anything is written
+        if todo:
+            client, device, gpu_of_worker, what = stack.enter_context(_cluster(spec, scheduler, workers))
+        _prepare_folder(out_dir, spec)
+        for m in runs:
+            case_file, text = member_paths(out_dir, m)["case"], m.case.to_toml()
+            if not case_file.is_file() or case_file.read_text() != text:
+                case_file.write_text(text)
+        write_summary(build_summary(spec, records, out_dir), summary_path)
+        if todo:
             echo(f"running on {what}")
-            futures = {}
-            for m in todo:
-                files = member_paths(out_dir, m)
-                task = {"id": m.id, "backend": m.backend, "device": device, "timeout": spec.timeout,
-                        "gpu_of_worker": gpu_of_worker, "parameters": m.parameters,
-                        "duration": m.case.spec.time.duration, "command": _command(m, files),
-                        **{k: str(v) for k, v in files.items()}}  # fmt: skip
-                # a fresh key per submission: a long-lived scheduler must not answer with an old result
-                key = f"gridwaves-member-{m.id}-{uuid.uuid4().hex[:8]}"
-                futures[client.submit(execute_member, task, key=key, pure=False)] = (m, files)
-            for done, future in enumerate(as_completed(futures), 1):
-                m, files = futures[future]
-                try:
-                    record = future.result()
-                except Exception as exc:  # the worker died under it: record it and go on
-                    record = {"status": S.FAILED, "reason": f"its dask worker was lost ({type(exc).__name__}: {exc})",
-                              "member": m.id, "backend": m.backend, "parameters": m.parameters}  # fmt: skip
-                    S.write_record(files["record"], record)
-                records[m.id] = record
-                write_summary(build_summary(spec, records, out_dir), summary_path)
-                echo(_line(done, len(todo), m, record))
+            _run_members(client, todo, spec, out_dir, (device, gpu_of_worker), records, summary_path, echo)
 
     counts = {}
     for m in runs:

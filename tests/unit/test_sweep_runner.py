@@ -43,6 +43,7 @@ def test_unreachable_scheduler_is_a_user_error(sweep, tmp_path, monkeypatch):
         runner.run_sweep(sweep, scheduler=address, out=tmp_path / "out", echo=lambda line: None)
     assert f"--scheduler {address}: cannot reach a dask scheduler" in str(info.value)
     assert "dask scheduler" in str(info.value)
+    assert not (tmp_path / "out").exists()  # reported before anything was written
 
 
 @pytest.mark.parametrize("kw, words", [
@@ -107,3 +108,16 @@ def test_worker_cache_dirs_are_per_worker(monkeypatch, tmp_path):
     monkeypatch.delenv("WARP_CACHE_PATH")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert runner.worker_cache_dir("0").parent == tmp_path / "xdg" / "gridwaves" / "sweep-workers"
+
+
+def test_command_functions_pass_their_arguments_on(sweep, tmp_path):
+    from argparse import Namespace
+
+    from gridwaves.sweep.commands import main_chart, main_sweep
+
+    with pytest.raises(UserError, match="--workers 0: must be at least 1"):
+        main_sweep(Namespace(sweep=str(sweep), scheduler=None, workers=0, out=str(tmp_path / "out")))
+    with pytest.raises(UserError, match="sweep folder .*nowhere not found"):
+        main_chart(Namespace(chart="stability", sweep_dir=str(tmp_path / "nowhere")))
+    with pytest.raises(UserError, match="has no summary.nc"):
+        main_chart(Namespace(chart="speed-accuracy", sweep_dir=str(tmp_path)))
