@@ -88,7 +88,11 @@ class Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=duration, unit="s sim", mininterval=0.5, leave=True,
+            import sys
+
+            # redrawn twice a second on a terminal; in a log file, a line every 30 s
+            every = 0.5 if sys.stderr.isatty() else 30.0
+            self.bar = tqdm(total=duration, unit="s sim", mininterval=every, leave=True,
                             bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")  # fmt: skip
 
     def update(self, t, steps, wall):
