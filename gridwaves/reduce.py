@@ -1,4 +1,4 @@
-"""Block reductions in Warp: dot products and maxima accumulated in float64.
+"""Block reductions in Warp: sums and dot products accumulated in float64, and maxima.
 
 ``wp.utils.array_inner`` accumulates float32 in float32, which loses the digits a
 pressure solve to 1e-5 needs on millions of cells. Each block here sums a chunk in
@@ -31,22 +31,6 @@ def _dot(a: wp.array(dtype=wp.float32), b: wp.array(dtype=wp.float32), out: wp.a
 
 
 @wp.kernel
-def _max_abs(a: wp.array(dtype=wp.float32), out: wp.array(dtype=wp.float32)):
-    blk, lane = wp.tid()
-    stride = wp.block_dim()
-    start = blk * CHUNK
-    stop = wp.min(start + CHUNK, a.shape[0])
-    acc = float(0.0)
-    i = start + lane
-    while i < stop:
-        acc = wp.max(acc, wp.abs(a[i]))
-        i += stride
-    m = wp.tile_max(wp.tile(acc))
-    if lane == 0:
-        wp.atomic_max(out, 0, m[0])
-
-
-@wp.kernel
 def _max_norm_vec3(a: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.float32)):
     blk, lane = wp.tid()
     stride = wp.block_dim()
@@ -69,11 +53,6 @@ def _blocks(n):
 def dot(a, b, out):
     """out[0] += sum(a * b), in float64; a and b flat float32 arrays (zero ``out`` first)."""
     wp.launch_tiled(_dot, dim=[_blocks(a.shape[0])], inputs=[a, b, out], block_dim=BLOCK, device=a.device)
-
-
-def max_abs(a, out):
-    """out[0] = max(out[0], max |a|) for a flat float32 array."""
-    wp.launch_tiled(_max_abs, dim=[_blocks(a.shape[0])], inputs=[a, out], block_dim=BLOCK, device=a.device)
 
 
 def max_norm(a, out):
