@@ -1,0 +1,206 @@
+"""The paper's scenes at CPU size: what each should show, measured on its output file.
+
+Every test takes a backend name; the SPH backend joins by adding it to BACKENDS. The
+2D scenes run at 2 cm (10 cells per depth), the 3D ones at 5 to 8 cm on a shortened
+tank where the scene allows it; docs/scenes.md lists what shows at which size.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
+from gridwaves.analysis import breaking_onset, seconds
+from gridwaves.waves import load_waves
+from tests.conftest import case_with, run_to_file
+
+BACKENDS = ["grid"]
+CPU_2D = "domain.cell_size=0.02"
+
+
+def run_scene(name, backend, device, tmp_path, *overrides):
+    case = case_with(name, *overrides)
+    ds, _ = run_to_file(case, backend, tmp_path / f"{name}_{backend}.nc", device)
+    return ds.load(), case
+
+
+def wet_overturned(ds):
+    """(time, x) booleans of the 2D file: water on the floor and 3 or more surface crossings."""
+    crossings = ds.surface_crossings.isel(y=0).values
+    return (crossings >= 3) & (crossings % 2 == 1)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_swell_crest_never_overturns(backend, cpu, tmp_path):
+    ds, case = run_scene("swell_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    (wave,) = load_waves(case)
+    crest = ds.gridwaves.crest_path(0).values
+    t = seconds(ds)
+    x = ds.x.values
+    # the swell is followed from shoaling to the wall, which it reaches near t = 3 s
+    found = np.isfinite(crest) & (t > 0.5) & (t < 2.8)
+    assert found.sum() >= 0.9 * np.count_nonzero((t > 0.5) & (t < 2.8))
+    assert np.nanmax(crest) > 4.0
+    # no overturned column under the crest: within 2 / A of it, where a swell would break
+    near = np.abs(x[None, :] - crest[:, None]) <= 2.0 / wave.shape_factor
+    assert not np.any(wet_overturned(ds) & near), "the swell overturned at its crest"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_plunging_breaker_overturns_just_past_its_breaking_point(backend, cpu, tmp_path):
+    ds, case = run_scene("plunging_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    (wave,) = load_waves(case)
+    onset = breaking_onset(ds)
+    assert onset is not None, "the surface never overturned"
+    d = wave.depth
+    # the vertical force ends at x_break; the crest overturns within a few depths after it
+    assert wave.x_break - 0.5 * d <= onset.x <= wave.x_break + 3.0 * d, onset
+    assert onset.time >= wave.breaking_time(), onset
+    overturned = wet_overturned(ds)
+    assert overturned.sum() >= 3  # not a single drop: the crest keeps overturning as it runs
+
+
+def follow(ds, start_time, start_x, speed, end_time, half=0.25, floor=0.01):
+    """A crest followed from (start_time, start_x) at its own ``speed`` (m/s): in each frame,
+    the highest eta within ``half`` (m) of the last crest advanced by ``speed``.
+
+    Returns:
+        (time, x) of the frames where the highest eta there is above ``floor`` (m).
+    """
+    t = seconds(ds)
+    x = ds.x.values
+    eta = ds.eta.isel(y=0).values
+    out, pos, last = [], start_x, start_time
+    for k in np.nonzero((t >= start_time) & (t <= end_time))[0]:
+        guess = pos + speed * (t[k] - last)
+        window = np.abs(x - guess) <= half
+        j = np.nanargmax(np.where(window, eta[k], -np.inf))
+        if eta[k, j] > floor:
+            pos, last = x[j], t[k]
+            out.append((t[k], x[j]))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_opposite_waves_cross_and_move_apart_at_their_own_speeds(backend, cpu, tmp_path):
+    ds, case = run_scene("opposite_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    left, right = (ds.gridwaves.crest_path(i).values for i in (0, 1))
+    t = seconds(ds)
+    approach = (t > 0.5) & (t < 1.3)
+    c_left = float(ds.gridwaves.celerity(0, start=0.5, end=1.3))
+    c_right = float(ds.gridwaves.celerity(1, start=0.5, end=1.3))
+    assert c_left > 0.5 and c_right < -0.5 and np.all(left[approach] < right[approach])
+    # they meet: the tallest eta of the run stands between where they were
+    eta = ds.eta.isel(y=0).values
+    k_meet = int(np.nanargmax(np.nanmax(eta, axis=1)))
+    x_meet = float(ds.x.values[np.nanargmax(eta[k_meet])])
+    assert np.nanmax(eta[k_meet]) > np.nanmax(eta[approach])
+    assert 2.0 < x_meet < 4.0 and t[k_meet] > 1.3
+    # after the meeting each crest runs on from there at its own speed, the left one to +x
+    # and the right one to -x (low: see the case's header). Half a second on, the crests
+    # are a crest width (2 / A, about 0.4 m) clear of each other; each is picked up near
+    # where its own speed has taken it and followed for half a second more.
+    start = t[k_meet] + 0.5
+    k = int(np.searchsorted(t, start - 1e-9))
+    tracks = []
+    for c in (c_left, c_right):
+        near = np.abs(ds.x.values - (x_meet + c * (t[k] - t[k_meet]))) <= 0.3
+        x0 = ds.x.values[near][np.nanargmax(eta[k][near])]
+        tracks.append(follow(ds, t[k], x0, c, t[k] + 0.5))
+    a, b = tracks
+    assert len(a) >= 8 and len(b) >= 8, (len(a), len(b))
+    speed_l = np.polyfit(a[:, 0], a[:, 1], 1)[0]
+    speed_r = np.polyfit(b[:, 0], b[:, 1], 1)[0]
+    assert abs(speed_l / c_left - 1.0) < 0.35, (speed_l, c_left)
+    assert abs(speed_r / c_right - 1.0) < 0.35, (speed_r, c_right)
+    assert a[-1, 1] - b[-1, 1] > a[0, 1] - b[0, 1] + 0.5  # more than half a metre further apart
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.xfail(strict=True, reason="grid backend: the 3 m/s forcing outruns the water it lifts (alone, its "
+                                        "crest runs at 1.5 m/s, below the slow wave's 1.7 m/s), so the fast wave "
+                                        "makes no crest of its own: one crest, no overtaking")
+def test_the_fast_wave_overtakes_merges_with_and_separates_from_the_slow_one(backend, cpu, tmp_path):
+    ds, _ = run_scene("overtaking_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    slow, fast = (ds.gridwaves.crest_path(i).values for i in (0, 1))
+    t = seconds(ds)
+    both = np.isfinite(slow) & np.isfinite(fast)
+    gap = np.where(both, fast - slow, np.nan)  # < 0: the fast crest behind
+    cell = 0.02
+    behind = np.nonzero(gap < -0.3)[0]
+    merged = np.nonzero(np.abs(gap) <= 2 * cell)[0]
+    ahead = np.nonzero(gap > 0.3)[0]
+    assert behind.size and merged.size and ahead.size, (behind, merged, ahead)
+    assert t[behind[0]] < t[merged[0]] < t[ahead[-1]] and t[merged].min() < t[ahead].min()
+
+
+def crest_direction(ds, t0, t1, margin):
+    """Direction of travel (degrees) of a straight crest from the eta of frames between t0 and t1 (s).
+
+    In each frame and each row of constant y (away from the side walls by ``margin``)
+    the crest is the highest eta along x, refined by a parabola; a line x = a + b y
+    through them has its normal at atan(-b) from +x, the direction the crest travels.
+    """
+    t = seconds(ds)
+    x, y = ds.x.values, ds.y.values
+    rows = (y > margin) & (y < y[-1] - margin)
+    angles = []
+    for k in np.nonzero((t >= t0) & (t <= t1))[0]:
+        eta = ds.eta.isel(time=k).values[rows]  # (y, x)
+        j = np.nanargmax(eta, axis=1)
+        j = np.clip(j, 1, x.size - 2)
+        em, e0, ep = (np.take_along_axis(eta, (j + o)[:, None], 1)[:, 0] for o in (-1, 0, 1))
+        offset = np.clip(0.5 * (em - ep) / np.where(em - 2 * e0 + ep < 0, em - 2 * e0 + ep, -np.inf), -0.5, 0.5)
+        crest_x = x[j] + offset * (x[1] - x[0])
+        slope = np.polyfit(y[rows], crest_x, 1)[0]
+        angles.append(math.degrees(math.atan(-slope)))
+    return np.array(angles)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_oblique_crest_travels_in_its_set_direction(backend, cpu, tmp_path):
+    # a 3 m x 1.2 m tank at 5 cm: 60 x 24 x 10 cells; the crest is 1.2 m long, and until
+    # t = 1.1 s it is clear of the far wall
+    ds, case = run_scene("oblique_3d.toml", backend, cpu, tmp_path, "domain.cell_size=0.05", "domain.length=3.0",
+                         "domain.width=1.2", "domain.height=0.5", "wave.0.origin=[0.0, 0.6]", "time.duration=1.1",
+                         "time.max_dt=0.01", "output.gauges=[]", "sponge=[]")  # fmt: skip
+    angles = crest_direction(ds, 0.5, 1.1, margin=0.2)
+    assert angles.size >= 10
+    assert np.all(np.abs(angles - case.spec.wave[0].direction) < 2.0), np.round(angles, 2)
+
+
+def inside_blocks(case, points, inset):
+    """Booleans: points (n, 3) deeper than ``inset`` (m) inside any block of the case."""
+    out = np.zeros(len(points), bool)
+    for box in case.spec.block:
+        lo, hi = np.array(box.min) + inset, np.array(box.max) - inset
+        out |= np.all((points > lo) & (points < hi), axis=1)
+    return out
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_no_water_enters_the_blocks(backend, cpu, tmp_path):
+    # 8 cm cells (50 x 31 x 8) and 2 s: the first two waves break against the blocks
+    cell = 0.08
+    ds, case = run_scene("blocks_3d.toml", backend, cpu, tmp_path, f"domain.cell_size={cell}", "time.duration=2.0",
+                         "time.max_dt=0.01", "output.interval=0.1",
+                         'output.fields=["eta", "h", "velocity", "particles"]')  # fmt: skip
+    for k in range(ds.sizes["time"]):
+        p = ds.gridwaves.particles(k)
+        points = np.stack([p.particle_x.values, p.particle_y.values, p.particle_z.values], axis=1)
+        assert points.shape[0] > 0
+        # the grid resolves a wall to within half a cell: a particle no deeper than that
+        # may belong to a cell whose centre is outside
+        assert not np.any(inside_blocks(case, points, 0.5 * cell)), f"water inside a block at frame {k}"
+    # and the waves do get there: the surface rises against the blocks' faces
+    x, y = ds.x.values, ds.y.values
+    xy = np.stack(np.meshgrid(x, y, indexing="xy"), axis=-1).reshape(-1, 2)
+    around = np.zeros(len(xy), bool)
+    for box in case.spec.block:
+        grown = (np.abs(xy - 0.5 * (np.array(box.min[:2]) + box.max[:2])) < 0.5 * (np.array(box.max[:2]) - box.min[:2]) + cell)
+        around |= np.all(grown, axis=1)
+    around &= ~ds.solid_mask.values.any(axis=0).reshape(-1).astype(bool)  # columns beside the blocks
+    eta = ds.eta.values.reshape(ds.sizes["time"], -1)[:, around]
+    assert np.nanmax(eta) > 0.03, np.nanmax(eta)
