@@ -278,7 +278,11 @@ class LiveControl:
             raise UserError("no [[wave]] tables (write wave = [] to remove every wave)")
         if not isinstance(raw["wave"], list):
             raise UserError("wave must be an array of tables ([[wave]])")
-        spec = validate_raw({**self.base, "wave": raw["wave"]}, f"control file {self.path}")
+        try:
+            spec = validate_raw({**self.base, "wave": raw["wave"]}, f"control file {self.path}")
+        except UserError as exc:
+            # the first line names the file, which the caller's message already does
+            raise UserError("invalid: " + _one_line("\n".join(str(exc).splitlines()[1:]))) from None
         waves = load_waves(Case(spec, self.case.path, {**self.base, "wave": raw["wave"]}))
         return [w.model_dump(mode="json", exclude_none=True) for w in spec.wave], waves
 
@@ -295,10 +299,10 @@ class LiveControl:
             s.off = switch
         self.current = tables
         self.changes.append((switch, description))
-        line = f"gridwaves live control: t = {switch.time:.6g} s, waves from {self.path}: {description}"
-        _log(line)
+        line = f"live control: t = {switch.time:.6g} s, waves from {self.path}: {description}"
+        _log(f"gridwaves: {line}")
         if self.output is not None:
-            append_history(self.output, line)
+            append_history(self.output, f"gridwaves {line}")
 
     # ---- the replay case ------------------------------------------------------------
 
