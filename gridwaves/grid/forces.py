@@ -53,8 +53,7 @@ def sponge_rate(sponges: wp.array(dtype=wp.vec3), count: int, p: wp.vec3, length
 def add_body_forces(
     g: Grid,
     c: int,
-    t: float,
-    dt: float,
+    clock: wp.array(dtype=float),
     gravity: float,
     waves: WaveTable,
     sponges: wp.array(dtype=wp.vec3),
@@ -68,6 +67,8 @@ def add_body_forces(
     i, j, k = wp.tid()
     if mass[i, j, k] <= 0.0:
         return
+    t = clock[0]  # time and step on the device, so a recorded step replays with new values
+    dt = clock[1]
     p = face_position(g, c, i, j, k)
     a = wave_acceleration(waves, p[0], p[1], p[2], rest[i, j, k], t)[c]
     if c == 2:

@@ -279,16 +279,15 @@ class MultigridPCG:
         return out
 
     def _start(self, b, x):
-        """r = b - A x, z = M r, p = z, rz = r.z; returns ||r||."""
+        """||b||^2 to slot 3 ... then r = b - A x (||r||^2 to slot 1), z = M r, p = z, rz = r.z."""
         top = self.levels[0]
+        self._dot(b, b, 3)
         wp.launch(residual, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, x, b, self.r],
                   device=self.device)  # fmt: skip
-        rnorm = float(np.sqrt(self._dot(self.r, self.r, 3).numpy()[0]))
+        self._dot(self.r, self.r, 1)
         self.precondition(self.r, self.z)
         wp.copy(self.p, self.z)
         self._dot(self.r, self.z, 0)
-        self._flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
-        return rnorm
 
     def _iterate(self):
         """One CG iteration: x and r updated (||r||^2 to slot 3), then the next search direction."""
@@ -306,14 +305,19 @@ class MultigridPCG:
         wp.copy(self._rz, rz_new)
 
     def _capture(self, b, x):
-        """Record one iteration as a CUDA graph: launch overhead, not bandwidth, bounds a
-        V-cycle's many small coarse-level kernels. The arrays stay put, so it replays."""
+        """Record the start and one iteration as graphs (CUDA graphs on a GPU, Warp's CPU
+        graphs on the CPU): launch overhead, not bandwidth, bounds a V-cycle's many small
+        coarse-level kernels. The arrays stay put, so the graphs replay every step."""
         saved = wp.clone(x)
+        self._flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
         self._start(b, x)
         self._iterate()  # loads every module before the capture
-        with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-            self._iterate()
-        self._graphs[x.ptr] = capture.graph
+        graphs = []
+        for body in (lambda: self._start(b, x), self._iterate):
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                body()
+            graphs.append(capture.graph)
+        self._graphs[(b.ptr, x.ptr)] = graphs
         wp.copy(x, saved)
 
     def solve(self, b, x, tol, max_iterations):
@@ -322,21 +326,21 @@ class MultigridPCG:
         Returns:
             (iterations, relative residual).
         """
-        bnorm = float(np.sqrt(self._dot(b, b, 3).numpy()[0]))
+        key = (b.ptr, x.ptr)
+        if key not in self._graphs:
+            self._capture(b, x)
+        start, iterate = self._graphs[key]
+        wp.capture_launch(start)
+        s = self.scalars.numpy()  # one read: ||b||^2 and ||r||^2
+        bnorm, rel = float(np.sqrt(s[3])), float(np.sqrt(s[1]))
         if bnorm == 0.0:
             x.zero_()
             return 0, 0.0
-        if x.ptr not in self._graphs:
-            self._capture(b, x)
-        rel = self._start(b, x) / bnorm
+        rel /= bnorm
         if rel <= tol:
             return 0, rel
-        graph = self._graphs.get(x.ptr)
         for it in range(1, max_iterations + 1):
-            if graph is not None:
-                wp.capture_launch(graph)
-            else:
-                self._iterate()
+            wp.capture_launch(iterate)
             rel = float(np.sqrt(self.scalars[3:4].numpy()[0])) / bnorm
             if rel <= tol:
                 return it, rel

@@ -120,6 +120,7 @@ class ParticleSet:
         self.count = n
         self.apic = apic
         self.capacity = cap
+        self.generation = 0  # bumped whenever the arrays are replaced (recorded graphs hold pointers)
         self.x = wp.zeros(cap, dtype=wp.vec3, device=device)
         self.v = wp.zeros(cap, dtype=wp.vec3, device=device)
         self.z0 = wp.zeros(cap, dtype=float, device=device)
@@ -159,6 +160,7 @@ class ParticleSet:
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scratch_float = wp.zeros(cap, dtype=float, device=dev)
         self.capacity = cap
+        self.generation += 1
 
     def _permute(self, arr, scratch, kernel):
         n = self.count

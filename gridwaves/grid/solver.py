@@ -124,6 +124,9 @@ class FlipSolver:
             self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
             self.last_iterations = 0
             self.last_residual = 0.0
+            self.clock = zeros(2)  # [time, dt] for the recorded phases
+            self._graphs = {}
+            self._waves_generation = 0
             self._out = None
             self._columns = None
             # the state at t = 0: faces and level set from the seeded particles
@@ -191,14 +194,14 @@ class FlipSolver:
 
         self._launch(merge_level_sets, phi.shape, [self.grid, self.band.deep - self.dx, self.band.phi, FAR, phi])
 
-    def _add_body_forces(self, dt):
+    def _add_body_forces(self):
         dom = self.case.spec.domain
         for c in self._components():
             self._launch(add_body_forces, self.vel[c].shape,
-                         [self.grid, c, self.time, dt, self.gravity, self.wave_table, self.sponges, self.sponge_count,
+                         [self.grid, c, self.clock, self.gravity, self.wave_table, self.sponges, self.sponge_count,
                           dom.length, dom.width, self.mass[c], self.rest[c], self.vel[c]])  # fmt: skip
 
-    def _project(self, dt):
+    def _build_pressure_system(self):
         g = self.grid
         wu, wv, ww = self.weights
         u, v, w = self.vel
@@ -208,15 +211,21 @@ class FlipSolver:
         self._launch(divergence_rhs, self.shape, [g, self.active, wu, wv, ww, u, v, w, self.rhs])
         if self.mg is not None:
             self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
+
+    def _solve_pressure(self):
+        if self.mg is not None:
             its, rel = self.mg.solve(self.rhs, self.q, self.tolerance, self.max_iterations)
         else:
             q, its, rel = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
                                     self.rhs.numpy(), self.q.numpy(), self.tolerance, self.max_iterations)  # fmt: skip
             self.q.assign(q)
         self.last_iterations, self.last_residual = its, rel
+
+    def _subtract_pressure_gradient(self):
         for c in self._components():
             self._launch(subtract_gradient, self.vel[c].shape,
-                         [g, c, self.levelset.phi, self.active, self.weights[c], self.q, self.vel[c], self.valid[c]])
+                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], self.q, self.vel[c],
+                          self.valid[c]])  # fmt: skip
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
@@ -255,6 +264,53 @@ class FlipSolver:
 
     # ---- the interface used by gridwaves.simulation -------------------------------------
 
+    def _keep_u_old(self):
+        # the FLIP increment u_new - u_old must compare like with like near the surface,
+        # so u_old is the particle velocity extrapolated as u_new will be
+        for c in self._components():
+            self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
+            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            wp.copy(self.vel_old[c], self.vel[c])
+
+    def _before_pressure(self):
+        """Transfers, forces, level set and the pressure system: fixed work on fixed arrays."""
+        with self._phase("transfer"):
+            self._particles_to_faces()
+        with self._phase("extrapolate"):
+            self._keep_u_old()
+        with self._phase("forces"):
+            self._add_body_forces()
+        with self._phase("level_set"):
+            merge = self._merge_deep_level_set if self.band is not None else None
+            self.levelset.build(self.flip_particles, self.radius, self.nodes, merge)
+        with self._phase("pressure"):
+            self._build_pressure_system()
+
+    def _after_pressure(self):
+        with self._phase("pressure"):
+            self._subtract_pressure_gradient()
+        with self._phase("extrapolate"):
+            self._extrapolate_and_constrain()
+
+    def _run_recorded(self, name, body):
+        """Run ``body`` as a graph recorded on first use (every launch in it has fixed arrays
+        and reads time and dt from ``clock``), or directly while the phases are timed.
+        A graph is recorded again when the particle arrays or the waves were replaced."""
+        if self.timing:
+            body()
+            return
+        key = (name, self.flip_particles.generation, self._waves_generation)
+        graph = self._graphs.get(key)
+        if graph is None:
+            # recording runs nothing (the body must not run twice: it subtracts a gradient);
+            # ScopedCapture loads the modules it needs first
+            with wp.ScopedCapture(device=self.device) as capture:
+                body()
+            self._graphs = {k: v for k, v in self._graphs.items() if k[0] != name}
+            graph = self._graphs[key] = capture.graph
+        wp.capture_launch(graph)
+
     def step(self, dt):
         """Advance by dt (s)."""
         with wp.ScopedDevice(self.device):
@@ -264,25 +320,11 @@ class FlipSolver:
             else:
                 with self._phase("sort"):
                     self.flip_particles.sort_by_cell()
-            with self._phase("transfer"):
-                self._particles_to_faces()
-            with self._phase("extrapolate"):
-                # the FLIP increment u_new - u_old must compare like with like near the
-                # surface, so u_old is the particle velocity extrapolated as u_new will be
-                for c in self._components():
-                    self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
-                    extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                                EXTRAPOLATION_LAYERS)  # fmt: skip
-                    wp.copy(self.vel_old[c], self.vel[c])
-            with self._phase("forces"):
-                self._add_body_forces(dt)
-            with self._phase("level_set"):
-                merge = self._merge_deep_level_set if self.band is not None else None
-                self.levelset.build(self.flip_particles, self.radius, self.nodes, merge)
+            self.clock.assign(np.array([self.time, dt], dtype=np.float32))
+            self._run_recorded("before", self._before_pressure)
             with self._phase("pressure"):
-                self._project(dt)
-            with self._phase("extrapolate"):
-                self._extrapolate_and_constrain()
+                self._solve_pressure()
+            self._run_recorded("after", self._after_pressure)
             with self._phase("transfer"):
                 self._grid_to_particles()
             with self._phase("advect"):
@@ -346,6 +388,7 @@ class FlipSolver:
         """Use ``waves`` (resolved Wave objects) from the next step on."""
         self.waves = tuple(waves)
         self.wave_table = upload_waves(self.waves, self.device)
+        self._waves_generation += 1
         self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
 
     def stable_dt(self):

@@ -25,10 +25,11 @@ def test_face_force_matches_the_force_on_particles(cpu):
     s._particles_to_faces()
     t = 0.6
     # the face accelerations alone: zero velocity, no gravity, dt = 1
+    clock = wp.array([t, 1.0], dtype=float, device=cpu)
     for c in (0, 2):
         s.vel[c].zero_()
         wp.launch(add_body_forces, dim=s.vel[c].shape,
-                  inputs=[s.grid, c, t, 1.0, 0.0, s.wave_table, s.sponges, 0, 3.0, 0.0, s.mass[c], s.rest[c], s.vel[c]],
+                  inputs=[s.grid, c, clock, 0.0, s.wave_table, s.sponges, 0, 3.0, 0.0, s.mass[c], s.rest[c], s.vel[c]],
                   device=cpu)  # fmt: skip
     pos = s.flip_particles.x.numpy()[:n]
     z0 = s.flip_particles.z0.numpy()[:n]

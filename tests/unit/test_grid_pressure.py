@@ -26,7 +26,9 @@ def weighted_divergence(s):
 def test_projection_leaves_a_divergence_free_field(cpu):
     s = solver_after_steps(cpu)
     # re-run only the projection on the current state, as the step does
-    s._project(0.002)
+    s._build_pressure_system()
+    s._solve_pressure()
+    s._subtract_pressure_gradient()
     assert s.last_residual <= s.tolerance
     div = np.abs(weighted_divergence(s))
     speed = float(np.abs(s.vel[0].numpy()).max() + np.abs(s.vel[2].numpy()).max())
