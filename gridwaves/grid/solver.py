@@ -157,7 +157,7 @@ class FlipSolver:
         t0 = _time.perf_counter()
         yield
         wp.synchronize_device(self.device)
-        self.phase_seconds[name].append(_time.perf_counter() - t0)
+        self._step_seconds[name] = self._step_seconds.get(name, 0.0) + _time.perf_counter() - t0
 
     def _launch(self, kernel, dim, inputs):
         wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
@@ -313,6 +313,7 @@ class FlipSolver:
 
     def step(self, dt):
         """Advance by dt (s)."""
+        self._step_seconds = {}  # a phase may run in several pieces; each step sums them
         with wp.ScopedDevice(self.device):
             if self.band is not None:
                 with self._phase("narrow_band"):
@@ -330,6 +331,8 @@ class FlipSolver:
             with self._phase("advect"):
                 self._advect(dt)
                 self._measure_speed()
+        for name, seconds in self._step_seconds.items():
+            self.phase_seconds[name].append(seconds)
         self.time += dt
         self.last_dt = dt
         self.step_index += 1
