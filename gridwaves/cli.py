@@ -88,6 +88,18 @@ def build_parser():
     p.add_argument("--allow-different-cases", action="store_true",
                    help="compare files whose cases differ beyond [grid] and [sph]")  # fmt: skip
 
+    p = sub.add_parser("sweep", help="run a parameter sweep on dask.distributed and write its summary (docs/sweeps.md)")
+    p.add_argument("sweep", help="sweep file (TOML), e.g. cases/sweeps/dam_break_resolution.toml")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")  # fmt: skip
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local cluster size (default: one worker per GPU, else one per CPU core)")  # fmt: skip
+    p.add_argument("--out", default=None, metavar="DIR", help="sweep folder (default: ./<sweep name>)")
+
+    p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
+    p.add_argument("chart", choices=("speed-accuracy", "stability"), help="which chart")
+    p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
+
     sub.add_parser("schema", help="print the case file format (markdown)")
     return parser
 
@@ -179,7 +191,19 @@ def cmd_compare(args):
     return EXIT_OK
 
 
-COMMANDS = {"bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
+def cmd_sweep(args):
+    from .sweep.commands import main_sweep
+
+    return main_sweep(args)
+
+
+def cmd_chart(args):
+    from .sweep.commands import main_chart
+
+    return main_chart(args)
+
+
+COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
 
 
 def main(argv=None):

@@ -79,7 +79,8 @@ def test_command_line_error_has_no_traceback(tmp_path):
     assert "Traceback" not in proc.stderr and "lamda_x" in proc.stderr
 
 
-@pytest.mark.parametrize("path", sorted(CASES.glob("**/*.toml")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(p for p in CASES.glob("**/*.toml") if "sweeps" not in p.relative_to(CASES).parts),
+                         ids=lambda p: p.name)  # fmt: skip
 def test_every_shipped_case_validates_and_round_trips(path, capsys):
     assert main(["check", str(path)]) == 0
     case = load_case(path)
