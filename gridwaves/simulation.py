@@ -256,11 +256,11 @@ def sibling(out_path, suffix):
     return out_path.with_name(out_path.stem + suffix)
 
 
-def run_case(case, backend, device=None, out_path=None, progress=True, previews=True, preview_every=None,
+def run_case(case, backend, device=None, out_path=None, progress=True, previews=False, preview_every=None,
              export_mesh=False, export_particles=False, control=None):  # fmt: skip
     """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command).
 
-    Everything but the output file goes next to it, named after its stem:
+    Everything but the output file goes next to it, named after its stem.
 
     Args:
         case: the ``Case``.
@@ -269,7 +269,8 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
         out_path: the NetCDF file.
         progress: draw the progress bar.
         previews: draw PNG previews into ``<stem>_preview/`` and an animation ``<stem>.gif``
-            (or ``.mp4``) at the end.
+            (or ``.mp4``) at the end; ``gridwaves run`` does unless ``--no-preview``, other
+            callers (sweeps) only when they ask.
         preview_every: frames between previews; default about 40 previews a run.
         export_mesh: write the free surface of every frame to ``<stem>_mesh/frame_NNNN.ply``.
         export_particles: write the particles of every frame to ``<stem>_particles/frame_NNNN.ply``.
