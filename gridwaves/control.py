@@ -210,9 +210,10 @@ class LiveControl:
         self.base = case.spec.model_dump(mode="json", exclude_none=True)
         self.current = list(self.base.get("wave", []))
         self.segments = [Segment(t, t.get("name") or f"wave{i}") for i, t in enumerate(self.current)]
-        self.changes = []  # (Switch, description)
+        self.changes = []  # (Switch, description, the wave tables from then on)
         self._last_look = -math.inf
         self._last_time = None
+        self._step_ending = {}  # simulated time: length of the step that ended there (s)
         if self.path.is_dir():
             raise UserError(f"--control {self.path}: is a directory; give a file name")
         if not self.path.exists():
@@ -236,8 +237,15 @@ class LiveControl:
 
     def __call__(self, solver):
         t = solver.time
-        step = 0.0 if self._last_time is None else t - self._last_time
+        if self._last_time is not None and t < self._last_time:
+            self._rewound(t)
+        elif self._last_time is not None and t > self._last_time:
+            self._step_ending[t] = t - self._last_time
+            # a retry goes back at most to the last frame: older steps are not needed
+            horizon = t - 2.0 * self.case.spec.output.interval
+            self._step_ending = {k: v for k, v in self._step_ending.items() if k >= horizon}
         self._last_time = t
+        step = self._step_ending.get(t, 0.0)
         now = _time.perf_counter()
         if now - self._last_look < self.interval:
             return
@@ -258,6 +266,19 @@ class LiveControl:
             return
         solver.set_waves(waves)
         self._record(Switch(t, step), tables)
+
+    def _rewound(self, t):
+        """The driver went back to time t (a retry restores the state and the waves of a frame):
+        forget the changes from t on and apply the file again from there."""
+        while self.changes and self.changes[-1][0].time >= t:
+            switch, _, _ = self.changes.pop()
+            self.segments = [s for s in self.segments if s.on is not switch]
+            for s in self.segments:
+                if s.off is switch:
+                    s.off = None
+        self.current = self.changes[-1][2] if self.changes else list(self.base.get("wave", []))
+        self._last_look = -math.inf
+        self._stamp = None
 
     def read(self):
         """The control file's wave tables (resolved, as the case stores them) and their ``Wave`` objects.
@@ -298,7 +319,7 @@ class LiveControl:
         for s in active:
             s.off = switch
         self.current = tables
-        self.changes.append((switch, description))
+        self.changes.append((switch, description, tables))
         line = f"live control: t = {switch.time:.6g} s, waves from {self.path}: {description}"
         _log(f"gridwaves: {line}")
         if self.output is not None:
@@ -334,7 +355,7 @@ class LiveControl:
         head = [f"# Replay of {self.case.path or self.case.name} under live control from {self.path}.",
                 "# Waves that changed while it ran end (height curve to 0) and start (height curve from 0)",
                 "# within the step before each change; see docs/live_control.md. Changes:"]  # fmt: skip
-        head += [f"#   t = {sw.time:.6g} s: {d}" for sw, d in self.changes] or ["#   none"]
+        head += [f"#   t = {sw.time:.6g} s: {d}" for sw, d, _ in self.changes] or ["#   none"]
         return "\n".join(head) + "\n\n" + format_toml(raw)
 
     def write_replay(self, path):

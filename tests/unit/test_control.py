@@ -77,6 +77,26 @@ def test_a_change_applies_from_the_next_step_and_bad_files_are_reported_and_igno
     assert solver.applied[-1] == () and len(control.changes) == 2
 
 
+def test_a_retry_that_goes_back_in_time_applies_the_file_again_from_there(case, tmp_path):
+    path = tmp_path / "live.toml"
+    control = LiveControl(path, case, interval=0.0)
+    solver = FakeSolver()
+    for t in (0.0, 0.05, 0.1, 0.15):
+        solver.time = t
+        control(solver)
+    edit(path, "height = 0.24", "height = 0.3")
+    solver.time = 0.2
+    control(solver)
+    assert [sw.time for sw, _, _ in control.changes] == [0.2]
+    # the driver restores the state of the frame at t = 0.1 s (and its waves) and steps on
+    solver.time = 0.1
+    control(solver)
+    (switch, description, _), = control.changes
+    assert switch.time == 0.1 and switch.step == pytest.approx(0.05) and "height 0.24 -> 0.3" in description
+    assert len(solver.applied) == 2 and solver.applied[-1][0].height == 0.3
+    assert [s.label for s in control.segments if s.on is None and s.off is switch] == ["plunger"]
+
+
 def test_gated_curve_follows_the_curve_inside_the_gate_and_is_zero_outside():
     curve = [[0.0, 0.0], [0.3, 1.0], [1.0, 0.5]]
     points = gated_curve(curve, on=(0.2, 0.22), off=(0.8, 0.82))
@@ -110,7 +130,7 @@ def test_replaying_the_exported_case_reproduces_the_controlled_run(case, cpu, tm
     replayed = run_file(replay, tmp_path / "replayed.nc", cpu)
     plain = run_file(case, tmp_path / "plain.nc", cpu)
 
-    (switch, description), = control.changes
+    (switch, description, _), = control.changes
     assert switch.time == pytest.approx(CHANGE_AT) and "height 0.24 -> 0.3" in description
     assert [w.name for w in replay.spec.wave] == ["plunger (until 0.4 s)", "plunger (from 0.4 s)"]
     eta = {name: ds.eta.values for name, ds in (("c", controlled), ("r", replayed), ("p", plain))}
