@@ -22,7 +22,7 @@ CPU_2D = "domain.cell_size=0.02"
 
 def run_scene(name, backend, device, tmp_path, *overrides):
     case = case_with(name, *overrides)
-    ds, _ = run_to_file(case, backend, tmp_path / f"{name}_{backend}.nc", device)
+    ds, _ = run_to_file(case, backend, tmp_path / f"{case.name}_{backend}.nc", device)
     return ds.load(), case
 
 
