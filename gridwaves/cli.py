@@ -60,6 +60,16 @@ def build_parser():
     p.add_argument("--control", default=None, metavar="FILE",
                    help="live control: re-read the [[wave]] tables of FILE whenever it changes and use them from "
                         "the next step (created from the case when missing); writes <out stem>_replay.toml")  # fmt: skip
+    p.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
+                   help="write the full solver state to <out stem>.checkpoint.npz every N frames (default: only "
+                        "when interrupted)")  # fmt: skip
+    p.add_argument("--resume", default=None, metavar="CHECKPOINT",
+                   help="continue a run from its checkpoint, appending to its output file (same case and --set)")
+    p.add_argument("--on-unstable", choices=("stop", "retry"), default="stop",
+                   help="stop (exit 3), or retry from the last frame with half the time step (default: stop)")
+    p.add_argument("--max-retries", type=int, default=3, metavar="N", help="retries in a row before stopping")
+    p.add_argument("--allow-cpu-fallback", action="store_true",
+                   help="run on the CPU, saying so, when --device asks for a GPU and there is none")
 
     p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
@@ -143,11 +153,24 @@ def cmd_run(args):
         raise UserError(f"--preview-every {args.preview_every}: must be at least 1 (frames)")
     if args.control is not None:
         _writable_output(args.control, "--control")
-    from .simulation import run_case
+    if args.checkpoint_every < 0 or args.max_retries < 0:
+        raise UserError("--checkpoint-every and --max-retries must be >= 0")
+    if args.resume is not None and not Path(args.out or out).exists():
+        raise UserError(f"--resume: output file {out} not found; give the interrupted run's file with --out")
+    from .simulation import Interrupted, run_case
 
-    run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
-             preview_every=args.preview_every, export_mesh=args.export_mesh, export_particles=args.export_particles,
-             control=args.control)  # fmt: skip
+    try:
+        run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
+                 preview_every=args.preview_every, export_mesh=args.export_mesh,
+                 export_particles=args.export_particles, control=args.control,
+                 checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
+                 max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
+    except Interrupted as exc:
+        sets = "".join(f" --set {o}" for o in args.overrides)
+        print(f"gridwaves: {exc}; {out} holds every frame so far. Resume with:\n"
+              f"  gridwaves run {args.case} --backend {args.backend} --out {out} --resume {exc.checkpoint}{sets}",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
     return EXIT_OK
 
 

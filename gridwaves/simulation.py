@@ -167,7 +167,40 @@ def _callbacks(hooks):
     return (hooks,) if callable(hooks) else tuple(hooks)
 
 
-def run(solver, case, writer, progress=True, on_frame=None, before_step=None):
+class Interrupted(Exception):
+    """The run stopped at a frame because the user asked it to (Ctrl-C); ``checkpoint`` resumes it."""
+
+    def __init__(self, time, frame, checkpoint):
+        self.time = time
+        self.frame = frame
+        self.checkpoint = checkpoint
+        super().__init__(f"interrupted at t = {time:.6g} s after frame {frame}")
+
+
+@dataclass
+class Recovery:
+    """How a run survives: checkpoints to disk, retries from memory, and stopping on request.
+
+    Attributes:
+        checkpoint: the checkpoint file, or None for none.
+        every: frames between checkpoints written to disk (0: only when interrupted).
+        on_unstable: "stop" (raise) or "retry" (go back to the last frame, halve the step).
+        max_retries: retries in a row before giving up.
+        stop_requested: a callable; when it returns True the run stops after the next frame.
+        resume: a loaded checkpoint (gridwaves.checkpoint.load_checkpoint) to continue from.
+        backend: the backend name, stored in checkpoints.
+    """
+
+    checkpoint: object = None
+    every: int = 0
+    on_unstable: str = "stop"
+    max_retries: int = 3
+    stop_requested: object = None
+    resume: dict | None = None
+    backend: str = ""
+
+
+def run(solver, case, writer, progress=True, on_frame=None, before_step=None, recovery=None):
     """Advance ``solver`` to the case's duration, writing frames and gauges.
 
     Args:
@@ -179,25 +212,40 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None):
             each frame is written with that ``Frame`` (previews, mesh export).
         before_step: a callable ``f(solver)``, or a sequence of them, called before
             every step (live control changes the waves there).
+        recovery: a ``Recovery`` (checkpoints, retries, interruption, resume), or None.
 
     Raises:
-        SimulationUnstable: a step failed its health check or the step size collapsed;
-            the file keeps every frame written before.
+        SimulationUnstable: a step failed its health check or the step size collapsed
+            (after the allowed retries); the file keeps every frame written before.
+        Interrupted: ``recovery.stop_requested`` turned True; the checkpoint is written.
     """
+    from .checkpoint import save_checkpoint
+
+    recovery = recovery or Recovery()
     spec = case.spec
     duration = spec.time.duration
     interval = spec.output.interval
     fields = spec.output.fields
     surface = Surface(case, getattr(solver, "device", "cpu"))
-    start = _time.perf_counter()
     bar = Progress(duration, progress)
-    dts, iters = [], []
     frame_hooks, step_hooks = _callbacks(on_frame), _callbacks(before_step)
-    written = 0
+    # the loop's own state, all of it in a checkpoint: frames written, the statistics
+    # since the last frame, wall-clock seconds spent before a resume, retries
+    loop = {"written": 0, "dts": [], "iters": [], "wall_before": 0.0, "retries": 0, "dt_scale": 1.0}
+    if recovery.resume is not None:
+        solver.restore(recovery.resume["state"])
+        solver.set_waves(recovery.resume["waves"])
+        loop.update(recovery.resume["meta"]["driver"])
+    start = _time.perf_counter() - loop["wall_before"]
+    good = None  # the state at the last frame, for retries
+
+    def driver_state():
+        return {**loop, "dts": list(loop["dts"]), "iters": list(loop["iters"]),
+                "wall_before": _time.perf_counter() - start}  # fmt: skip
 
     def frame_out():
-        nonlocal written
         diag = dict(solver.diagnostics())
+        dts, iters = loop["dts"], loop["iters"]
         diag.update(
             steps=solver.step_index,
             dt_mean=float(np.mean(dts)) if dts else math.nan,
@@ -205,46 +253,82 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None):
             solver_iterations=float(np.mean(iters)) if iters else math.nan,
             solver_iterations_max=float(np.max(iters)) if iters else math.nan,
             wall_clock=_time.perf_counter() - start,
+            retries=loop["retries"],
         )
         particles = solver.particles() if "particles" in fields else None
         arrays = collect_frame(solver, surface, fields)
         writer.write_frame(solver.time, arrays, diag, particles)
-        dts.clear()
-        iters.clear()
-        frame = Frame(written, solver.time, arrays, diag, solver, surface,
-                      cache={} if particles is None else {"particles": particles})
-        written += 1
+        loop["dts"], loop["iters"] = [], []
+        frame = Frame(loop["written"], solver.time, arrays, diag, solver, surface,
+                      cache={} if particles is None else {"particles": particles})  # fmt: skip
+        loop["written"] += 1
         for hook in frame_hooks:
             hook(solver, frame)
 
-    try:
+    def sample_gauges():
         if len(surface.gauge_xy):
             writer.sample_gauges(solver.time, surface.gauges(solver.indicator_columns(surface.gauge_xy)))
-        frame_out()
-        n_frame = 1
+
+    def remember():
+        nonlocal good
+        if recovery.checkpoint is not None and recovery.every and loop["written"] % recovery.every == 0:
+            save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, driver_state(), writer.position())
+        if recovery.on_unstable == "retry":
+            good = (solver.state(), tuple(solver.waves), driver_state(), writer.position())
+
+    def one_step():
+        for hook in step_hooks:  # before the step size is chosen: new waves may change it
+            hook(solver)
+        next_frame = min(loop["written"] * interval, duration)
+        # a retry scales the step, not what is left to the frame (which would never close)
+        dt = min(loop["dt_scale"] * min(solver.stable_dt(), spec.time.max_dt), next_frame - solver.time)
+        if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:
+            raise SimulationUnstable(
+                f"the stable time step fell to {dt:.3g} s, below time.min_dt = {spec.time.min_dt} s",
+                solver.time, solver.step_index,
+            )  # fmt: skip
+        stats = solver.step(dt)
+        loop["dts"].append(dt)
+        if "iterations" in stats:
+            loop["iters"].append(stats["iterations"])
+        problem = solver.health()
+        if problem is not None:
+            raise SimulationUnstable(problem.cause, solver.time, solver.step_index, problem.location)
+        sample_gauges()
+        return solver.time >= next_frame - 1e-9 * max(1.0, next_frame)
+
+    try:
+        if recovery.resume is None:
+            sample_gauges()
+            frame_out()
+        remember()
+        in_a_row = 0
         while solver.time < duration - 1e-9 * duration:
-            # before the step size is chosen: new waves may change the stable step
-            for hook in step_hooks:
-                hook(solver)
-            next_frame = min(n_frame * interval, duration)
-            dt = min(solver.stable_dt(), spec.time.max_dt, next_frame - solver.time)
-            if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:
-                raise SimulationUnstable(
-                    f"the stable time step fell to {dt:.3g} s, below time.min_dt = {spec.time.min_dt} s",
-                    solver.time, solver.step_index,
-                )  # fmt: skip
-            stats = solver.step(dt)
-            dts.append(dt)
-            if "iterations" in stats:
-                iters.append(stats["iterations"])
-            problem = solver.health()
-            if problem is not None:
-                raise SimulationUnstable(problem.cause, solver.time, solver.step_index, problem.location)
-            if len(surface.gauge_xy):
-                writer.sample_gauges(solver.time, surface.gauges(solver.indicator_columns(surface.gauge_xy)))
-            if solver.time >= next_frame - 1e-9 * max(1.0, next_frame):
+            try:
+                at_frame = one_step()
+            except SimulationUnstable as exc:
+                if good is None or in_a_row >= recovery.max_retries:
+                    raise
+                in_a_row += 1
+                state, waves, driver, position = good
+                solver.restore(state)
+                solver.set_waves(waves)
+                loop.update({k: v for k, v in driver.items() if k != "wall_before"})
+                loop["retries"] += 1
+                loop["dt_scale"] = 0.5**in_a_row
+                writer.rewind(position, f"retry {loop['retries']}: back to t = {solver.time:.6g} s with the step "
+                                        f"scaled by {loop['dt_scale']:g} after: {exc}")  # fmt: skip
+                continue
+            if at_frame:
                 frame_out()
-                n_frame += 1
+                in_a_row = 0
+                loop["dt_scale"] = 1.0
+                remember()
+                if recovery.stop_requested is not None and recovery.stop_requested():
+                    if recovery.checkpoint is not None:
+                        save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, driver_state(),
+                                        writer.position())  # fmt: skip
+                    raise Interrupted(solver.time, loop["written"] - 1, recovery.checkpoint)
             bar.update(solver.time, solver.step_index, _time.perf_counter() - start)
     finally:
         bar.close()
@@ -257,7 +341,8 @@ def sibling(out_path, suffix):
 
 
 def run_case(case, backend, device=None, out_path=None, progress=True, previews=False, preview_every=None,
-             export_mesh=False, export_particles=False, control=None):  # fmt: skip
+             export_mesh=False, export_particles=False, control=None, checkpoint_every=0, resume=None,
+             on_unstable="stop", max_retries=3, allow_cpu_fallback=False):  # fmt: skip
     """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command).
 
     Everything but the output file goes next to it, named after its stem.
@@ -276,21 +361,44 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
         export_particles: write the particles of every frame to ``<stem>_particles/frame_NNNN.ply``.
         control: a live-control file (``gridwaves.control``); the run then writes the
             replay case ``<stem>_replay.toml``.
+        checkpoint_every: frames between checkpoints (``<stem>.checkpoint.npz``); 0 writes
+            one only when the run is interrupted.
+        resume: a checkpoint file to continue from; the output file is appended to.
+        on_unstable: "stop" or "retry" (from the last frame with half the step, up to
+            ``max_retries`` times in a row).
+        allow_cpu_fallback: run on the CPU, saying so, when a GPU was asked for and there is none.
 
     Returns:
         The solver, in its final state.
+
+    Raises:
+        Interrupted: Ctrl-C; the run finished its frame and wrote a checkpoint.
     """
+    import signal
+
     import warp as wp
 
-    from .device import device_description, resolve_device
+    from .checkpoint import checkpoint_path, load_checkpoint
+    from .device import device_description
     from .output.netcdf import NetCDFWriter
 
-    dev = resolve_device(device)
+    loaded = None
+    if resume is not None:
+        loaded = load_checkpoint(resume)
+        if loaded["meta"]["case"].strip() != case.to_toml().strip():
+            raise UserError(f"--resume {resume}: the checkpoint is of another case (or other --set values) "
+                            f"than {case.path}; give the case and overrides of the run it came from")  # fmt: skip
+        if loaded["meta"]["backend"] != backend:
+            raise UserError(f"--resume {resume}: the checkpoint is of the {loaded['meta']['backend']} backend; "
+                            f"run with --backend {loaded['meta']['backend']}")  # fmt: skip
+    dev = _pick_device(device, allow_cpu_fallback)
     with wp.ScopedDevice(dev):
         solver = make_solver(case, backend, dev)
         writer = NetCDFWriter(out_path, case, backend, device_description(dev), case.spec.output.fields,
-                              warp_version=wp.config.version)  # fmt: skip
-        print(f"gridwaves: {backend} backend on {device_description(dev)}, writing {out_path}")
+                              warp_version=wp.config.version,
+                              resume=None if loaded is None else loaded["meta"]["writer"])  # fmt: skip
+        verb = "appending to" if loaded is not None else "writing"
+        print(f"gridwaves: {backend} backend on {device_description(dev)}, {verb} {out_path}")
         on_frame, before_step, notes = [], [], []
         preview = live = None
         if previews:
@@ -317,8 +425,20 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
             notes.append(f"watching {control} for wave changes")
         if notes:
             print("gridwaves: " + "; ".join(notes))
+        stop = {"asked": False}
+
+        def ask_to_stop(signum, frame):
+            # the first Ctrl-C finishes the frame and checkpoints; a second one stops at once
+            stop["asked"] = True
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            print("\ngridwaves: stopping after this frame (Ctrl-C again to stop at once)", flush=True)
+
+        recovery = Recovery(checkpoint=checkpoint_path(out_path), every=checkpoint_every, on_unstable=on_unstable,
+                            max_retries=max_retries, stop_requested=lambda: stop["asked"], resume=loaded,
+                            backend=backend)  # fmt: skip
+        previous = signal.signal(signal.SIGINT, ask_to_stop)
         try:
-            run(solver, case, writer, progress=progress, on_frame=on_frame, before_step=before_step)
+            run(solver, case, writer, progress=progress, on_frame=on_frame, before_step=before_step, recovery=recovery)
         except SimulationUnstable as exc:
             raise SimulationUnstable(
                 exc.cause + f"; {out_path} keeps the frames written before", exc.time, exc.step, exc.location
@@ -331,5 +451,19 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
             if live is not None:
                 print(f"gridwaves: wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
                       f"({len(live.changes)} change(s))")  # fmt: skip
+            signal.signal(signal.SIGINT, previous)
     print(f"gridwaves: done, {solver.step_index} steps, wrote {out_path}")
     return solver
+
+
+def _pick_device(name, allow_cpu_fallback):
+    """The Warp device, falling back to the CPU only when allowed (and saying so)."""
+    from .device import resolve_device
+
+    try:
+        return resolve_device(name)
+    except UserError:
+        if not (allow_cpu_fallback and name is not None and name.startswith("cuda")):
+            raise
+        print(f"gridwaves: no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
+        return resolve_device("cpu")

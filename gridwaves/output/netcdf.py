@@ -82,12 +82,45 @@ DIAGNOSTICS = {
     "density_error": ("1", "1", "mean relative density error (SPH); missing for the grid backend"),
     "particle_count": ("1", "1", "number of fluid particles"),
     "wall_clock": ("s", "s", "wall-clock seconds since the run started"),
+    "retries": ("1", "1", "retries after an instability so far (--on-unstable retry); each is in the history"),
 }
 FIELD_GROUPS = {"eta": (N.ETA, N.CROSSINGS), "h": (N.H,), "velocity": (N.U, N.V, N.W),
                 "phi": (N.PHI,), "pressure": (N.PRESSURE,)}  # fmt: skip
 # local tank coordinates in m: CF's projection coordinates are the nearest standard names
 # (they also keep CF checkers from taking x and y for longitude and latitude)
 HORIZONTAL_STANDARD_NAMES = {N.X: "projection_x_coordinate", N.Y: "projection_y_coordinate"}
+
+
+def _why(path, exc):
+    """A write error in words: HDF5 reports a full disk or a file-size limit as a bare 'HDF error'."""
+    import resource
+    import shutil
+
+    reasons = []
+    try:
+        if shutil.disk_usage(Path(path).resolve().parent).free < 16 * 2**20:
+            reasons.append("the disk is full")
+    except OSError:
+        pass
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if soft != resource.RLIM_INFINITY:
+        reasons.append(f"files are limited to {soft} bytes here (ulimit -f)")
+    detail = getattr(exc, "strerror", None) or str(exc)
+    return " or ".join(reasons) + f" ({detail})" if reasons else detail
+
+
+def _close_quietly(ds):
+    try:
+        ds.close()
+    except (OSError, RuntimeError):
+        pass  # the write already failed; that error is the one to report
+
+
+def _close(ds, path):
+    try:
+        ds.close()
+    except (OSError, RuntimeError) as exc:
+        raise UserError(f"closing {path} failed: {_why(path, exc)}") from None
 
 
 def _to_file_order(a):
@@ -141,8 +174,12 @@ class NetCDFWriter:
             raise UserError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
         try:
             self._define(ds, backend, device, warp_version, f"{now} {command}")
-        finally:
             ds.close()
+        except (OSError, RuntimeError) as exc:
+            # nothing half-made stays under the final name
+            _close_quietly(ds)
+            self.path.unlink(missing_ok=True)
+            raise UserError(f"cannot write output file {self.path}: {_why(self.path, exc)}") from None
 
     def _reopen(self, position, history):
         """Continue a file from a checkpoint's ``position()``: later frames are written over."""
@@ -160,6 +197,46 @@ class NetCDFWriter:
         finally:
             ds.close()
         self._next = dict(position)
+
+    def _check_room(self, frame, particles):
+        """Stop before a frame that might not fit: HDF5 leaves a file it failed to extend
+        unreadable, so a full disk or a file-size limit must be met before the write."""
+        import resource
+        import shutil
+
+        need = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
+        need += sum(np.asarray(e).nbytes + 8 for e in self._gauge_eta)
+        if particles is not None and "particles" in self.fields:
+            need += particles["position"].nbytes + particles["velocity"].nbytes
+        need = int(1.1 * need) + 2**15  # uncompressed and a tenth, plus room for HDF5 metadata
+        n = self._next["frame"]
+        free = shutil.disk_usage(self.path.resolve().parent).free
+        size = self.path.stat().st_size
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if need > free:
+            why = f"the disk has {free / 2**20:.1f} MiB free and a frame may need {need / 2**20:.1f} MiB"
+        elif soft != resource.RLIM_INFINITY and size + need > soft:
+            why = f"files are limited to {soft} bytes here (ulimit -f); the file has {size} and a frame may add {need}"
+        else:
+            return
+        raise UserError(f"stopping before frame {n} of {self.path}: {why}; the file keeps the {n} frame(s) "
+                        "written so far (free some space, or write fewer fields with output.fields)")
+
+    def rewind(self, position, note):
+        """Go back to a ``position()`` (a retry after an instability): buffered gauge samples
+        are dropped, later frames will be written over, and ``note`` goes into the history."""
+        self._gauge_t.clear()
+        self._gauge_eta.clear()
+        self._next = dict(position)
+        try:
+            ds = netCDF4.Dataset(self.path, "a")
+        except OSError as exc:
+            raise UserError(f"cannot append to output file {self.path}: {exc.strerror or exc}") from None
+        try:
+            stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+            ds.history = f"{ds.history}\n{stamp} {note}"
+        finally:
+            ds.close()
 
     def position(self):
         """Where the next frame, gauge sample and particle go (for checkpoints)."""
@@ -317,6 +394,7 @@ class NetCDFWriter:
             particles: dict with "position" and "velocity", (N, 3) arrays, or None
                 (stored as a frame of no particles).
         """
+        self._check_room(frame, particles)
         try:
             ds = netCDF4.Dataset(self.path, "a")
         except OSError as exc:
@@ -353,7 +431,8 @@ class NetCDFWriter:
                 self._next["obs"] = start + count
             ds.sync()
             self._next["frame"] = n + 1
-        except OSError as exc:
-            raise UserError(f"writing {self.path} failed (disk full?): {exc.strerror or exc}") from None
-        finally:
-            ds.close()
+        except (OSError, RuntimeError) as exc:
+            _close_quietly(ds)
+            raise UserError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
+                            f"the file keeps the {n} frame(s) written before") from None
+        _close(ds, self.path)

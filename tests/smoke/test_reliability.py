@@ -1,0 +1,120 @@
+"""Interrupted and resumed runs, checkpoints, retries after a blow-up, bad devices."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from gridwaves.cli import main
+from tests.conftest import CASES
+
+DAM = [str(CASES / "dam_break_2d.toml"), "--device", "cpu", "--no-preview", "--set", "domain.cell_size=0.01"]
+
+
+def data_equal(a, b, skip=("wall_clock",)):
+    """Every data variable of two output files, value for value (NaN equal to NaN)."""
+    with xr.open_dataset(a) as da, xr.open_dataset(b) as db:
+        assert da.sizes == db.sizes
+        for name in da.data_vars:
+            if name in skip:
+                continue
+            np.testing.assert_array_equal(da[name].values, db[name].values, err_msg=name)
+
+
+def interrupt_after_first_checkpoint(cmd, checkpoint):
+    """Start ``cmd``, send SIGINT once its first checkpoint exists, return (status, stderr)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not checkpoint.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=300)
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("narrow_band", ["off", "on"])
+def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, narrow_band):
+    band = ["--set", f'grid.narrow_band="{narrow_band}"', "--set", "time.duration=0.25"]
+    whole = tmp_path / "whole.nc"
+    assert main(["run", *DAM, *band, "--out", str(whole)]) == 0
+    cut = tmp_path / "cut.nc"
+    checkpoint = tmp_path / "cut.checkpoint.npz"
+    cmd = [sys.executable, "-m", "gridwaves", "run", *DAM, *band, "--out", str(cut), "--checkpoint-every", "3"]
+    status, err = interrupt_after_first_checkpoint(cmd, checkpoint)
+    assert status == 130, err
+    assert "Resume with" in err and "--resume" in err and "Traceback" not in err
+    with xr.open_dataset(cut) as ds:
+        frames_before = ds.sizes["time"]
+    assert 1 < frames_before < 51  # stopped part way, at a frame
+    assert main(["run", *DAM, *band, "--out", str(cut), "--resume", str(checkpoint)]) == 0
+    data_equal(whole, cut)
+
+
+def test_resume_refuses_another_case(tmp_path, capsys):
+    out = tmp_path / "a.nc"
+    assert main(["run", *DAM, "--set", "time.duration=0.02", "--checkpoint-every", "1", "--out", str(out)]) == 0
+    status = main(["run", *DAM, "--set", "time.duration=0.03", "--out", str(out),
+                   "--resume", str(tmp_path / "a.checkpoint.npz")])  # fmt: skip
+    assert status == 2
+    assert "another case" in capsys.readouterr().err
+
+
+def test_retry_halves_the_step_and_records_it(tmp_path):
+    # steps of 0.1 s at CFL 12: the first one drops particles several cells through the
+    # floor (a blow-up by the checks); retried at 0.05 s, it passes
+    out = tmp_path / "retry.nc"
+    args = ["run", *DAM, "--out", str(out), "--set", "time.cfl=12.0", "--set", "time.max_dt=0.1",
+            "--set", "time.duration=0.3", "--set", "output.interval=0.1"]  # fmt: skip
+    assert main(args + ["--on-unstable", "stop"]) == 3
+    assert main(args + ["--on-unstable", "retry", "--max-retries", "4"]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.retries.values[-1] >= 1
+        assert "retry 1: back to t = 0 s" in ds.history
+        assert ds.sizes["time"] == 4  # every frame is there
+        assert float(ds.dt_min.values[1]) <= 0.05 + 1e-9
+
+
+def test_asking_for_a_gpu_without_one(tmp_path, capsys):
+    import warp as wp
+
+    from gridwaves.device import init_warp
+
+    init_warp()
+    if wp.get_cuda_device_count() > 0:
+        pytest.skip("this machine has a GPU, so --device cuda:0 is valid here")
+    args = ["run", *DAM, "--set", "time.duration=0.01", "--out", str(tmp_path / "f.nc")]
+    args[args.index("cpu")] = "cuda:0"
+    assert main(args) == 2
+    assert main(args + ["--allow-cpu-fallback"]) == 0
+    assert "running on the CPU" in capsys.readouterr().out
+
+
+def test_a_full_disk_stops_cleanly_with_every_frame_readable(tmp_path):
+    import resource
+
+    out = tmp_path / "full.nc"
+
+    def small_file_limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+    cmd = [sys.executable, "-m", "gridwaves", "run", *DAM, "--set", "time.duration=0.3", "--out", str(out)]
+    proc = subprocess.run(cmd, preexec_fn=small_file_limit, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "limited to 300000 bytes" in proc.stderr and "Traceback" not in proc.stderr
+    with xr.open_dataset(out) as ds:
+        frames = ds.sizes["time"]
+        assert 5 < frames < 61
+        assert np.isfinite(ds.water_volume.values).all()
+
+
+def test_an_output_folder_that_is_a_file_is_bad_input(tmp_path, capsys):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    assert main(["run", *DAM, "--out", str(blocker / "x.nc")]) == 2
+    assert "does not exist" in capsys.readouterr().err
