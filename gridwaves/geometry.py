@@ -8,6 +8,8 @@ Signed distances are negative inside a solid. The domain walls are not part of
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -44,7 +46,7 @@ def box_distance(box, coords):
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     q = [np.abs(c - m) - h for c, m, h in zip(coords, centre, half)]
     outside = np.sqrt(sum(np.maximum(qi, 0.0) ** 2 for qi in q))
-    inside = np.minimum(np.maximum.reduce(q) if len(q) > 1 else q[0], 0.0)
+    inside = np.minimum(functools.reduce(np.maximum, q), 0.0)  # q may broadcast across shapes
     return outside + inside
 
 

@@ -105,17 +105,50 @@ def is_interface(g: Grid, phi: wp.array3d(dtype=float), i: int, j: int, k: int):
     return False
 
 
+@wp.func
+def crossing_fraction(p: float, q: float):
+    """Where, as a fraction of the cell spacing, phi changes sign between values p and q (1: no change)."""
+    if (p < 0.0) == (q < 0.0):
+        return 1.0
+    return wp.clamp(p / (p - q), 1.0e-3, 1.0)
+
+
 @wp.kernel
 def mark_interface(g: Grid, phi: wp.array3d(dtype=float), far: float, fixed: wp.array3d(dtype=wp.int8),
                    dist: wp.array3d(dtype=float)):  # fmt: skip
-    """Start of redistancing: |phi| kept next to the surface, 'far' elsewhere."""
+    """Start of redistancing. Next to the surface the distance comes from where phi changes
+    sign towards each neighbour, d = dx / sqrt(sum over axes of 1 / theta_axis^2): the
+    particle level set's own values there understate distances (|grad phi| near 0.65
+    across a flat surface), while its zero crossings sit where the water ends."""
     i, j, k = wp.tid()
-    if is_interface(g, phi, i, j, k):
-        fixed[i, j, k] = wp.int8(1)
-        dist[i, j, k] = wp.min(wp.abs(phi[i, j, k]), g.dx)  # a cell next to the surface is within a cell of it
-    else:
-        fixed[i, j, k] = wp.int8(0)
-        dist[i, j, k] = far
+    fixed[i, j, k] = wp.int8(0)
+    dist[i, j, k] = far
+    if not is_interface(g, phi, i, j, k):
+        return
+    p = phi[i, j, k]
+    inv = float(0.0)
+    tx = float(1.0)
+    ty = float(1.0)
+    tz = float(1.0)
+    if i > 0:
+        tx = wp.min(tx, crossing_fraction(p, phi[i - 1, j, k]))
+    if i < g.nx - 1:
+        tx = wp.min(tx, crossing_fraction(p, phi[i + 1, j, k]))
+    if k > 0:
+        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k - 1]))
+    if k < g.nz - 1:
+        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k + 1]))
+    if g.dim == 3:
+        if j > 0:
+            ty = wp.min(ty, crossing_fraction(p, phi[i, j - 1, k]))
+        if j < g.ny - 1:
+            ty = wp.min(ty, crossing_fraction(p, phi[i, j + 1, k]))
+    for t in range(3):
+        th = wp.where(t == 0, tx, wp.where(t == 1, ty, tz))
+        if th < 1.0:
+            inv += 1.0 / (th * th)
+    fixed[i, j, k] = wp.int8(1)
+    dist[i, j, k] = g.dx / wp.sqrt(inv)
 
 
 @wp.func

@@ -9,6 +9,7 @@
     extrapolate into the air, free slip at solids       extrapolation, boundaries
     faces -> particles (FLIP/PIC blend or APIC)         transfer.grid_to_particles
     advect particles (RK2), push out of solids          advection.advect_particles
+    spread packed particles apart                       density.*
 
 Units: SI. Time step from ``stable_dt``: dt = cfl dx / (u_max + sqrt(dx a_max)), with
 a_max gravity plus the peak wave acceleration (Bridson, "Fluid Simulation for Computer
@@ -31,6 +32,7 @@ from ..waves.forcing import upload_waves
 from . import amg
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
+from .density import RELAXATION, compression_rhs, displace_particles, splat_density
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces, pack_sponges
 from .layout import make_grid
@@ -46,7 +48,7 @@ EXTRAPOLATION_LAYERS = 4
 # Particle radius of the Zhu-Bridson level set, in cells: calibrated so that a still pool
 # seeded 2^dim per cell puts phi = 0 at its true surface (tests/physics/test_grid_rest.py).
 PARTICLE_RADIUS = {2: 0.457, 3: 0.46}
-PHASES = ("narrow_band", "sort", "transfer", "forces", "level_set", "pressure", "extrapolate", "advect")
+PHASES = ("narrow_band", "sort", "transfer", "forces", "level_set", "pressure", "extrapolate", "advect", "density")
 
 
 class FlipSolver:
@@ -109,6 +111,8 @@ class FlipSolver:
             self.levelset = LevelSet(g, gs.band_cells + 2, device)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
+            self.density, self.q_density = zeros(self.shape), zeros(self.shape)
+            self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
             self.waves = load_waves(case)
             self.wave_table = upload_waves(self.waves, device)
@@ -257,6 +261,31 @@ class FlipSolver:
                      [self.grid, dt, u, v, w, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound,
                       pt.x, pt.v, self.flags, self.offender])  # fmt: skip
 
+    def _correct_density(self):
+        """Spread packed particles apart (see density.py): a second solve with this step's matrix."""
+        pt = self.flip_particles
+        if pt.count == 0:
+            return
+        self.density.zero_()
+        self._launch(splat_density, pt.count, [self.grid, self.per_cell, pt.x, self.density])
+        deepest = self.band.deep - 2.0 * self.dx if self.band is not None else 1.0e30
+        self._launch(compression_rhs, self.shape,
+                     [self.grid, RELAXATION, deepest, self.active, self.levelset.phi, *self.weights, self.density,
+                      self.rhs])  # fmt: skip
+        if self.mg is not None:
+            self.mg.solve(self.rhs, self.q_density, self.tolerance, self.max_iterations)
+        else:
+            q, _, _ = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
+                                self.rhs.numpy(), self.q_density.numpy(), self.tolerance, self.max_iterations)
+            self.q_density.assign(q)
+        for c in self._components():
+            self._scratch[c].zero_()
+            self._launch(subtract_gradient, self._scratch[c].shape,
+                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], self.q_density,
+                          self._scratch[c], self._valid_scratch[c]])  # fmt: skip
+        self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
+                                                    pt.x])  # fmt: skip
+
     def _measure_speed(self):
         self.speed.zero_()
         if self.flip_particles.count:
@@ -330,6 +359,9 @@ class FlipSolver:
                 self._grid_to_particles()
             with self._phase("advect"):
                 self._advect(dt)
+            with self._phase("density"):
+                self._correct_density()
+            with self._phase("advect"):
                 self._measure_speed()
         for name, seconds in self._step_seconds.items():
             self.phase_seconds[name].append(seconds)
@@ -349,7 +381,8 @@ class FlipSolver:
             "time": self.time, "step_index": self.step_index, "last_dt": self.last_dt,
             "particle_x": pt.x.numpy()[:n].copy(), "particle_v": pt.v.numpy()[:n].copy(),
             "particle_z0": pt.z0.numpy()[:n].copy(), "phi": self.levelset.phi.numpy().copy(),
-            "q": self.q.numpy().copy(), "speed": self.speed.numpy().copy(),
+            "q": self.q.numpy().copy(), "q_density": self.q_density.numpy().copy(),
+            "speed": self.speed.numpy().copy(),
         }  # fmt: skip
         for c in range(3):
             out[f"vel{c}"] = self.vel[c].numpy().copy()
@@ -378,6 +411,7 @@ class FlipSolver:
                 pt.c[c].assign(pad(state[f"affine{c}"]))
         self.levelset.phi.assign(state["phi"])
         self.q.assign(state["q"])
+        self.q_density.assign(state["q_density"])
         self.speed.assign(state["speed"])
         if self.band is not None:
             self.band.phi.assign(state["band_phi"])
@@ -404,6 +438,12 @@ class FlipSolver:
         if not flags.any():
             if not math.isfinite(self.last_residual) or self.last_residual > 1e3:
                 return Problem(f"the pressure solve diverged (relative residual {self.last_residual:.3g})")
+            # the step was chosen from the speed before it; a flow that outran it by far
+            # has broken the CFL condition the transfers rely on
+            cells = float(self.speed.numpy()[0]) * self.last_dt / self.dx
+            if cells > max(2.0, 2.0 * self.cfl):
+                return Problem(f"CFL condition broken: particles now move {cells:.1f} cells per step "
+                               f"(time.cfl = {self.cfl})")  # fmt: skip
             return None
         who = self.offender.numpy()
         x = self.flip_particles.x.numpy()

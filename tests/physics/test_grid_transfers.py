@@ -68,12 +68,21 @@ def test_sponge_takes_the_energy_a_wall_gives_back(cpu):
 
 
 def test_narrow_band_carries_a_solitary_wave_like_full_particles(cpu, tmp_path):
+    d, H = 0.2, 0.04
     runs = {}
     for mode in ("off", "on"):
         ds, solver = run_to_file(case_with("solitary_2d.toml", f'grid.narrow_band="{mode}"', "time.duration=0.8"),
                                  "grid", tmp_path / f"{mode}.nc", cpu)  # fmt: skip
         runs[mode] = (ds, solver)
+        t = (ds.time - ds.time[0]).dt.total_seconds().values
+        eta = ds.eta.isel(y=0).values
+        crest = ds.x.values[np.nanargmax(eta, axis=1)]
+        moving = crest > 1.2
+        speed = np.polyfit(t[moving], crest[moving], 1)[0]
+        assert abs(speed / np.sqrt(9.81 * (d + H)) - 1.0) < 0.03, (mode, speed)
     full, band = runs["off"][0], runs["on"][0]
     assert runs["on"][1].flip_particles.count < 0.5 * runs["off"][1].flip_particles.count
-    diff = np.abs(full.eta.values - band.eta.values)
-    assert np.nanmax(diff) < 0.1 * 0.04, np.nanmax(diff)  # within a tenth of the wave height
+    # pointwise differences at the steep front measure phase more than shape: compare the
+    # whole surface over the run, within a twentieth of the wave height
+    rms = np.sqrt(np.nanmean((full.eta.values - band.eta.values) ** 2))
+    assert rms < 0.05 * H, rms

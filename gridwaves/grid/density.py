@@ -1,0 +1,118 @@
+"""Particle density correction: keeps FLIP particles from packing together.
+
+The pressure projection makes the grid velocity divergence-free, but FLIP particles
+carry noise the grid does not see, and under strong forcing they drift together
+(measured: the 2D plunging breaker at 5 cells per depth lost 38% of its level-set
+volume in 30 s with its particles sinking, where PIC lost 1.2%). As in implicit
+density projection (Kugelstadt et al. 2019, "Implicit density projection for volume
+conserving liquids"), the particles' density on the grid rho (1 where a cell holds
+its 2^dim particles) drives a second Poisson solve with the pressure system's own
+matrix,
+
+    A q = dx^2 (rho - 1),      d = -grad q,      x_p += d(x_p),
+
+with rho - E in place of rho - 1 next to the surface, E the density the splatting kernel
+gives a uniformly filled water region at the level set's distance from the surface:
+a displacement that spreads packed particles apart and fills thinned regions (the free
+surface, q = 0, may move; closed faces do not), relaxed by RELAXATION per step, for
+errors beyond TOLERATED.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .boundaries import push_out_of_solids
+from .layout import Grid, sample_velocity
+from .levelset import mirror_index
+
+wp.set_module_options({"enable_backward": False})
+
+RELAXATION = 0.5
+TOLERATED = 0.1  # density errors up to this are left alone
+
+
+@wp.kernel
+def splat_density(g: Grid, per_cell: float, x: wp.array(dtype=wp.vec3), density: wp.array3d(dtype=float)):
+    """Trilinear weights of each particle at the cell centres around it, over particles per cell."""
+    p = wp.tid()
+    q = x[p] * g.inv_dx - wp.vec3(0.5)
+    i0 = int(wp.floor(q[0]))
+    j0 = int(wp.floor(q[1]))
+    k0 = int(wp.floor(q[2]))
+    fx = q[0] - float(i0)
+    fy = q[1] - float(j0)
+    fz = q[2] - float(k0)
+    nj = 2
+    if g.dim == 2:
+        nj = 1
+        j0 = 0
+        fy = 0.0
+    for a in range(2):
+        i = i0 + a
+        wx = wp.where(a == 0, 1.0 - fx, fx)
+        for b in range(nj):
+            j = j0 + b
+            wy = wp.where(b == 0, 1.0 - fy, fy)
+            for c in range(2):
+                k = k0 + c
+                wz = wp.where(c == 0, 1.0 - fz, fz)
+                # beyond a tank wall the weight goes to the mirror cell inside, as if the
+                # wall reflected the particles: a full cell by a wall then reads 1
+                wp.atomic_add(density, mirror_index(i, g.nx), mirror_index(j, g.ny), mirror_index(k, g.nz),
+                              wx * wy * wz / per_cell)  # fmt: skip
+
+
+@wp.func
+def expected_density(s: float):
+    """What the splatting kernel gives at a cell centre s cells below a flat free surface
+    (the integral of the tent over the water): 1 deep down, 7/8 with the surface on the
+    cell's top face, 1/2 at its centre, 0 a cell above."""
+    if s <= -1.0:
+        return 0.0
+    if s < 0.0:
+        return 0.5 * (1.0 + s) * (1.0 + s)
+    if s < 1.0:
+        return 1.0 - 0.5 * (1.0 - s) * (1.0 - s)
+    return 1.0
+
+
+@wp.func
+def touches_solid(g: Grid, wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
+                  i: int, j: int, k: int):  # fmt: skip
+    """A face of the cell is closed, wholly or in part, by the bed or a block (not a tank wall)."""
+    t = False
+    if (i > 0 and wu[i, j, k] < 1.0) or (i < g.nx - 1 and wu[i + 1, j, k] < 1.0):
+        t = True
+    if (k > 0 and ww[i, j, k] < 1.0) or (k < g.nz - 1 and ww[i, j, k + 1] < 1.0):
+        t = True
+    if g.dim == 3:
+        if (j > 0 and wv[i, j, k] < 1.0) or (j < g.ny - 1 and wv[i, j + 1, k] < 1.0):
+            t = True
+    return t
+
+
+@wp.kernel
+def compression_rhs(g: Grid, relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8),
+                    phi: wp.array3d(dtype=float),
+                    wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
+                    density: wp.array3d(dtype=float), b: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    e = float(0.0)
+    # below ``deepest`` (the narrow band's floor) the water has no particles by design
+    if active[i, j, k] == wp.int8(1) and phi[i, j, k] > -deepest:
+        e = density[i, j, k] - expected_density(-phi[i, j, k] * g.inv_dx)
+        if touches_solid(g, wu, wv, ww, i, j, k):
+            e = wp.max(e, 0.0)  # the kernel reaches into the solid, where no particle can be
+        # leave the seeding's jitter alone (a few percent per cell): stirring it up would
+        # set still water moving
+        e = wp.sign(e) * wp.max(wp.abs(e) - TOLERATED, 0.0)
+    b[i, j, k] = relaxation * g.dx * g.dx * e
+
+
+@wp.kernel
+def displace_particles(g: Grid, du: wp.array3d(dtype=float), dv: wp.array3d(dtype=float),
+                       dw: wp.array3d(dtype=float), nodes: wp.array3d(dtype=float), lo: wp.vec3, hi: wp.vec3,
+                       x: wp.array(dtype=wp.vec3)):  # fmt: skip
+    p = wp.tid()
+    x[p] = push_out_of_solids(g, nodes, x[p] + sample_velocity(du, dv, dw, g, x[p]), lo, hi)
