@@ -45,6 +45,9 @@ from .sampling import sample_columns, solid_cells, water_integrands, water_veloc
 from .transfer import grid_to_particles, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
+# The particles pack over seconds, not steps: correcting their density every few steps
+# keeps the volume (tests/physics/test_grid_long_run.py) at a fraction of the cost.
+DENSITY_EVERY = 4
 # Particle radius of the Zhu-Bridson level set, in cells: calibrated so that a still pool
 # seeded 2^dim per cell puts phi = 0 at its true surface (tests/physics/test_grid_rest.py).
 PARTICLE_RADIUS = {2: 0.457, 3: 0.46}
@@ -359,8 +362,9 @@ class FlipSolver:
                 self._grid_to_particles()
             with self._phase("advect"):
                 self._advect(dt)
-            with self._phase("density"):
-                self._correct_density()
+            if self.step_index % DENSITY_EVERY == 0:
+                with self._phase("density"):
+                    self._correct_density()
             with self._phase("advect"):
                 self._measure_speed()
         for name, seconds in self._step_seconds.items():
