@@ -17,6 +17,8 @@ object with this interface (the loop knows nothing else about it):
     diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
     waves                     the resolved Wave objects in use (gridwaves.waves.Wave)
     set_waves(waves)          replace them from the next step (live control)
+    state() -> dict           everything the next step reads, as host arrays (checkpoints, retries)
+    restore(state)            put a ``state()`` back; on the CPU the run then replays bit for bit
 
 The loop shortens steps to land exactly on frame times, samples the gauges after every
 step, checks health after every step and writes frames through ``NetCDFWriter``.

@@ -327,6 +327,34 @@ class SphSolver:
                   inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
         return self.sampler.fields(f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume, self.kernel)
 
+    def state(self):
+        """Everything the next step reads, as host arrays: restoring it on the CPU replays
+        the same steps bit for bit. The particles are saved in their sorted order (a step
+        reads them in that order); densities, factors and neighbourhoods follow from them."""
+        f = self.fluid
+        out = {"time": self.time, "step_index": self.step_index, "dt_solver": self._dt_solver,
+               "dt_proposed": self._dt_proposed, "dt_previous": self._dt_previous}  # fmt: skip
+        for name in Fluid.SORTED:
+            out[name] = getattr(f, name).numpy().copy()
+        return out
+
+    def restore(self, state):
+        """Put back a ``state()`` and rebuild what a step leaves behind: the cell ranges and
+        lists (sorting particles already in cell order keeps their order), the densities and
+        the state check. A full list flagged by the step being retried is cleared."""
+        f = self.fluid
+        for name in Fluid.SORTED:
+            getattr(f, name).assign(state[name])
+        self.time = float(state["time"])
+        self.step_index = int(state["step_index"])
+        self._dt_solver = float(state["dt_solver"])
+        self._dt_proposed = float(state["dt_proposed"])
+        self._dt_previous = float(state["dt_previous"])
+        self.neighbours.lists.overflow.zero_()
+        self._update_neighbourhoods()
+        self._compute_density()
+        self._measure()
+
     def set_waves(self, waves):
         """Use ``waves`` (resolved gridwaves.waves.Wave objects) from the next step on."""
         self.waves = tuple(waves)

@@ -38,9 +38,11 @@ def interrupt_after_first_checkpoint(cmd, checkpoint):
     return proc.returncode, err
 
 
-@pytest.mark.parametrize("narrow_band", ["off", "on"])
-def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, narrow_band):
-    band = ["--set", f'grid.narrow_band="{narrow_band}"', "--set", "time.duration=0.25"]
+@pytest.mark.parametrize("backend, settings", [("grid", ['grid.narrow_band="off"']), ("grid", ['grid.narrow_band="on"']),
+                                               ("sph", [])], ids=["grid", "grid-narrow-band", "sph"])  # fmt: skip
+def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, backend, settings):
+    # the SPH dam break at this cell size has 800 particles (spacing cell_size / 2)
+    band = ["--backend", backend, "--set", "time.duration=0.25", *(a for s in settings for a in ("--set", s))]
     whole = tmp_path / "whole.nc"
     assert main(["run", *DAM, *band, "--out", str(whole)]) == 0
     cut = tmp_path / "cut.nc"
