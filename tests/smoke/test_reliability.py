@@ -38,23 +38,26 @@ def interrupt_after_first_checkpoint(cmd, checkpoint):
     return proc.returncode, err
 
 
-@pytest.mark.parametrize("backend, settings", [("grid", ['grid.narrow_band="off"']), ("grid", ['grid.narrow_band="on"']),
-                                               ("sph", [])], ids=["grid", "grid-narrow-band", "sph"])  # fmt: skip
-def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, backend, settings):
-    # the SPH dam break at this cell size has 800 particles (spacing cell_size / 2)
-    band = ["--backend", backend, "--set", "time.duration=0.25", *(a for s in settings for a in ("--set", s))]
+# the SPH dam break at this cell size has 800 particles (spacing cell_size / 2)
+RESUMED = {"grid": ["--set", 'grid.narrow_band="off"'], "grid-narrow-band": ["--set", 'grid.narrow_band="on"'],
+           "sph": ["--backend", "sph"]}  # fmt: skip
+
+
+@pytest.mark.parametrize("variant", RESUMED)
+def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, variant):
+    opts = [*RESUMED[variant], "--set", "time.duration=0.25"]
     whole = tmp_path / "whole.nc"
-    assert main(["run", *DAM, *band, "--out", str(whole)]) == 0
+    assert main(["run", *DAM, *opts, "--out", str(whole)]) == 0
     cut = tmp_path / "cut.nc"
     checkpoint = tmp_path / "cut.checkpoint.npz"
-    cmd = [sys.executable, "-m", "gridwaves", "run", *DAM, *band, "--out", str(cut), "--checkpoint-every", "3"]
+    cmd = [sys.executable, "-m", "gridwaves", "run", *DAM, *opts, "--out", str(cut), "--checkpoint-every", "3"]
     status, err = interrupt_after_first_checkpoint(cmd, checkpoint)
     assert status == 130, err
     assert "Resume with" in err and "--resume" in err and "Traceback" not in err
     with xr.open_dataset(cut) as ds:
         frames_before = ds.sizes["time"]
     assert 1 < frames_before < 51  # stopped part way, at a frame
-    assert main(["run", *DAM, *band, "--out", str(cut), "--resume", str(checkpoint)]) == 0
+    assert main(["run", *DAM, *opts, "--out", str(cut), "--resume", str(checkpoint)]) == 0
     data_equal(whole, cut)
 
 
@@ -80,6 +83,24 @@ def test_retry_halves_the_step_and_records_it(tmp_path):
         assert "retry 1: back to t = 0 s" in ds.history
         assert ds.sizes["time"] == 4  # every frame is there
         assert float(ds.dt_min.values[1]) <= 0.05 + 1e-9
+
+
+def test_sph_retry_halves_the_step_after_a_density_blow_up(tmp_path):
+    # at CFL 12 the step is the force limit, about 6 ms; a density tolerance of 1 % lets the
+    # compression build up to the 10 % health limit soon after t = 0.1 s at that step, not at half of it
+    out = tmp_path / "retry.nc"
+    args = ["run", *DAM, "--backend", "sph", "--out", str(out), "--set", "time.cfl=12.0",
+            "--set", "time.max_dt=0.1", "--set", "sph.density_tolerance=0.01", "--set", "time.duration=0.3",
+            "--set", "output.interval=0.1"]  # fmt: skip
+    assert main(args + ["--on-unstable", "stop"]) == 3
+    assert main(args + ["--on-unstable", "retry", "--max-retries", "4"]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.retries.values[-1] >= 1
+        assert "retry 1: back to t = 0.1 s" in ds.history
+        assert ds.sizes["time"] == 4
+        # the retried frame ran at half the step of the next one, which is back to full steps
+        assert float(ds.dt_mean.values[2]) <= 0.5 * float(ds.dt_mean.values[3]) * (1 + 1e-6)
+        assert (ds.density_error.values < 0.1).all()
 
 
 def test_asking_for_a_gpu_without_one(tmp_path, capsys):
