@@ -105,6 +105,8 @@ def build_parser():
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local cluster size (default: one worker per GPU, else one per CPU core)")  # fmt: skip
     p.add_argument("--out", default=None, metavar="DIR", help="sweep folder (default: ./<sweep name>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
     p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
     p.add_argument("chart", choices=("speed-accuracy", "stability"), help="which chart")

@@ -12,10 +12,10 @@ CHARTS = ("speed-accuracy", "stability")
 
 
 def main_sweep(args):
-    """``gridwaves sweep SWEEP.toml [--scheduler ADDRESS] [--workers N] [--out DIR]``."""
+    """``gridwaves sweep SWEEP.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--set KEY=VALUE ...]``."""
     from .runner import run_sweep
 
-    run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out)
+    run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out, overrides=args.overrides)
     return EXIT_OK
 
 

@@ -258,7 +258,7 @@ def _run_members(client, todo, spec, out_dir, placement, records, summary_path, 
         echo(_line(done, len(todo), m, record))
 
 
-def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
+def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=print):
     """Run a sweep file's members on dask.distributed and write its summary.
 
     Args:
@@ -269,6 +269,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
             says device = "cpu".
         workers: worker count of the local cluster (not with ``scheduler``).
         out: the sweep folder; default ``./<sweep name>``.
+        overrides: ``KEY=VALUE`` texts added to the file's [set] (``--set``).
         echo: where progress lines go.
 
     Returns:
@@ -277,7 +278,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, echo=print):
     Raises:
         UserError: a bad sweep file, folder or worker count, or an unreachable scheduler.
     """
-    spec = load_sweep(path)
+    spec = load_sweep(path, overrides)
     if workers is not None and scheduler is not None:
         raise UserError("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
                         "the members: give one or the other")  # fmt: skip

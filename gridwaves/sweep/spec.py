@@ -22,7 +22,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..case import Case, apply_override, validate_raw
+from ..case import Case, apply_override, parse_override, validate_raw
 from ..errors import UserError
 
 # the keys of gridwaves.simulation.BACKENDS; importing that module would import Warp into
@@ -269,11 +269,13 @@ def _parse_axis(i, table, where_file, tree):
     return Axis(name or keys[0], tuple(keys), tuple(values))
 
 
-def load_sweep(path) -> SweepSpec:
+def load_sweep(path, overrides=()) -> SweepSpec:
     """Read, check and expand a sweep file.
 
     Args:
         path: the sweep file (TOML).
+        overrides: ``KEY=VALUE`` texts (``gridwaves sweep --set``) added to the file's
+            [set], replacing its values: a sweep scaled to another machine keeps its file.
 
     Returns:
         The ``SweepSpec``, with every member's case validated.
@@ -338,6 +340,13 @@ def load_sweep(path) -> SweepSpec:
     fixed = _flatten(fixed_table)
     for key in fixed:
         check_key_path(tree, key, f"{where}: [set]")
+    from_command_line = set()
+    for text in overrides:
+        key_path, value = parse_override(text)
+        key = ".".join(str(p) for p in key_path)
+        check_key_path(tree, key, f"--set {text}")
+        fixed[key] = value
+        from_command_line.add(key)
 
     axis_tables = raw.get("axis", [])
     if not isinstance(axis_tables, list) or not axis_tables:
@@ -352,6 +361,8 @@ def load_sweep(path) -> SweepSpec:
             if k in seen_keys:
                 raise UserError(f"{where}: key '{k}' is in axes {seen_keys[k]} and {i}; a key belongs to one axis "
                                 "(zip keys that change together)")  # fmt: skip
+            if k in from_command_line:
+                raise UserError(f"--set {k}: axis {i} of {path} sweeps this key; set only keys the sweep holds fixed")
             if k in fixed:
                 raise UserError(f"{where}: key '{k}' is both in [set] and axis {i}; keep one")
             seen_keys[k] = i

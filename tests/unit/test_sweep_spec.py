@@ -171,3 +171,23 @@ def test_shipped_sweep_files_expand_to_valid_members(name, shape, members):
     assert spec.name == name and spec.shape == shape
     assert len(spec.unique_members()) == members  # no two cells are the same run
     assert {m.backend for m in spec.members} == {"grid", "sph"}
+
+
+def test_command_line_overrides_replace_the_files_set_but_not_an_axis(tmp_path):
+    body = """
+[set]
+"time.duration" = 1.0
+[[axis]]
+key = "wave.0.height"
+values = [0.12, 0.24]
+"""
+    path = sweep_file(tmp_path, body)
+    spec = load_sweep(path, ["time.duration=0.5", "domain.cell_size=0.04"])
+    assert {m.case.spec.time.duration for m in spec.members} == {0.5}
+    assert {m.case.spec.domain.cell_size for m in spec.members} == {0.04}
+    # another size is another run: the member ids change with it
+    assert {m.id for m in spec.members}.isdisjoint(m.id for m in load_sweep(path).members)
+    with pytest.raises(UserError, match="axis 0 .* sweeps this key"):
+        load_sweep(path, ["wave.0.height=0.3"])
+    with pytest.raises(UserError, match="--set domain.cell_sise"):
+        load_sweep(path, ["domain.cell_sise=0.04"])
