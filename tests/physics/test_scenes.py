@@ -1,8 +1,10 @@
 """The paper's scenes at CPU size: what each should show, measured on its output file.
 
-Every test takes a backend name; the SPH backend joins by adding it to BACKENDS. The
-2D scenes run at 2 cm (10 cells per depth), the 3D ones at 5 to 8 cm on a shortened
-tank where the scene allows it; docs/scenes.md lists what shows at which size.
+Every test takes a backend name. The 2D scenes run at 2 cm (10 cells per depth; SPH at
+its default spacing, half a cell, the coarsest at which its plunger still overturns),
+the 3D ones at 5 to 8 cm on a shortened tank where the scene allows it; docs/scenes.md
+lists what shows at which size. SPH runs the plunger and the opposite waves here (about
+100 s each on one CPU core); its swell passes too (130 s) but stays out of CI's time.
 """
 
 import math
@@ -17,6 +19,7 @@ from gridwaves.waves import load_waves
 from tests.conftest import case_with, run_to_file
 
 BACKENDS = ["grid"]
+BOTH = ["grid", "sph"]
 CPU_2D = "domain.cell_size=0.02"
 
 
@@ -48,7 +51,7 @@ def test_the_swell_crest_never_overturns(backend, cpu, tmp_path):
     assert not np.any(wet_overturned(ds) & near), "the swell overturned at its crest"
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", BOTH)
 def test_the_plunging_breaker_overturns_just_past_its_breaking_point(backend, cpu, tmp_path):
     ds, case = run_scene("plunging_2d.toml", backend, cpu, tmp_path, CPU_2D)
     (wave,) = load_waves(case)
@@ -83,7 +86,7 @@ def follow(ds, start_time, start_x, speed, end_time, half=0.25, floor=0.01):
     return np.array(out)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", BOTH)
 def test_opposite_waves_cross_and_move_apart_at_their_own_speeds(backend, cpu, tmp_path):
     ds, case = run_scene("opposite_2d.toml", backend, cpu, tmp_path, CPU_2D)
     left, right = (ds.gridwaves.crest_path(i).values for i in (0, 1))
