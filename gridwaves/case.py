@@ -249,7 +249,7 @@ class GridSettings(_Table):
     pressure_solver: Literal["auto", "mgpcg", "amg"] = Field(
         "auto", description="auto: Warp MGPCG on any device; amg: scipy CG with a pyamg preconditioner (CPU)"
     )
-    narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface")
+    narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface; auto: off (measured: not faster in 2D, loses volume in 3D)")
     band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")
 
 
@@ -261,7 +261,7 @@ class SphSettings(_Table):
     density_tolerance: Annotated[float, Field(gt=0.0, lt=0.1)] = Field(
         5.0e-4, description="mean density error to reach (fraction)"
     )
-    max_iterations: int = Field(100, ge=1, description="pressure iteration limit per step")
+    max_iterations: int = Field(1000, ge=1, description="pressure iteration limit per step (a deep column at a fine spacing needs hundreds in a transient: Jacobi carries pressure about one neighbour ring per iteration)")
     viscosity: NonNegativeFloat = Field(0.01, description="XSPH velocity smoothing factor")
 
 

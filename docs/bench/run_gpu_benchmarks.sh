@@ -10,7 +10,7 @@ if [ "$what" != sph ]; then
   # pressure-solver iterations under refinement (2D), then the 3D grid solver per phase
   for n in 64 128 256; do timeout 120 $g bench --backend grid --dim 2 --size "$n" --steps 10 --json "$out/grid_2d_$n.json" | tail -2; done
   for n in 64 128 256; do
-    timeout 200 $g bench --backend grid --size "$n" --steps 10 --json "$out/grid_3d_${n}_band.json" | head -12
+    timeout 200 $g bench --backend grid --size "$n" --steps 10 --set 'grid.narrow_band="on"' --json "$out/grid_3d_${n}_band.json" | head -12
     timeout 200 $g bench --backend grid --size "$n" --steps 10 --set 'grid.narrow_band="off"' --json "$out/grid_3d_${n}_full.json" | head -12
   done
 fi

@@ -88,7 +88,10 @@ class FlipSolver:
             # scipy + pyamg at every size tried (pyamg's setup dominates each step).
             solver = "mgpcg"
         self.pressure_solver = solver
-        self.narrow_band = gs.narrow_band == "on" or (gs.narrow_band == "auto" and self.dim == 3)
+        # auto is full FLIP everywhere: in 2D the band is not faster; in 3D it is (11.6 against
+        # 13.2 ms per step at 128^3 on an H100) but it does not keep the water: the full-size 3D
+        # scenes gained 9 to 18 % of their volume in 2 s and one blew up (docs/grid_solver.md)
+        self.narrow_band = gs.narrow_band == "on"
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
