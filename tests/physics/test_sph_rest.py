@@ -37,7 +37,7 @@ def rested(request):
 
 
 @pytest.mark.xfail(reason="the still-water pressure of the Jacobi solves comes in bursts: most frames read 0.7 to 0.8 "
-                   "of rho g d, a few several times it, and 20-frame means land between 0.85 and 1.35 (IISPH, "
+                   "of rho g d, a few several times it, and 20-frame means land between 0.77 and 1.35 (IISPH, "
                    "DFSPH); docs/sph_solver.md, 'Still water'")  # fmt: skip
 def test_bed_pressure_is_hydrostatic(rested):
     expected = 1000.0 * 9.81 * DEPTH

@@ -164,7 +164,7 @@ def test_base_case_path_is_relative_to_the_sweep_file(tmp_path):
     ("dam_break_resolution", (4, 2), 8),
     ("plunging_resolution", (4, 2), 8),
     ("stability_height_speed", (6, 5, 2), 60),
-    ("stability_cfl", (6, 3, 2), 36),
+    ("stability_cfl", (7, 3, 2), 42),
 ])  # fmt: skip
 def test_shipped_sweep_files_expand_to_valid_members(name, shape, members):
     spec = load_sweep(CASES / "sweeps" / f"{name}.toml")
