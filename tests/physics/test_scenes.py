@@ -3,8 +3,9 @@
 Every test takes a backend name. The 2D scenes run at 2 cm (10 cells per depth; SPH at
 its default spacing, half a cell, the coarsest at which its plunger still overturns),
 the 3D ones at 5 to 8 cm on a shortened tank where the scene allows it; docs/scenes.md
-lists what shows at which size. SPH runs the plunger and the opposite waves here (about
-100 s each on one CPU core); its swell passes too (130 s) but stays out of CI's time.
+lists what shows at which size. SPH runs the plunger, the opposite waves (about 100 s
+each on one CPU core) and the blocks here; its swell passes too (130 s) but stays out of
+CI's time.
 """
 
 import math
@@ -190,10 +191,11 @@ def inside_blocks(case, points, inset):
     return out
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", BOTH)
 def test_no_water_enters_the_blocks(backend, cpu, tmp_path):
-    # 8 cm cells (50 x 31 x 8) and 2 s: the first two waves break against the blocks
-    cell = 0.08
+    # 8 cm cells (50 x 31 x 8) and 2 s: the first two waves break against the blocks; SPH
+    # at 10 cm cells (5 cm spacing, 19k particles) to keep its CPU time near a minute
+    cell = {"grid": 0.08, "sph": 0.1}[backend]
     ds, case = run_scene("blocks_3d.toml", backend, cpu, tmp_path, f"domain.cell_size={cell}", "time.duration=2.0",
                          "time.max_dt=0.01", "output.interval=0.1",
                          'output.fields=["eta", "h", "velocity", "particles"]')  # fmt: skip
