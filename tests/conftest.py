@@ -41,3 +41,13 @@ def run_to_file(case, backend, path, device):
     writer = NetCDFWriter(path, case, backend, "cpu", case.spec.output.fields, "test")
     run(solver, case, writer, progress=False)
     return xr.open_dataset(path), solver
+
+
+def highest_crest(ds):
+    """(t in s, x of the highest eta, that eta) per frame of a 2D output file: the crest of
+    a single wave, as the solitary-wave tests read it."""
+    import numpy as np
+
+    t = (ds.time - ds.time[0]).dt.total_seconds().values
+    eta = ds.eta.isel(y=0).values
+    return t, ds.x.values[np.nanargmax(eta, axis=1)], np.nanmax(eta, axis=1)

@@ -2,17 +2,13 @@
 
 import numpy as np
 
-from tests.conftest import case_with, run_to_file
+from tests.conftest import case_with, highest_crest, run_to_file
 
 
 def test_solitary_wave_speed_and_height(cpu, tmp_path):
     case = case_with("solitary_2d.toml")
     ds, _ = run_to_file(case, "grid", tmp_path / "solitary.nc", cpu)
-    t = (ds.time - ds.time[0]).dt.total_seconds().values
-    eta = ds.eta.isel(y=0).values
-    x = ds.x.values
-    crest = x[np.nanargmax(eta, axis=1)]
-    height = np.nanmax(eta, axis=1)
+    t, crest, height = highest_crest(ds)
     d, H = 0.2, 0.04
     travelled = (crest > 1.0 + d) & (crest < 1.0 + 11 * d)  # ten depths, after it has settled
     assert crest[travelled].max() - crest[travelled].min() > 9 * d

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tests.conftest import advance, case_with, run_to_file
+from tests.conftest import advance, case_with, highest_crest, run_to_file
 
 
 def rotating_block(cpu, transfer, flip_ratio):
@@ -74,9 +74,7 @@ def test_narrow_band_carries_a_solitary_wave_like_full_particles(cpu, tmp_path):
         ds, solver = run_to_file(case_with("solitary_2d.toml", f'grid.narrow_band="{mode}"'), "grid",
                                  tmp_path / f"{mode}.nc", cpu)  # fmt: skip
         runs[mode] = (ds, solver)
-        t = (ds.time - ds.time[0]).dt.total_seconds().values
-        eta = ds.eta.isel(y=0).values
-        crest = ds.x.values[np.nanargmax(eta, axis=1)]
+        t, crest, _ = highest_crest(ds)
         moving = (crest > 1.0 + d) & (crest < 1.0 + 11 * d)  # over ten depths, as the solitary test
         speed = np.polyfit(t[moving], crest[moving], 1)[0]
         assert abs(speed / np.sqrt(9.81 * (d + H)) - 1.0) < 0.03, (mode, speed)

@@ -3,18 +3,14 @@ the shared simulation loop and NetCDF writer."""
 
 import numpy as np
 
-from tests.conftest import case_with, run_to_file
+from tests.conftest import case_with, highest_crest, run_to_file
 
 
 def test_solitary_wave_speed_and_height(cpu, tmp_path):
     # 20 particles per depth and a shorter tank keep it within a minute on one core
     case = case_with("solitary_2d.toml", "domain.cell_size=0.02", "domain.length=3.0", "time.duration=1.0")
     ds, solver = run_to_file(case, "sph", tmp_path / "solitary.nc", cpu)
-    t = (ds.time - ds.time[0]).dt.total_seconds().values
-    eta = ds.eta.isel(y=0).values
-    x = ds.x.values
-    crest = x[np.nanargmax(eta, axis=1)]
-    height = np.nanmax(eta, axis=1)
+    t, crest, height = highest_crest(ds)
     d, H = 0.2, 0.04
     travelled = (crest > 1.0 + d) & (crest < 3.0 - 2 * d)  # after it has settled, before the wall
     assert crest[travelled].max() - crest[travelled].min() > 5 * d
