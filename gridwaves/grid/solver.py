@@ -222,20 +222,27 @@ class FlipSolver:
         if self.mg is not None:
             self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
 
-    def _solve_pressure(self):
+    def _solve(self, x):
+        """Solve this step's pressure matrix for x (warm-started from it) against self.rhs;
+        returns (iterations, relative residual)."""
         if self.mg is not None:
-            its, rel = self.mg.solve(self.rhs, self.q, self.tolerance, self.max_iterations)
-        else:
-            q, its, rel = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
-                                    self.rhs.numpy(), self.q.numpy(), self.tolerance, self.max_iterations)  # fmt: skip
-            self.q.assign(q)
-        self.last_iterations, self.last_residual = its, rel
+            return self.mg.solve(self.rhs, x, self.tolerance, self.max_iterations)
+        q, its, rel = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
+                                self.rhs.numpy(), x.numpy(), self.tolerance, self.max_iterations)  # fmt: skip
+        x.assign(q)
+        return its, rel
+
+    def _subtract_gradient(self, q, faces, valid):
+        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces."""
+        for c in self._components():
+            self._launch(subtract_gradient, faces[c].shape,
+                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], q, faces[c], valid[c]])
+
+    def _solve_pressure(self):
+        self.last_iterations, self.last_residual = self._solve(self.q)
 
     def _subtract_pressure_gradient(self):
-        for c in self._components():
-            self._launch(subtract_gradient, self.vel[c].shape,
-                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], self.q, self.vel[c],
-                          self.valid[c]])  # fmt: skip
+        self._subtract_gradient(self.q, self.vel, self.valid)
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
@@ -278,17 +285,10 @@ class FlipSolver:
         self._launch(compression_rhs, self.shape,
                      [self.grid, RELAXATION, deepest, self.active, self.levelset.phi, *self.weights, self.density,
                       self.rhs])  # fmt: skip
-        if self.mg is not None:
-            self.mg.solve(self.rhs, self.q_density, self.tolerance, self.max_iterations)
-        else:
-            q, _, _ = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
-                                self.rhs.numpy(), self.q_density.numpy(), self.tolerance, self.max_iterations)
-            self.q_density.assign(q)
+        self._solve(self.q_density)
         for c in self._components():
             self._scratch[c].zero_()
-            self._launch(subtract_gradient, self._scratch[c].shape,
-                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], self.q_density,
-                          self._scratch[c], self._valid_scratch[c]])  # fmt: skip
+        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch)
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
                                                     pt.x])  # fmt: skip
 
