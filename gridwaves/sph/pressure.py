@@ -30,14 +30,15 @@ done; then v += dt a(kappa).
   of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
 
-Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen et
-al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large pressures of
-a short step (which scale like 1/dt^2) do not carry into a full one. With compression-only updates this decay is what lets DFSPH
-pressures fall again: measured on the dam break, 0.8 lets the column burst (+65 % on the
-front) and 1.0 diverges. SPlisHSPlasH warm-starts only particles whose source is a
-compression; on a lattice at rest the source of interior particles is rounding noise
-around zero, so that rule warm-starts a random half of them and the checkerboard pressure
-blows the still tank up in a few steps: gridwaves warm-starts every particle.
+Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen
+et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
+pressures of a short step (which scale like 1/dt^2) do not carry into a full one. With
+compression-only updates this decay is what lets DFSPH pressures fall again: measured on
+the dam break, 0.8 lets the column burst (+65 % on the front) and 1.0 diverges.
+SPlisHSPlasH warm-starts only particles whose source is a compression; on a lattice at
+rest the source of interior particles is rounding noise around zero, so that rule
+warm-starts a random half of them and the checkerboard pressure blows the still tank up
+in a few steps: gridwaves warm-starts every particle.
 
 The iteration loops run under ``wp.capture_while``: on a device with conditional graphs
 the whole loop is part of the captured step and the host never waits; elsewhere the
