@@ -127,8 +127,22 @@ def constrain_velocity_kernel(
 
 
 @wp.func
+def reflect_into(p: float, lo: float, hi: float):
+    """p mirrored back into [lo, hi] at the wall it crossed. Particles that overshoot a wall
+    land as far apart as they arrived; a clamp stacks them on the wall, where the velocity
+    and the density correction's displacement vanish, so nothing separates them again
+    (measured: the plunging breaker at 1 cm had 713 particles in one wall cell at 23 s and
+    6.1k at 25 s, and lost 12 % of its volume in those 2 s)."""
+    if p < lo:
+        p = 2.0 * lo - p
+    if p > hi:
+        p = 2.0 * hi - p
+    return wp.clamp(p, lo, hi)
+
+
+@wp.func
 def push_out_of_solids(g: Grid, nodes: wp.array3d(dtype=float), p: wp.vec3, lo: wp.vec3, hi: wp.vec3):
-    """Move p out of the solids along the distance gradient and into the box [lo, hi]."""
+    """Move p out of the solids along the distance gradient and back into the box [lo, hi]."""
     margin = 0.05 * g.dx
     d = sample(nodes, g, 4, p)
     if d < margin:
@@ -136,7 +150,7 @@ def push_out_of_solids(g: Grid, nodes: wp.array3d(dtype=float), p: wp.vec3, lo: 
         ln = wp.length(n)
         if ln > 1.0e-6:
             p = p + (margin - d) * (n / ln)
-    return wp.vec3(wp.clamp(p[0], lo[0], hi[0]), wp.clamp(p[1], lo[1], hi[1]), wp.clamp(p[2], lo[2], hi[2]))
+    return wp.vec3(reflect_into(p[0], lo[0], hi[0]), reflect_into(p[1], lo[1], hi[1]), reflect_into(p[2], lo[2], hi[2]))
 
 
 def upload_solids(case, grid: Grid, device):

@@ -15,7 +15,8 @@ with rho - E in place of rho - 1 next to the surface, E the density the splattin
 gives a uniformly filled water region at the level set's distance from the surface:
 a displacement that spreads packed particles apart and fills thinned regions (the free
 surface, q = 0, may move; closed faces do not), relaxed by RELAXATION per step, for
-errors beyond TOLERATED.
+errors beyond TOLERATED, and at most MAX_SHIFT cells per face: a dense cluster is spread
+over several corrections instead of throwing its neighbours through a wall in one.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ wp.set_module_options({"enable_backward": False})
 
 RELAXATION = 0.5
 TOLERATED = 0.1  # density errors up to this are left alone
+MAX_SHIFT = 0.5  # cells a face may move particles per correction: none crosses a wall
 
 
 @wp.kernel
@@ -108,6 +110,15 @@ def compression_rhs(g: Grid, relaxation: float, deepest: float, active: wp.array
         # set still water moving
         e = wp.sign(e) * wp.max(wp.abs(e) - TOLERATED, 0.0)
     b[i, j, k] = relaxation * g.dx * g.dx * e
+
+
+@wp.kernel
+def limit_shift(g: Grid, shift: wp.array3d(dtype=float)):
+    """Clamp a face's displacement to MAX_SHIFT cells. Interpolated between a closed face
+    (0) and this one, no particle then moves more than half its distance to a wall."""
+    i, j, k = wp.tid()
+    limit = MAX_SHIFT * g.dx
+    shift[i, j, k] = wp.clamp(shift[i, j, k], -limit, limit)
 
 
 @wp.kernel

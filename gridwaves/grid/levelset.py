@@ -3,7 +3,13 @@ the particles every step and redistanced.
 
 1. Particle level set (Zhu and Bridson 2005): phi(x) = |x - xbar| - r, with xbar the
    kernel-weighted mean of the particle positions within R = 1.5 dx,
-   k(s) = max(0, 1 - s^2)^3, s = |x - x_p| / R, and r the particle radius.
+   k(s) = max(0, 1 - s^2)^3, s = |x - x_p| / R, and r the particle radius. The mean
+   position does not count particles, so a cell holding PACKED or more times its share
+   is water (phi at most -dx/2) however they lie in it: a cluster in a corner of a cell
+   otherwise reads as a droplet, its cell as air, where the extrapolated velocity and
+   no density correction let it gather more (measured: the 1 cm plunging breaker
+   gathered 554 particles at one point of its bottom-left corner cell, which read
+   phi = +0.28 dx, and went on to lose a quarter of its volume).
 2. Redistancing: cells next to a sign change keep their value; every other cell gets
    the distance through its same-sign neighbours by Jacobi iterations of the Godunov
    upwind solution of |grad phi| = 1 (as fast sweeping does, in parallel), out to a band
@@ -22,6 +28,7 @@ from .layout import Grid, cell_key, sample
 wp.set_module_options({"enable_backward": False})
 
 FAR = 1.0e6
+PACKED = 2  # shares of particles that make a cell water whatever the mean position says
 
 
 @wp.func
@@ -46,6 +53,7 @@ def mirror_coord(x: float, c: int, n: int, dx: float):
 def particle_level_set(
     g: Grid,
     radius: float,
+    per_cell: int,
     x: wp.array(dtype=wp.vec3),
     cell_start: wp.array(dtype=wp.int32),
     cell_end: wp.array(dtype=wp.int32),
@@ -80,10 +88,13 @@ def particle_level_set(
                         wgt = q * q * q
                         sw += wgt
                         sx += wgt * xp
+    value = far
     if sw > 0.0:
-        phi[i, j, k] = wp.length(xc - sx / sw) - radius
-    else:
-        phi[i, j, k] = far
+        value = wp.length(xc - sx / sw) - radius
+    own = cell_key(g, wp.vec3i(i, j, k))
+    if cell_end[own] - cell_start[own] >= PACKED * per_cell:
+        value = wp.min(value, -0.5 * g.dx)
+    phi[i, j, k] = value
 
 
 @wp.func
@@ -253,12 +264,13 @@ class LevelSet:
         self._d0 = wp.zeros(shape, dtype=float, device=device)
         self._d1 = wp.zeros(shape, dtype=float, device=device)
 
-    def build(self, particles, radius, nodes, merge=None):
-        """Rebuild phi from the particles; ``merge(phi)`` may then replace parts of it (narrow band)."""
+    def build(self, particles, radius, per_cell, nodes, merge=None):
+        """Rebuild phi from the particles (``per_cell`` of them fill a cell); ``merge(phi)``
+        may then replace parts of it (narrow band)."""
         g = self.grid
         shape = self.phi.shape
         wp.launch(particle_level_set, dim=shape,
-                  inputs=[g, radius, particles.x, particles.cell_start, particles.cell_end, FAR, self.phi],
+                  inputs=[g, radius, int(per_cell), particles.x, particles.cell_start, particles.cell_end, FAR, self.phi],
                   device=self.device)  # fmt: skip
         if merge is not None:
             merge(self.phi)

@@ -32,7 +32,7 @@ from ..waves.forcing import upload_waves
 from . import amg
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import RELAXATION, compression_rhs, displace_particles, splat_density
+from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces, pack_sponges
 from .layout import make_grid
@@ -143,7 +143,7 @@ class FlipSolver:
             self.band = None
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
-            self.levelset.build(self.flip_particles, self.radius, self.nodes)
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes)
             if self.narrow_band:
                 self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
                 self._advected = [zeros(s) for s in face_shapes]
@@ -289,6 +289,8 @@ class FlipSolver:
         for c in self._components():
             self._scratch[c].zero_()
         self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch)
+        for c in self._components():
+            self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
                                                     pt.x])  # fmt: skip
 
@@ -318,7 +320,7 @@ class FlipSolver:
             self._add_body_forces()
         with self._phase("level_set"):
             merge = self._merge_deep_level_set if self.band is not None else None
-            self.levelset.build(self.flip_particles, self.radius, self.nodes, merge)
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
         with self._phase("pressure"):
             self._build_pressure_system()
 

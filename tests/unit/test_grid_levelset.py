@@ -21,7 +21,7 @@ def disc_solver(cpu, radius=0.1, centre=(0.25, 0.25)):
     s.flip_particles.count = len(keep)
     s.flip_particles.x.assign(np.pad(keep, ((0, x.shape[0] - len(keep)), (0, 0))))
     s.flip_particles.sort_by_cell()
-    s.levelset.build(s.flip_particles, s.radius, s.nodes)
+    s.levelset.build(s.flip_particles, s.radius, s.per_cell, s.nodes)
     return s
 
 
