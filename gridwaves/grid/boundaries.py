@@ -129,10 +129,10 @@ def constrain_velocity_kernel(
 @wp.func
 def reflect_into(p: float, lo: float, hi: float):
     """p mirrored back into [lo, hi] at the wall it crossed. Particles that overshoot a wall
-    land as far apart as they arrived; a clamp stacks them on the wall, where the velocity
-    and the density correction's displacement vanish, so nothing separates them again
-    (measured: the plunging breaker at 1 cm had 713 particles in one wall cell at 23 s and
-    6.1k at 25 s, and lost 12 % of its volume in those 2 s)."""
+    land as far apart as they arrived; a clamp stacks them on the wall, and in a corner on
+    one point, where the velocity and the density correction's displacement vanish, so
+    nothing separates them again (docs/grid_solver.md, "Packed cells, walls and bounded
+    moves")."""
     if p < lo:
         p = 2.0 * lo - p
     if p > hi:

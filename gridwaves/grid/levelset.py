@@ -9,7 +9,7 @@ the particles every step and redistanced.
    otherwise reads as a droplet, its cell as air, where the extrapolated velocity and
    no density correction let it gather more (measured: the 1 cm plunging breaker
    gathered 554 particles at one point of its bottom-left corner cell, which read
-   phi = +0.28 dx, and went on to lose a quarter of its volume).
+   phi = +0.28 dx; docs/grid_solver.md).
 2. Redistancing: cells next to a sign change keep their value; every other cell gets
    the distance through its same-sign neighbours by Jacobi iterations of the Godunov
    upwind solution of |grad phi| = 1 (as fast sweeping does, in parallel), out to a band
