@@ -202,6 +202,16 @@ class Recovery:
     backend: str = ""
 
 
+def landing_step(dt, remaining):
+    """The step towards a frame ``remaining`` s away, ``dt`` the largest allowed: what is left
+    in equal steps no longer than ``dt``. Cutting the last step to fit would leave slivers
+    of any length, and a sliver asks the SPH pressure solve for 1/dt pressures from a
+    cold start: the bursts of docs/sph_solver.md, "Still water"."""
+    if remaining <= dt:
+        return remaining
+    return remaining / math.ceil(remaining / dt * (1.0 - 1e-12))
+
+
 def run(solver, case, writer, progress=True, on_frame=None, before_step=None, recovery=None):
     """Advance ``solver`` to the case's duration, writing frames and gauges.
 
@@ -283,7 +293,7 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
             hook(solver)
         next_frame = min(loop["written"] * interval, duration)
         # a retry scales the step, not what is left to the frame (which would never close)
-        dt = min(loop["dt_scale"] * min(solver.stable_dt(), spec.time.max_dt), next_frame - solver.time)
+        dt = landing_step(loop["dt_scale"] * min(solver.stable_dt(), spec.time.max_dt), next_frame - solver.time)
         if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:
             raise SimulationUnstable(
                 f"the stable time step fell to {dt:.3g} s, below time.min_dt = {spec.time.min_dt} s",

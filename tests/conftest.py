@@ -23,9 +23,11 @@ def case_with(name, *overrides):
 
 def advance(solver, until, max_dt=None):
     """Step a solver to time ``until`` as the simulation loop would, checking health."""
+    from gridwaves.simulation import landing_step
+
     cap = max_dt or solver.case.spec.time.max_dt
     while solver.time < until - 1e-9:
-        solver.step(min(solver.stable_dt(), cap, until - solver.time))
+        solver.step(landing_step(min(solver.stable_dt(), cap), until - solver.time))
         problem = solver.health()
         assert problem is None, problem
 

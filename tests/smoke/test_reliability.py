@@ -98,8 +98,10 @@ def test_sph_retry_halves_the_step_after_a_density_blow_up(tmp_path):
         assert ds.retries.values[-1] >= 1
         assert "retry 1: back to t = 0.1 s" in ds.history
         assert ds.sizes["time"] == 4
-        # the retried frame ran at half the step of the next one, which is back to full steps
-        assert float(ds.dt_mean.values[2]) <= 0.5 * float(ds.dt_mean.values[3]) * (1 + 1e-6)
+        # the retried frame ran at half the step of the next one, which is back to full steps:
+        # twice its steps, less the step each frame's equal division may round up by
+        steps = np.diff(ds.steps.values)
+        assert steps[1] >= 2 * steps[2] - 2, steps
         assert (ds.density_error.values < 0.1).all()
 
 
