@@ -10,7 +10,7 @@ import pytest
 
 from gridwaves.sph.boundary import fluid_region_distance
 from gridwaves.sph.solver import SphSolver
-from tests.conftest import case_with
+from tests.conftest import case_with, run_to_file
 
 A = 0.1  # column width (m)
 G = 9.81
@@ -72,3 +72,16 @@ def test_no_particle_inside_a_solid_after_the_impact(run):
     # the boundary particles carry the impact; the kinematic wall condition only catches
     # a few thin-film particles
     assert run["contacts"].mean() < 0.01 * run["n"]
+
+
+def test_bed_pressure_after_release_follows_the_grid_backend(cpu, tmp_path):
+    # the grid's projection gives the release pressure at once (0.25 rho g H averaged under the
+    # column, the incompressible release solution) and its rise as the column falls; SPH
+    # builds its pressure from none over the first steps, and single frames are noisy
+    case = case_with("dam_break_2d.toml", "domain.cell_size=0.01", "time.duration=0.06", "output.interval=0.005",
+                     'output.fields=["pressure"]', "output.gauges=[]")  # fmt: skip
+    bed = {}
+    for backend in ("grid", "sph"):
+        ds, _ = run_to_file(case, backend, tmp_path / f"{backend}.nc", cpu)
+        bed[backend] = ds.pressure.isel(time=slice(1, None), y=0).values[:, 0, :10].mean()
+    assert abs(bed["sph"] / bed["grid"] - 1.0) < 0.10, bed

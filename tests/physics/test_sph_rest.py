@@ -36,10 +36,11 @@ def rested(request):
     return {"solver": s, "x_mid": x_mid, "bed": np.mean(bed, axis=0), "method": request.param}
 
 
-@pytest.mark.xfail(reason="the still-water pressure of the Jacobi solves comes in bursts: most frames read 0.7 to 0.8 "
-                   "of rho g d, a few several times it, and 20-frame means land between 0.77 and 1.35 (IISPH, "
-                   "DFSPH); docs/sph_solver.md, 'Still water'")  # fmt: skip
-def test_bed_pressure_is_hydrostatic(rested):
+def test_bed_pressure_is_hydrostatic(rested, request):
+    if rested["method"] == "dfsph":
+        request.applymarker(pytest.mark.xfail(reason="DFSPH's compression-only pressures follow its particle noise: "
+                                              "frames read 0.55 to 1.55 of rho g d, 20-frame means 0.91 to 0.99; "
+                                              "docs/sph_solver.md, 'Still water'"))  # fmt: skip
     expected = 1000.0 * 9.81 * DEPTH
     ratio = rested["bed"].mean() / expected
     assert abs(ratio - 1.0) < 0.02, ratio
@@ -52,9 +53,9 @@ def test_particles_do_not_drift(rested):
     assert drift.max() < 5e-3, f"largest mean speed over the last 0.5 s {drift.max():.2e} m/s"
 
 
-def test_particles_are_still(rested):
+def test_particles_are_still(rested, request):
     if rested["method"] == "dfsph":
-        pytest.xfail("DFSPH's particle noise in still water, about 1 to 7 cm/s at the free surface and the walls "
-                     "(docs/sph_solver.md, 'Still water')")  # fmt: skip
+        request.applymarker(pytest.mark.xfail(reason="DFSPH's particle noise in still water, 1 to 7 cm/s at the free "
+                                              "surface and the walls (docs/sph_solver.md, 'Still water')"))  # fmt: skip
     speed = np.linalg.norm(rested["solver"].particles()["velocity"], axis=1)
     assert speed.max() < 5e-3, f"max particle speed {speed.max():.2e} m/s"

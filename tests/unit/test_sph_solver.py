@@ -89,19 +89,22 @@ def test_captured_step_matches_uncaptured(cpu):
 
 
 def test_runs_through_the_simulation_loop(cpu, tmp_path):
-    case = case_with("dam_break_2d.toml", "domain.cell_size=0.01", "time.duration=0.04", "output.interval=0.02",
+    case = case_with("dam_break_2d.toml", "domain.cell_size=0.01", "time.duration=0.04", "output.interval=0.005",
                      'output.fields=["eta", "h", "velocity", "phi", "pressure", "particles"]', "output.gauges=[[0.05], [0.3]]")  # fmt: skip
     ds, s = run_to_file(case, "sph", tmp_path / "dam.nc", cpu)
-    assert ds.sizes["time"] == 3 and s.time == pytest.approx(0.04)
+    assert ds.sizes["time"] == 9 and s.time == pytest.approx(0.04)
     nx, ny, nz = case.spec.domain.shape
-    assert ds.phi.shape == (3, nz, ny, nx)
+    assert ds.phi.shape == (9, nz, ny, nx)
     phi = ds.phi.isel(time=0, y=0).values  # (z, x): water in the column, air beside it
     assert phi[2, 2] < 0 and phi[2, nx - 2] > 0
     u = ds.u.isel(time=-1).values
     assert np.isnan(u[0, 0, nx - 2]) and np.isfinite(u[1, 0, 2])
-    p = ds.pressure.isel(time=-1, y=0).values  # the column's foot, 40 ms after release
-    assert 0.5 * 1000 * 9.81 * 0.2 < p[0, 1] < 1.2 * 1000 * 9.81 * 0.2
-    assert p[nz - 2, nx - 2] == 0.0  # air
+    # the bed under the column (lowest row of cells, 0 < x < 0.1 m) over the 40 ms after release:
+    # pressure, and no burst past hydrostatic (how close it comes to the grid backend's is
+    # tests/physics/test_sph_dam_break.py)
+    p = ds.pressure.isel(time=slice(1, None), y=0).values
+    assert 0.0 < p[:, 0, :10].mean() < 1000 * 9.81 * 0.2 and (p[:, 0, :10] < 1000 * 9.81 * 0.2).all()
+    assert (p[:, nz - 2, nx - 2] == 0.0).all()  # air
     assert int(ds.particle_count.values[-1]) == s.fluid.count
     assert np.isfinite(ds.gauge_eta.values).any()
     d = s.diagnostics()
@@ -118,3 +121,4 @@ def test_bench_reports_positive_times(cpu):
     assert all(v > 0 for v in r["phases_ms"].values())
     assert r["neighbours"]["same_neighbour_counts"] and r["neighbours"]["hashgrid_ms"] > 0
     assert r["density_error"] < 1e-3
+
