@@ -39,7 +39,7 @@ def rested(request):
 def test_bed_pressure_is_hydrostatic(rested, request):
     if rested["method"] == "dfsph":
         request.applymarker(pytest.mark.xfail(reason="DFSPH's compression-only pressures follow its particle noise: "
-                                              "frames read 0.55 to 1.55 of rho g d, 20-frame means 0.91 to 0.99; "
+                                              "frames read 0.53 to 2.07 of rho g d, 20-frame means 0.93 to 0.94; "
                                               "docs/sph_solver.md, 'Still water'"))  # fmt: skip
     expected = 1000.0 * 9.81 * DEPTH
     ratio = rested["bed"].mean() / expected
