@@ -103,7 +103,7 @@ def test_runs_through_the_simulation_loop(cpu, tmp_path):
     # pressure, and no burst past hydrostatic (how close it comes to the grid backend's is
     # tests/physics/test_sph_dam_break.py)
     p = ds.pressure.isel(time=slice(1, None), y=0).values
-    assert 0.0 < p[:, 0, :10].mean() < 1000 * 9.81 * 0.2 and (p[:, 0, :10] < 1000 * 9.81 * 0.2).all()
+    assert p[:, 0, :10].mean() > 0.0 and (p[:, 0, :10] < 1000 * 9.81 * 0.2).all()
     assert (p[:, nz - 2, nx - 2] == 0.0).all()  # air
     assert int(ds.particle_count.values[-1]) == s.fluid.count
     assert np.isfinite(ds.gauge_eta.values).any()
