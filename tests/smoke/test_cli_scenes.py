@@ -37,6 +37,22 @@ def test_scene_runs_and_leaves_previews(scene, tmp_path, capsys):
     assert f"{scene}.gif" in capsys.readouterr().out
 
 
+# the scenes the physics tests do not already run on SPH (tests/physics/test_scenes.py)
+SPH_ONLY_HERE = ["plunging_fading_2d", "overtaking_2d", "oblique_3d", "cross_sea_3d", "crossings_3d", "limited_width_3d"]
+
+
+@pytest.mark.parametrize("scene", SPH_ONLY_HERE)
+def test_scene_runs_on_the_sph_backend(scene, tmp_path, capsys):
+    status, out = run(tmp_path, scene, "--backend", "sph", "--no-preview")
+    assert status == 0, capsys.readouterr().err
+    with xr.open_dataset(out) as ds:
+        assert ds.backend == "sph" and ds.sizes["time"] == 3
+        assert np.isfinite(ds.eta.values).any() and ds.particle_count.values[0] > 1000
+        # incompressible to the solver's tolerance, and no water lost from the start
+        assert np.all(ds.density_error.values < 1e-3)
+        assert np.all(np.abs(ds.water_volume.values / ds.water_volume.values[0] - 1.0) < 0.01)
+
+
 @pytest.mark.parametrize("scene", ["plunging_2d", "oblique_3d"])
 def test_mesh_and_particle_export_every_frame(scene, tmp_path, capsys):
     status, _ = run(tmp_path, scene, "--no-preview", "--export-mesh", "--export-particles")
