@@ -259,7 +259,7 @@ class SphSettings(_Table):
     spacing: PositiveFloat | None = Field(None, description="particle spacing (m); default domain.cell_size / 2")
     solver: Literal["dfsph", "iisph"] = Field("dfsph", description="pressure solver")
     density_tolerance: Annotated[float, Field(gt=0.0, lt=0.1)] = Field(
-        5.0e-4, description="mean density error to reach (fraction)"
+        5.0e-4, description="mean density error to reach (fraction) in a step of time.max_dt; a shorter step dt solves to this times dt / max_dt"
     )
     max_iterations: int = Field(1000, ge=1, description="pressure iteration limit per step (a deep column at a fine spacing needs hundreds in a transient: Jacobi carries pressure about one neighbour ring per iteration)")
     viscosity: NonNegativeFloat = Field(0.01, description="XSPH velocity smoothing factor")

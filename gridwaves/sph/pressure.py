@@ -20,6 +20,14 @@ current kappa, then updates every particle at once (Jacobi):
 until the mean of max(e_i, 0) is below the tolerance and the minimum number of iterations is
 done; then v += dt a(kappa).
 
+Tolerance per unit time: a step of dt solves to tolerance * min(1, dt / dt_ref), dt_ref the
+case's ``time.max_dt``, so that the density error allowed per second does not grow as
+steps shorten. With the per-step tolerance a short step passed after two iterations with
+the pressure still short (Jacobi hardly reduces the residual of the smooth, hydrostatic
+mode), and still water read 0.76 to 0.96 of rho g d depending on the frame interval.
+The step control (solver.py) counts the iterations to the untightened tolerance: counting
+all of them, a shorter step asked for more iterations, which shortened the step further.
+
 - DFSPH (Bender and Koschier 2017, "Divergence-free SPH for incompressible and viscous
   fluids", IEEE TVCG 23(3); this is the Jacobi form of SPlisHSPlasH's TimeStepDFSPH, which
   is equivalent to the paper's per-iteration velocity updates) runs two such solves per
@@ -67,9 +75,11 @@ MIN_DIVERGENCE_ITERATIONS = 1
 # defaults (0.1 % against 0.01 %).
 DIVERGENCE_TOLERANCE_RATIO = 10.0
 
-# slots of the per-solve counters
+# slots of the per-solve counters; iterations[slot + NOMINAL] is the iteration that first met
+# the unscaled tolerance, which the step control counts
 DENSITY = 0
 DIVERGENCE = 1
+NOMINAL = 2
 
 
 @wp.struct
@@ -227,6 +237,7 @@ def apply_pressure(
 @wp.kernel
 def begin_solve(slot: int, iterations: wp.array(dtype=int), keep_going: wp.array(dtype=int)):
     iterations[slot] = 0
+    iterations[slot + NOMINAL] = 0
     keep_going[0] = 1
 
 
@@ -235,6 +246,8 @@ def check_convergence(
     error_sum: wp.array(dtype=wp.float64),
     count: int,
     tolerance: float,
+    reference_dt: float,
+    clock: wp.array(dtype=float),
     min_iterations: int,
     max_iterations: int,
     slot: int,
@@ -243,14 +256,19 @@ def check_convergence(
     keep_going: wp.array(dtype=int),
 ):
     """Count the iteration; go on while below the minimum, or the mean error is above the
-    tolerance, and the limit is not reached."""
+    tolerance scaled to the step, and the limit is not reached. iterations[slot + NOMINAL]
+    gets the iteration that first met the unscaled tolerance (the last one, if none did)."""
     it = iterations[slot] + 1
     iterations[slot] = it
     mean = float(error_sum[0] / wp.float64(count))
     mean_error[slot] = mean
+    if iterations[slot + NOMINAL] == 0 and it >= min_iterations and mean <= tolerance:
+        iterations[slot + NOMINAL] = it
     go = int(0)
-    if (it < min_iterations or mean > tolerance) and it < max_iterations:
+    if (it < min_iterations or mean > tolerance * wp.min(1.0, clock[CLOCK_DT] / reference_dt)) and it < max_iterations:
         go = 1
+    elif iterations[slot + NOMINAL] == 0:
+        iterations[slot + NOMINAL] = it
     keep_going[0] = go
 
 
@@ -266,13 +284,14 @@ class PressureSolver:
         fluid_volume: V0 (m^d).
         clock: the device clock (integration.py).
         settings: the case's ``SphSettings`` (tolerance, iteration limit).
+        reference_dt: the step (s) at which the tolerance applies unscaled (``time.max_dt``).
         min_neighbours: fewest neighbours for the divergence solve to act on a particle.
         gravity: (0, 0, -g), the body force that carries pressure into the walls (m s^-2).
         device: Warp device.
     """
 
-    def __init__(self, method, fluid, lists, boundary, kern, fluid_volume, clock, settings, min_neighbours, gravity,
-                 device):  # fmt: skip
+    def __init__(self, method, fluid, lists, boundary, kern, fluid_volume, clock, settings, reference_dt,
+                 min_neighbours, gravity, device):  # fmt: skip
         self.method = method
         self.fluid = fluid
         self.lists = lists
@@ -289,13 +308,14 @@ class PressureSolver:
         self.walls.weight = wp.zeros(nb, dtype=float, device=device)
         self.tolerance = float(settings.density_tolerance)
         self.divergence_tolerance = DIVERGENCE_TOLERANCE_RATIO * self.tolerance
+        self.reference_dt = float(reference_dt)
         self.max_iterations = int(settings.max_iterations)
         # DFSPH: compression-only updates, omega = 1 (SPlisHSPlasH); IISPH: signed, relaxed
         self.omega, self.compression_only = (1.0, 1) if method == "dfsph" else (IISPH_OMEGA, 0)
         n = fluid.count
         self.source = wp.zeros(n, dtype=float, device=device)
         self.error = wp.zeros(n, dtype=float, device=device)
-        self.iterations = wp.zeros(2, dtype=int, device=device)
+        self.iterations = wp.zeros(2 + NOMINAL, dtype=int, device=device)
         self.mean_error = wp.zeros(2, dtype=float, device=device)
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
@@ -348,8 +368,9 @@ class PressureSolver:
             self._error_sum.zero_()
             reduce.total(self.error, self._error_sum)
             wp.launch(check_convergence, dim=1,
-                      inputs=[self._error_sum, f.count, float(tolerance), min_iterations, self.max_iterations, slot,
-                              self.iterations, self.mean_error, self._keep_going], device=dev)  # fmt: skip
+                      inputs=[self._error_sum, f.count, float(tolerance), self.reference_dt, self.clock, min_iterations,
+                              self.max_iterations, slot, self.iterations, self.mean_error, self._keep_going],
+                      device=dev)  # fmt: skip
 
         wp.capture_while(self._keep_going, iteration)
         wall_pressures()

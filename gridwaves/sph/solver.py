@@ -40,7 +40,7 @@ from .integration import (
 from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
 from .particles import Fluid
-from .pressure import DENSITY, DIVERGENCE, PressureSolver
+from .pressure import DENSITY, DIVERGENCE, NOMINAL, PressureSolver
 from .sampling import GridSampler, particle_pressures
 from .seeding import seed_fluid
 from .walls import CLEARANCE, enforce_clearance, make_solids
@@ -49,8 +49,8 @@ from .walls import CLEARANCE, enforce_clearance, make_solids
 # SPlisHSPlasH's 20 in 3D, about 75 % of the lattice's 26; in 2D the same share of the
 # 20 that R = 2.5 spacings gives.
 MIN_NEIGHBOURS = {2: 15, 3: 20}
-# The time step also follows the density solve's iterations (SPlisHSPlasH's "CFL - p"
-# method): shortened by SHRINK after a step that needed more than MANY, lengthened by GROW
+# The time step also follows the density solve's iterations to the unscaled tolerance
+# (SPlisHSPlasH's "CFL - p" method; pressure.py scales the tolerance to the step): shortened by SHRINK after a step that needed more than MANY, lengthened by GROW
 # after one that needed fewer than FEW, halved after one that stopped at the iteration
 # limit unconverged; the CFL and force steps stay the upper bound.
 ITERATIONS_MANY, ITERATIONS_FEW = 10, 5
@@ -122,7 +122,8 @@ class SphSolver:
 
         self.pressure_solver = PressureSolver(
             spec.sph.solver, self.fluid, self.neighbours.lists, self.boundary, self.kernel, self.fluid_volume,
-            self.clock, spec.sph, MIN_NEIGHBOURS[self.dimensions], wp.vec3(0.0, 0.0, -self.gravity), self.device,
+            self.clock, spec.sph, spec.time.max_dt, MIN_NEIGHBOURS[self.dimensions], wp.vec3(0.0, 0.0, -self.gravity),
+            self.device,
         )  # fmt: skip
         self.factor_floor = FACTOR_EPSILON / self.spacing**2
         self.density_error_limit = max(DENSITY_ERROR_FACTOR * spec.sph.density_tolerance, DENSITY_ERROR_FLOOR)
@@ -168,7 +169,7 @@ class SphSolver:
         self.time += dt
         self.step_index += 1
         iterations = self._read_counters()
-        n = int(iterations[DENSITY])
+        n = int(iterations[DENSITY + NOMINAL])  # to the unscaled tolerance (pressure.py)
         if n >= self.pressure_solver.max_iterations:
             self._dt_solver = UNCONVERGED * dt
         elif n > ITERATIONS_MANY:

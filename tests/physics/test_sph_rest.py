@@ -1,10 +1,11 @@
 """A tank of water at rest for 2 s (SPH backend, both pressure solvers): the pressure on the
 bed is hydrostatic and the particles stay where they are.
 
-The instantaneous pressure of the Jacobi solves is noisy (each step corrects the
-compression of the last one), so the bed pressure is the mean of 20 frames over the last
-0.2 s, read from ``pressure()`` at the cell centres as for the grid backend. Known
-shortfalls are marked xfail with what was measured.
+The bed pressure is the mean of 20 frames over the last 0.2 s, read from ``pressure()`` at
+the cell centres as for the grid backend. The frames come 7 and 13 ms apart in turn: the
+run loop lands on each in equal steps, one or two of them, or several, and the pressure
+must not depend on how the steps fall (with a per-step solver tolerance it read 0.76 to
+0.96 of rho g d at such intervals; docs/sph_solver.md, "Still water").
 """
 
 import numpy as np
@@ -29,18 +30,18 @@ def rested(request):
     x_mid = s.particles()["position"]
     advance(s, 1.8)
     bed = []
-    for _ in range(20):
-        advance(s, s.time + 0.01)
+    for k in range(20):
+        advance(s, s.time + (0.007, 0.013)[k % 2])
         p = s.pressure()[2:-2, 0, :]  # away from the side walls
         bed.append(1.5 * p[:, 0] - 0.5 * p[:, 1])  # the two lowest cell centres extrapolated to the bed
     return {"solver": s, "x_mid": x_mid, "bed": np.mean(bed, axis=0), "method": request.param}
 
 
 def test_bed_pressure_is_hydrostatic(rested, request):
-    if rested["method"] == "dfsph":
-        request.applymarker(pytest.mark.xfail(reason="DFSPH's compression-only pressures follow its particle noise: "
-                                              "frames read 0.53 to 2.07 of rho g d, 20-frame means 0.93 to 0.94; "
-                                              "docs/sph_solver.md, 'Still water'"))  # fmt: skip
+    if rested["method"] == "iisph":
+        request.applymarker(pytest.mark.xfail(reason="IISPH reads 0.974 to 0.987 of rho g d at frames of 7 to 20 ms "
+                                              "and 0.979 at this test's 7 and 13 ms in turn, just outside 2 % "
+                                              "(docs/sph_solver.md, 'Still water')"))  # fmt: skip
     expected = 1000.0 * 9.81 * DEPTH
     ratio = rested["bed"].mean() / expected
     assert abs(ratio - 1.0) < 0.02, ratio
@@ -53,9 +54,6 @@ def test_particles_do_not_drift(rested):
     assert drift.max() < 5e-3, f"largest mean speed over the last 0.5 s {drift.max():.2e} m/s"
 
 
-def test_particles_are_still(rested, request):
-    if rested["method"] == "dfsph":
-        request.applymarker(pytest.mark.xfail(reason="DFSPH's particle noise in still water, 1 to 7 cm/s at the free "
-                                              "surface and the walls (docs/sph_solver.md, 'Still water')"))  # fmt: skip
+def test_particles_are_still(rested):
     speed = np.linalg.norm(rested["solver"].particles()["velocity"], axis=1)
     assert speed.max() < 5e-3, f"max particle speed {speed.max():.2e} m/s"
