@@ -12,7 +12,9 @@ object with this interface (the loop knows nothing else about it):
                               (NumPy, or a Warp array on the solver's ``device``)
     indicator_columns(xy)     (n, nz) the same along the vertical lines through points xy (n, 2)
     velocity() -> (u, v, w)   (nx, ny, nz) arrays at cell centres, m/s (NaN in air and solids)
-    pressure() -> array       (nx, ny, nz), Pa
+    pressure() -> array       (nx, ny, nz), Pa: the mean over the steps since start_frame(),
+                              weighted by their lengths
+    start_frame()             begin the next frame's means (after each frame is written)
     particles() -> dict       "position", "velocity": (N, 3) arrays
     diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
     waves                     the resolved Wave objects in use (gridwaves.waves.Wave)
@@ -270,6 +272,7 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
         particles = solver.particles() if "particles" in fields else None
         arrays = collect_frame(solver, surface, fields)
         writer.write_frame(solver.time, arrays, diag, particles)
+        solver.start_frame()
         loop["dts"], loop["iters"] = [], []
         frame = Frame(loop["written"], solver.time, arrays, diag, solver, surface,
                       cache={} if particles is None else {"particles": particles})  # fmt: skip

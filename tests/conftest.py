@@ -22,9 +22,11 @@ def case_with(name, *overrides):
 
 
 def advance(solver, until, max_dt=None):
-    """Step a solver to time ``until`` as the simulation loop would, checking health."""
+    """Step a solver to time ``until`` as the simulation loop would, checking health; its
+    mean pressure then covers these steps, as a frame's does."""
     from gridwaves.simulation import landing_step
 
+    solver.start_frame()
     cap = max_dt or solver.case.spec.time.max_dt
     while solver.time < until - 1e-9:
         solver.step(landing_step(min(solver.stable_dt(), cap), until - solver.time))

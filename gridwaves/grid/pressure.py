@@ -162,3 +162,14 @@ def subtract_gradient(
         q_lo = q_hi * (1.0 - 1.0 / theta(p_hi, p_lo))
     vel[i, j, k] = vel[i, j, k] - (q_hi - q_lo) * g.inv_dx
     valid[i, j, k] = wp.int8(1)
+
+
+@wp.kernel
+def accumulate_pressure(active: wp.array3d(dtype=wp.int8), q: wp.array3d(dtype=float), rho: float,
+                        pressure_sum: wp.array3d(dtype=float)):  # fmt: skip
+    """pressure_sum += p dt = rho q in water cells, once per step: the frame's pressure
+    integral. The output is its mean over the frame, because p = rho q / dt of one step
+    depends on that step's length (docs/grid_solver.md)."""
+    i, j, k = wp.tid()
+    if active[i, j, k] != wp.int8(0):
+        pressure_sum[i, j, k] = pressure_sum[i, j, k] + rho * q[i, j, k]

@@ -40,7 +40,7 @@ from .levelset import LevelSet
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets
 from .particles import ParticleSet, seed_particles
-from .pressure import build_system, divergence_rhs, mark_active, subtract_gradient
+from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
 from .transfer import grid_to_particles, particles_to_faces
 
@@ -95,6 +95,7 @@ class FlipSolver:
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
+        self._pressure_elapsed = 0.0  # s of steps in pressure_sum
         self.timing = False
         self.phase_seconds = {name: [] for name in PHASES}
 
@@ -118,6 +119,7 @@ class FlipSolver:
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
             self.density, self.q_density = zeros(self.shape), zeros(self.shape)
+            self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
             self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
             self.waves = load_waves(case)
@@ -243,6 +245,7 @@ class FlipSolver:
 
     def _subtract_pressure_gradient(self):
         self._subtract_gradient(self.q, self.vel, self.valid)
+        self._launch(accumulate_pressure, self.shape, [self.active, self.q, self.rho, self.pressure_sum])
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
@@ -376,6 +379,7 @@ class FlipSolver:
             self.phase_seconds[name].append(seconds)
         self.time += dt
         self.last_dt = dt
+        self._pressure_elapsed += dt
         self.step_index += 1
         return {"iterations": self.last_iterations, "residual": self.last_residual}
 
@@ -388,6 +392,7 @@ class FlipSolver:
         n = pt.count
         out = {
             "time": self.time, "step_index": self.step_index, "last_dt": self.last_dt,
+            "pressure_elapsed": self._pressure_elapsed, "pressure_sum": self.pressure_sum.numpy().copy(),
             "particle_x": pt.x.numpy()[:n].copy(), "particle_v": pt.v.numpy()[:n].copy(),
             "particle_z0": pt.z0.numpy()[:n].copy(), "phi": self.levelset.phi.numpy().copy(),
             "q": self.q.numpy().copy(), "q_density": self.q_density.numpy().copy(),
@@ -429,6 +434,8 @@ class FlipSolver:
         self.time = float(state["time"])
         self.step_index = int(state["step_index"])
         self.last_dt = float(state["last_dt"])
+        self.pressure_sum.assign(state["pressure_sum"])
+        self._pressure_elapsed = float(state["pressure_elapsed"])
 
     def set_waves(self, waves):
         """Use ``waves`` (resolved Wave objects) from the next step on."""
@@ -491,8 +498,18 @@ class FlipSolver:
         return tuple(a.numpy().copy() for a in out)  # the buffers are reused
 
     def pressure(self):
-        p = self.q.numpy() * self.rho / max(self.last_dt, 1e-30)
+        """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``
+        (before the frame's first step, the last step's): NaN outside the water."""
+        if self._pressure_elapsed > 0.0:
+            p = self.pressure_sum.numpy() / self._pressure_elapsed
+        else:
+            p = self.q.numpy() * self.rho / max(self.last_dt, 1e-30)
         return np.where(self.active.numpy() == 1, p, np.nan).astype(np.float32)
+
+    def start_frame(self):
+        """Begin the next frame's mean pressure."""
+        self.pressure_sum.zero_()
+        self._pressure_elapsed = 0.0
 
     def particles(self):
         n = self.flip_particles.count

@@ -65,7 +65,8 @@ VOLUME_VARIABLES = {
         long_name="free-surface indicator: signed distance to the surface (grid) or 0.5 - colour field (sph)",
         comment="negative in water, positive in air; zero at the free surface")),
     N.PRESSURE: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(
-        standard_name="sea_water_pressure_due_to_sea_water", long_name="pressure", units="Pa")),
+        standard_name="sea_water_pressure_due_to_sea_water", long_name="pressure", units="Pa", cell_methods="time: mean",
+        comment="mean over the solver steps since the previous frame, weighted by their lengths")),
 }  # fmt: skip
 # the grid backend's indicator is a distance, the SPH backend's a colour fraction
 PHI_UNITS = {"grid": "m", "sph": "1"}

@@ -79,6 +79,9 @@ class PrescribedSolver:
     def pressure(self):
         return np.zeros(self.indicator().shape, dtype=np.float32)
 
+    def start_frame(self):
+        """Nothing to average: the pressure is zero."""
+
     def particles(self):
         """One particle at the centre of every wet cell."""
         wet = np.nonzero(self.indicator() < 0)

@@ -23,12 +23,14 @@ def gather_state(
     ident: wp.array(dtype=int),
     kappa: wp.array(dtype=float),
     kappa_div: wp.array(dtype=float),
+    pressure_sum: wp.array(dtype=float),
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     z0_out: wp.array(dtype=float),
     ident_out: wp.array(dtype=int),
     kappa_out: wp.array(dtype=float),
     kappa_div_out: wp.array(dtype=float),
+    pressure_sum_out: wp.array(dtype=float),
 ):
     i = wp.tid()
     src = order[i]
@@ -38,6 +40,7 @@ def gather_state(
     ident_out[i] = ident[src]
     kappa_out[i] = kappa[src]
     kappa_div_out[i] = kappa_div[src]
+    pressure_sum_out[i] = pressure_sum[src]
 
 
 class Fluid:
@@ -49,11 +52,13 @@ class Fluid:
         ident: index of the particle at t = 0 (output order).
         kappa, kappa_div: pressures of the density and divergence solves, as
             kappa = rho0 p / rho^2 (m^2 s^-2); warm starts of the next step.
+        pressure_sum: the integral of the particle's pressure over the steps of the
+            current frame (Pa s), for the frame's mean pressure.
         density: rho / rho0; factor: DFSPH factor alpha (m^2); compression:
             max(rho / rho0 - 1, 0); accel: scratch accelerations (m s^-2).
     """
 
-    SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div")
+    SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div", "pressure_sum")
 
     def __init__(self, positions, velocities, kappa, device):
         n = len(positions)
@@ -65,6 +70,7 @@ class Fluid:
         self.ident = wp.array(np.arange(n, dtype=np.int32), dtype=int, device=device)
         self.kappa = wp.array(np.asarray(kappa, dtype=np.float32), dtype=float, device=device)
         self.kappa_div = wp.zeros(n, dtype=float, device=device)
+        self.pressure_sum = wp.zeros(n, dtype=float, device=device)
         self.density = wp.zeros(n, dtype=float, device=device)
         self.factor = wp.zeros(n, dtype=float, device=device)
         self.compression = wp.zeros(n, dtype=float, device=device)

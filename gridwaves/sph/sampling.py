@@ -11,7 +11,10 @@ the kernel is half covered by fluid, which is at a flat surface (gridwaves.surfa
 then finds the crossings). The boundary samples are left out of c on purpose, so that
 air above a dry bed reads as air. Where c < 1/2 the point is air: velocity is NaN,
 pressure 0 (gauge); inside solids both are NaN. Particle pressures are
-p_j = (kappa_j + kappa_div_j) rho_j^2 / rho0 (pressure.py).
+p_j = (kappa_j + kappa_div_j) rho_j^2 / rho0 (pressure.py), averaged over the steps of the
+frame, weighted by their lengths: a step's pressure alternates with its length (a long
+step's solve leaves a different share of the hydrostatic pressure than a short one's), so
+the last step's alone depends on how the steps fell (docs/sph_solver.md, "Still water").
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_w
 from .neighbours import CellGrid, cell_of, row_range, search_rows
 
@@ -56,18 +60,45 @@ def sample_at(
     return fluid_volume * colour, vel, pres
 
 
+@wp.func
+def pressure_of(i: int, density: wp.array(dtype=float), kappa: wp.array(dtype=float),
+                kappa_div: wp.array(dtype=float), rest_density: float):  # fmt: skip
+    """p = rho0 (kappa + kappa_div) (rho / rho0)^2 (Pa) of particle i, from its last step."""
+    r = density[i]
+    return rest_density * (kappa[i] + kappa_div[i]) * r * r
+
+
+@wp.kernel
+def accumulate_pressure(
+    density: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    kappa_div: wp.array(dtype=float),
+    rest_density: float,
+    clock: wp.array(dtype=float),
+    pressure_sum: wp.array(dtype=float),
+):
+    """pressure_sum += dt p: the frame's pressure integral, once per step."""
+    i = wp.tid()
+    pressure_sum[i] = pressure_sum[i] + clock[CLOCK_DT] * pressure_of(i, density, kappa, kappa_div, rest_density)
+
+
 @wp.kernel
 def particle_pressures(
     density: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
     kappa_div: wp.array(dtype=float),
     rest_density: float,
+    pressure_sum: wp.array(dtype=float),
+    elapsed: float,
     out: wp.array(dtype=float),
 ):
-    """p = rho0 (kappa + kappa_div) (rho / rho0)^2 (Pa)."""
+    """The mean pressure over the frame's ``elapsed`` seconds of steps (Pa); before the
+    frame's first step, the pressure of the last one."""
     i = wp.tid()
-    r = density[i]
-    out[i] = rest_density * (kappa[i] + kappa_div[i]) * r * r
+    if elapsed > 0.0:
+        out[i] = pressure_sum[i] / elapsed
+    else:
+        out[i] = pressure_of(i, density, kappa, kappa_div, rest_density)
 
 
 @wp.kernel

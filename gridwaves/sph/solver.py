@@ -41,7 +41,7 @@ from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
 from .particles import Fluid
 from .pressure import DENSITY, DIVERGENCE, NOMINAL, PressureSolver
-from .sampling import GridSampler, particle_pressures
+from .sampling import GridSampler, accumulate_pressure, particle_pressures
 from .seeding import seed_fluid
 from .walls import CLEARANCE, enforce_clearance, make_solids
 
@@ -132,6 +132,7 @@ class SphSolver:
         self._counters = wp.zeros(N_COUNTERS, dtype=int, device=self.device)
         self._compression_sum = wp.zeros(1, dtype=float, device=self.device)
         self._pressure = wp.zeros(n, dtype=float, device=self.device)
+        self._pressure_elapsed = 0.0  # s of steps in fluid.pressure_sum
 
         nx, ny, nz = dom.shape
         h = dom.cell_size
@@ -168,6 +169,7 @@ class SphSolver:
             self._advance()
         self.time += dt
         self.step_index += 1
+        self._pressure_elapsed += dt
         iterations = self._read_counters()
         n = int(iterations[DENSITY + NOMINAL])  # to the unscaled tolerance (pressure.py)
         if n >= self.pressure_solver.max_iterations:
@@ -215,6 +217,9 @@ class SphSolver:
             self.pressure_solver.correct_divergence()
         with self._phase("integration"):
             self._check_state()
+            wp.launch(accumulate_pressure, dim=f.count,
+                      inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self.clock, f.pressure_sum],
+                      device=self.device)  # fmt: skip
 
     def _accelerate(self):
         f = self.fluid
@@ -322,11 +327,18 @@ class SphSolver:
         v = self.fluid.v.numpy()
         return self._location(int(np.argmax(np.einsum("ij,ij->i", v, v))))
 
-    def _sample_grid(self):
+    def _particle_pressures(self):
+        """self._pressure = each particle's mean pressure over the frame's steps (Pa)."""
         f = self.fluid
         wp.launch(particle_pressures, dim=f.count,
-                  inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
-        return self.sampler.fields(f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume, self.kernel)
+                  inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, f.pressure_sum, self._pressure_elapsed,
+                          self._pressure], device=self.device)  # fmt: skip
+        return self._pressure
+
+    def _sample_grid(self):
+        f = self.fluid
+        pressure = self._particle_pressures()
+        return self.sampler.fields(f.x, f.v, pressure, self.fluid_grid.grid, self.fluid_volume, self.kernel)
 
     def state(self):
         """Everything the next step reads, as host arrays: restoring it on the CPU replays
@@ -334,7 +346,8 @@ class SphSolver:
         reads them in that order); densities, factors and neighbourhoods follow from them."""
         f = self.fluid
         out = {"time": self.time, "step_index": self.step_index, "dt_solver": self._dt_solver,
-               "dt_proposed": self._dt_proposed, "dt_previous": self._dt_previous}  # fmt: skip
+               "dt_proposed": self._dt_proposed, "dt_previous": self._dt_previous,
+               "pressure_elapsed": self._pressure_elapsed}  # fmt: skip
         for name in Fluid.SORTED:
             out[name] = getattr(f, name).numpy().copy()
         return out
@@ -351,6 +364,7 @@ class SphSolver:
         self._dt_solver = float(state["dt_solver"])
         self._dt_proposed = float(state["dt_proposed"])
         self._dt_previous = float(state["dt_previous"])
+        self._pressure_elapsed = float(state["pressure_elapsed"])
         self.neighbours.lists.overflow.zero_()
         self._update_neighbourhoods()
         self._compute_density()
@@ -381,8 +395,14 @@ class SphSolver:
         return vel[..., 0], vel[..., 1], vel[..., 2]
 
     def pressure(self):
-        """Pressure at the cell centres (Pa): 0 in air, NaN in solids."""
+        """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``:
+        0 in air, NaN in solids."""
         return self._sample_grid()[2]
+
+    def start_frame(self):
+        """Begin the next frame's mean pressure."""
+        self.fluid.pressure_sum.zero_()
+        self._pressure_elapsed = 0.0
 
     def particles(self):
         """Positions and velocities, (N, 3) in the particles' initial order."""
@@ -390,11 +410,8 @@ class SphSolver:
         return {"position": self.fluid.x.numpy()[order], "velocity": self.fluid.v.numpy()[order]}
 
     def particle_pressure(self):
-        """Pressure (Pa) of each particle, in the particles' initial order."""
-        f = self.fluid
-        wp.launch(particle_pressures, dim=f.count,
-                  inputs=[f.density, f.kappa, f.kappa_div, self.rest_density, self._pressure], device=self.device)  # fmt: skip
-        return self._pressure.numpy()[np.argsort(f.ident.numpy())]
+        """Mean pressure (Pa) of each particle over the frame's steps, in the particles' initial order."""
+        return self._particle_pressures().numpy()[np.argsort(self.fluid.ident.numpy())]
 
     def diagnostics(self):
         """water_volume: sum m / max(rho, rho0) (m^3, m^2 per m in 2D), kinetic energy

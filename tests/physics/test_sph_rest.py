@@ -1,11 +1,12 @@
 """A tank of water at rest for 2 s (SPH backend, both pressure solvers): the pressure on the
 bed is hydrostatic and the particles stay where they are.
 
-The bed pressure is the mean of 20 frames over the last 0.2 s, read from ``pressure()`` at
-the cell centres as for the grid backend. The frames come 7 and 13 ms apart in turn: the
-run loop lands on each in equal steps, one or two of them, or several, and the pressure
-must not depend on how the steps fall (with a per-step solver tolerance it read 0.76 to
-0.96 of rho g d at such intervals; docs/sph_solver.md, "Still water").
+The bed pressure is the mean of 20 frames, read from ``pressure()`` at the cell centres as
+for the grid backend. The frames come 5, 7 and 13 ms apart in turn, so that the run loop
+reaches them in two, three or several steps of different lengths: the pressure must not
+depend on how the steps fall. With a per-step solver tolerance it read 0.76 to 0.96 of
+rho g d at such intervals, and with the last step's pressure instead of the frame's mean
+0.91 at 5 ms (docs/sph_solver.md, "Still water").
 """
 
 import numpy as np
@@ -31,17 +32,13 @@ def rested(request):
     advance(s, 1.8)
     bed = []
     for k in range(20):
-        advance(s, s.time + (0.007, 0.013)[k % 2])
+        advance(s, s.time + (0.005, 0.007, 0.013)[k % 3])
         p = s.pressure()[2:-2, 0, :]  # away from the side walls
         bed.append(1.5 * p[:, 0] - 0.5 * p[:, 1])  # the two lowest cell centres extrapolated to the bed
     return {"solver": s, "x_mid": x_mid, "bed": np.mean(bed, axis=0), "method": request.param}
 
 
-def test_bed_pressure_is_hydrostatic(rested, request):
-    if rested["method"] == "iisph":
-        request.applymarker(pytest.mark.xfail(reason="IISPH reads 0.974 to 0.987 of rho g d at frames of 7 to 20 ms "
-                                              "and 0.979 at this test's 7 and 13 ms in turn, just outside 2 % "
-                                              "(docs/sph_solver.md, 'Still water')"))  # fmt: skip
+def test_bed_pressure_is_hydrostatic(rested):
     expected = 1000.0 * 9.81 * DEPTH
     ratio = rested["bed"].mean() / expected
     assert abs(ratio - 1.0) < 0.02, ratio
