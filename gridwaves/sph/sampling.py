@@ -12,9 +12,8 @@ then finds the crossings). The boundary samples are left out of c on purpose, so
 air above a dry bed reads as air. Where c < 1/2 the point is air: velocity is NaN,
 pressure 0 (gauge); inside solids both are NaN. Particle pressures are
 p_j = (kappa_j + kappa_div_j) rho_j^2 / rho0 (pressure.py), averaged over the steps of the
-frame, weighted by their lengths: a step's pressure alternates with its length (a long
-step's solve leaves a different share of the hydrostatic pressure than a short one's), so
-the last step's alone depends on how the steps fell (docs/sph_solver.md, "Still water").
+frame, weighted by their lengths: a step's pressure alternates with its length, so the
+last step's alone depends on how the steps fell (docs/sph_solver.md, "Still water").
 """
 
 from __future__ import annotations
