@@ -24,7 +24,7 @@ Tolerance per unit time: a step of dt solves to tolerance * min(1, dt / dt_ref),
 case's ``time.max_dt``, so that the density error allowed per second does not grow as
 steps shorten. With the per-step tolerance a short step passed after two iterations with
 the pressure still short (Jacobi hardly reduces the residual of the smooth, hydrostatic
-mode), and still water read 0.76 to 0.96 of rho g d depending on the frame interval.
+mode), and still water read 0.76 to 1.02 of rho g d depending on the frame interval.
 The step control (solver.py) counts the iterations to the untightened tolerance: counting
 all of them, a shorter step asked for more iterations, which shortened the step further.
 

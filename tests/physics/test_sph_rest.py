@@ -4,7 +4,7 @@ bed is hydrostatic and the particles stay where they are.
 The bed pressure is the mean of 20 frames, read from ``pressure()`` at the cell centres as
 for the grid backend. The frames come 5, 7 and 13 ms apart in turn, so that the run loop
 reaches them in two, three or several steps of different lengths: the pressure must not
-depend on how the steps fall. With a per-step solver tolerance it read 0.76 to 0.96 of
+depend on how the steps fall. With a per-step solver tolerance it read 0.76 to 1.02 of
 rho g d at such intervals, and with the last step's pressure instead of the frame's mean
 0.91 at 5 ms (docs/sph_solver.md, "Still water").
 """
