@@ -245,7 +245,6 @@ class FlipSolver:
 
     def _subtract_pressure_gradient(self):
         self._subtract_gradient(self.q, self.vel, self.valid)
-        self._launch(accumulate_pressure, self.shape, [self.active, self.q, self.rho, self.pressure_sum])
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
@@ -330,6 +329,7 @@ class FlipSolver:
     def _after_pressure(self):
         with self._phase("pressure"):
             self._subtract_pressure_gradient()
+            self._launch(accumulate_pressure, self.shape, [self.active, self.q, self.rho, self.pressure_sum])
         with self._phase("extrapolate"):
             self._extrapolate_and_constrain()
 

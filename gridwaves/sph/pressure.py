@@ -315,7 +315,7 @@ class PressureSolver:
         n = fluid.count
         self.source = wp.zeros(n, dtype=float, device=device)
         self.error = wp.zeros(n, dtype=float, device=device)
-        self.iterations = wp.zeros(2 + NOMINAL, dtype=int, device=device)
+        self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
         self.mean_error = wp.zeros(2, dtype=float, device=device)
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)

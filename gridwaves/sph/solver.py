@@ -50,9 +50,10 @@ from .walls import CLEARANCE, enforce_clearance, make_solids
 # 20 that R = 2.5 spacings gives.
 MIN_NEIGHBOURS = {2: 15, 3: 20}
 # The time step also follows the density solve's iterations to the unscaled tolerance
-# (SPlisHSPlasH's "CFL - p" method; pressure.py scales the tolerance to the step): shortened by SHRINK after a step that needed more than MANY, lengthened by GROW
-# after one that needed fewer than FEW, halved after one that stopped at the iteration
-# limit unconverged; the CFL and force steps stay the upper bound.
+# (SPlisHSPlasH's "CFL - p" method; pressure.py scales the tolerance to the step):
+# shortened by SHRINK after a step that needed more than MANY, lengthened by GROW after
+# one that needed fewer than FEW, halved after one that stopped at the iteration limit
+# unconverged; the CFL and force steps stay the upper bound.
 ITERATIONS_MANY, ITERATIONS_FEW = 10, 5
 SHRINK, GROW, UNCONVERGED = 0.9, 1.1, 0.5
 FORCE_FACTOR = 0.25  # dt <= 0.25 sqrt(h / a), h = R / 2 (Monaghan 1992)

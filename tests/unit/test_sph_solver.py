@@ -121,4 +121,3 @@ def test_bench_reports_positive_times(cpu):
     assert all(v > 0 for v in r["phases_ms"].values())
     assert r["neighbours"]["same_neighbour_counts"] and r["neighbours"]["hashgrid_ms"] > 0
     assert r["density_error"] < 1e-3
-
