@@ -1,4 +1,4 @@
-"""Density, the DFSPH factor and the predicted density of both pressure solvers.
+"""Density, the DFSPH factor and the rate of change of density that both pressure solvers predict.
 
 Everything is written with volumes: a fluid particle has the lattice volume V0 and mass
 rho0 V0, a boundary sample the corrected volume V_b (boundary.py), and densities are
@@ -16,8 +16,14 @@ solvers share it. The rate of change of rho_hat from velocities v (boundaries at
 
     D rho_hat_i / Dt = sum_j V0 (v_i - v_j) . grad W_ij + sum_b V_b v_i . grad W_ib     (3)
 
-``divergence_at`` evaluates (3) for any per-particle vector field; IISPH applies it to
-pressure accelerations as well.
+``divergence_at`` evaluates (3) for any per-particle vector field. The pressure solves
+(pressure.py) apply it to the velocities v + dt a(kappa) that trial pressures kappa leave.
+The divergence-free solve removes compression only: its source is max(s_i, 0) with
+s_i = dt D rho_hat_i / Dt of the velocities before the solve, so it adds back
+
+    expansion_i = max(-s_i, 0) = max(s_i, 0) - s_i                             (4)
+
+to the compression it predicts from v + dt a(kappa).
 """
 
 from __future__ import annotations
@@ -61,35 +67,55 @@ def divergence_at(
 @wp.kernel
 def compute_density(
     x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
     fluid_volume: float,
     boundary: BoundarySamples,
     kern: SphKernel,
     factor_floor: float,
+    clock: wp.array(dtype=float),
+    divergence: int,
     density: wp.array(dtype=float),
     factor: wp.array(dtype=float),
     compression: wp.array(dtype=float),
+    expansion: wp.array(dtype=float),
+    wall_weight: wp.array(dtype=float),
 ):
     """Eqs. (1) and (2); ``compression`` = max(rho_hat - 1, 0), whose mean is the
-    density error of the state."""
+    density error of the state. The same loops give what both pressure solves read at
+    these positions, so that no solve needs a pass of its own for them: the
+    ``expansion`` (4) of the velocities v (with
+    ``divergence`` = 1, as DFSPH has a divergence-free solve) and the walls' Shepard
+    weights sum_f W_bf (pressure.py; scattered, so zero ``wall_weight`` first)."""
     i = wp.tid()
     xi = x[i]
+    vi = v[i]
     w_fluid = kernel_w(wp.vec3(0.0), kern)
     grad_sum = wp.vec3(0.0)
     grad_sq = float(0.0)
+    div_fluid = float(0.0)
     for k in range(lists.fluid_count[i]):
-        r = xi - x[lists.fluid[k, i]]
+        j = lists.fluid[k, i]
+        r = xi - x[j]
         w_fluid += kernel_w(r, kern)
-        g = fluid_volume * kernel_grad(r, kern)
+        grad = kernel_grad(r, kern)
+        g = fluid_volume * grad
         grad_sum += g
         grad_sq += wp.dot(g, g)
+        if divergence == 1:
+            div_fluid += wp.dot(vi - v[j], grad)
     rho = fluid_volume * w_fluid
+    div = fluid_volume * div_fluid
     for k in range(lists.boundary_count[i]):
         b = lists.boundary[k, i]
         r = xi - boundary.x[b]
         vb = boundary.volume[b]
-        rho += vb * kernel_w(r, kern)
-        grad_sum += vb * kernel_grad(r, kern)
+        w = kernel_w(r, kern)
+        grad = kernel_grad(r, kern)
+        rho += vb * w
+        grad_sum += vb * grad
+        div += vb * wp.dot(vi, grad)
+        wp.atomic_add(wall_weight, b, w)
     denom = wp.dot(grad_sum, grad_sum) + grad_sq
     alpha = float(0.0)
     if denom > factor_floor:
@@ -97,42 +123,4 @@ def compute_density(
     density[i] = rho
     factor[i] = alpha
     compression[i] = wp.max(rho - 1.0, 0.0)
-
-
-@wp.kernel
-def predict_source(
-    x: wp.array(dtype=wp.vec3),
-    lists: NeighbourLists,
-    fluid_volume: float,
-    boundary: BoundarySamples,
-    kern: SphKernel,
-    v: wp.array(dtype=wp.vec3),
-    density: wp.array(dtype=float),
-    clock: wp.array(dtype=float),
-    density_weight: float,
-    min_neighbours: int,
-    source: wp.array(dtype=float),
-):
-    """The compression the velocities v alone would cause over one step dt, the source
-    term of the pressure solves (Bender and Koschier 2017, Eqs. 8 and 12):
-
-        w = 1 (constant density):   s_i = c (rho_hat_i - 1) + dt D rho_hat_i / Dt
-        w = 0 (divergence-free):    s_i = max(dt D rho_hat_i / Dt, 0)
-
-    c = ``clock[CLOCK_CORRECTION]`` is 1 for a full step and dt / dt_full for a step the
-    driver shortened to land on an output time: removing the existing compression within
-    a step of a few microseconds would take velocities of metres per second.
-
-    In the divergence solve particles with fewer than ``min_neighbours`` neighbours get
-    s_i = 0, as in SPlisHSPlasH: at a free surface the deficient neighbourhood shows a
-    spurious divergence.
-    """
-    i = wp.tid()
-    s = clock[CLOCK_DT] * divergence_at(i, lists, x, v, fluid_volume, boundary, kern)
-    if density_weight > 0.0:
-        s += density_weight * clock[CLOCK_CORRECTION] * (density[i] - 1.0)
-    else:
-        s = wp.max(s, 0.0)
-    if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
-        s = 0.0
-    source[i] = s
+    expansion[i] = wp.max(-clock[CLOCK_DT] * div, 0.0)

@@ -25,6 +25,14 @@ BAD_PARTICLE = 2  # the highest index of a particle counted in one of the above
 WALL_CONTACTS = 3  # particles the kinematic wall condition corrected (walls.py)
 N_COUNTERS = 4
 
+# slots of the float64 ``report`` a step ends with, so that the host reads the step in one
+# copy rather than one per array, each waiting for the device
+REPORT_SPEED = 0  # largest particle speed (m/s)
+REPORT_COMPRESSION = 1  # sum of max(rho_hat - 1, 0)
+REPORT_OVERFLOW = 2  # a neighbour list was full
+REPORT_COUNTERS = 3  # the N_COUNTERS counters above
+REPORT_ITERATIONS = REPORT_COUNTERS + N_COUNTERS  # the pressure solves' counters (pressure.py)
+
 
 @wp.kernel
 def kick(v: wp.array(dtype=wp.vec3), accel: wp.array(dtype=wp.vec3), clock: wp.array(dtype=float)):
@@ -46,21 +54,37 @@ def measure_state(
     v: wp.array(dtype=wp.vec3),
     lower: wp.vec3,
     upper: wp.vec3,
-    max_speed2: wp.array(dtype=float),
     counters: wp.array(dtype=int),
 ):
-    """Largest squared speed, and the particles that are not finite or left the domain."""
+    """Count the particles that are not finite or left the domain (the largest speed is a
+    block reduction, gridwaves.reduce: one atomic per thread on one address took longer
+    than a pressure iteration)."""
     i = wp.tid()
     p = x[i]
     u = v[i]
-    s2 = wp.dot(u, u)
-    # test before the atomic so that only new maxima contend for the one address
-    if s2 > max_speed2[0]:
-        wp.atomic_max(max_speed2, 0, s2)
-    finite = wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2]) and wp.isfinite(s2)
+    finite = wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2]) and wp.isfinite(wp.dot(u, u))
     if not finite:
         wp.atomic_add(counters, NONFINITE, 1)
         wp.atomic_max(counters, BAD_PARTICLE, i)
     elif p[0] < lower[0] or p[1] < lower[1] or p[2] < lower[2] or p[0] > upper[0] or p[1] > upper[1] or p[2] > upper[2]:
         wp.atomic_add(counters, OUTSIDE, 1)
         wp.atomic_max(counters, BAD_PARTICLE, i)
+
+
+@wp.kernel
+def write_report(
+    max_speed: wp.array(dtype=float),
+    compression_sum: wp.array(dtype=wp.float64),
+    overflow: wp.array(dtype=int),
+    counters: wp.array(dtype=int),
+    iterations: wp.array(dtype=int),
+    report: wp.array(dtype=wp.float64),
+):
+    """Gather what the host reads after a step into ``report`` (the REPORT_ slots)."""
+    report[REPORT_SPEED] = wp.float64(max_speed[0])
+    report[REPORT_COMPRESSION] = compression_sum[0]
+    report[REPORT_OVERFLOW] = wp.float64(overflow[0])
+    for k in range(N_COUNTERS):
+        report[REPORT_COUNTERS + k] = wp.float64(counters[k])
+    for k in range(iterations.shape[0]):
+        report[REPORT_ITERATIONS + k] = wp.float64(iterations[k])

@@ -2,7 +2,7 @@
 particles sorted by cell every step, and fixed-capacity neighbour lists.
 
 Cells are numbered x fastest, ``c = ix + nx (iy + ny iz)``. After a stable radix sort of
-the particles by cell, ``start[c]`` (an exclusive scan of the cell counts) is the first
+the particles by cell, ``start[c]`` (a binary search in the sorted keys) is the first
 particle of cell c and also the end of cell c - 1, for empty cells too. The three cells
 ix - 1 .. ix + 1 of one row are then one contiguous index range, so a query reads 9 ranges
 in 3D and 3 in 2D instead of 27 or 9 cells. In 2D the grid has one cell across y and a
@@ -106,8 +106,19 @@ def assign_cells(
 
 
 @wp.kernel
-def count_cells(keys: wp.array(dtype=int), counts: wp.array(dtype=int)):
-    wp.atomic_add(counts, keys[wp.tid()], 1)
+def cell_starts(keys: wp.array(dtype=int), count: int, start: wp.array(dtype=int)):
+    """start[c] = the first of the ``count`` sorted keys not below c (a binary search per
+    cell: no atomics and no scan, and empty cells get the start of the next filled one)."""
+    c = wp.tid()
+    lo = int(0)
+    hi = count
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[mid] < c:
+            lo = mid + 1
+        else:
+            hi = mid
+    start[c] = lo
 
 
 @wp.kernel
@@ -177,7 +188,6 @@ class UniformGrid:
         self.grid.nx, self.grid.ny, self.grid.nz = dims
         self.grid.reach_y = 1 if dimensions == 3 else 0
         self.grid.start = wp.zeros(self.ncells + 1, dtype=int, device=device)
-        self._counts = wp.zeros(self.ncells + 1, dtype=int, device=device)
         # radix_sort_pairs needs twice the sorted length as scratch
         self.keys = wp.zeros(2 * max(capacity, 1), dtype=int, device=device)
         self.order = wp.zeros(2 * max(capacity, 1), dtype=int, device=device)
@@ -191,9 +201,7 @@ class UniformGrid:
 
     def bin(self, count: int):
         """Cell ranges ``grid.start`` of the points sorted by the last ``sort``."""
-        self._counts.zero_()
-        wp.launch(count_cells, dim=count, inputs=[self.keys, self._counts], device=self.device)
-        wp.utils.array_scan(self._counts, self.grid.start, inclusive=False)
+        wp.launch(cell_starts, dim=self.ncells + 1, inputs=[self.keys, count, self.grid.start], device=self.device)
 
 
 class Neighbours:

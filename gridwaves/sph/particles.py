@@ -17,6 +17,7 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def gather_state(
     order: wp.array(dtype=int),
+    permute: int,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     z0: wp.array(dtype=float),
@@ -33,7 +34,9 @@ def gather_state(
     pressure_sum_out: wp.array(dtype=float),
 ):
     i = wp.tid()
-    src = order[i]
+    src = i
+    if permute == 1:
+        src = order[i]
     x_out[i] = x[src]
     v_out[i] = v[src]
     z0_out[i] = z0[src]
@@ -55,7 +58,9 @@ class Fluid:
         pressure_sum: the integral of the particle's pressure over the steps of the
             current frame (Pa s), for the frame's mean pressure.
         density: rho / rho0; factor: DFSPH factor alpha (m^2); compression:
-            max(rho / rho0 - 1, 0); accel: scratch accelerations (m s^-2).
+            max(rho / rho0 - 1, 0); expansion: what the divergence solve adds back to
+            its prediction, computed with the density (density.py); accel: scratch
+            accelerations (m s^-2).
     """
 
     SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div", "pressure_sum")
@@ -74,13 +79,15 @@ class Fluid:
         self.density = wp.zeros(n, dtype=float, device=device)
         self.factor = wp.zeros(n, dtype=float, device=device)
         self.compression = wp.zeros(n, dtype=float, device=device)
+        self.expansion = wp.zeros(n, dtype=float, device=device)
         self.accel = wp.zeros(n, dtype=wp.vec3, device=device)
         self._scratch = {name: wp.empty_like(getattr(self, name)) for name in self.SORTED}
 
     def reorder(self, order: wp.array):
         """Permute the sorted quantities: particle i takes the state of particle order[i]."""
-        src = [getattr(self, name) for name in self.SORTED]
-        dst = [self._scratch[name] for name in self.SORTED]
-        wp.launch(gather_state, dim=self.count, inputs=[order, *src, *dst], device=self.device)
-        for a, b in zip(src, dst):
-            wp.copy(a, b)  # copy back rather than swap: captured graphs keep array addresses
+        state = [getattr(self, name) for name in self.SORTED]
+        scratch = [self._scratch[name] for name in self.SORTED]
+        wp.launch(gather_state, dim=self.count, inputs=[order, 1, *state, *scratch], device=self.device)
+        # copy back rather than swap, since captured graphs keep array addresses: one launch
+        # for all the arrays rather than a copy each
+        wp.launch(gather_state, dim=self.count, inputs=[order, 0, *scratch, *state], device=self.device)

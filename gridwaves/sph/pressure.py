@@ -1,24 +1,30 @@
 """The implicit pressure solvers: DFSPH (the default) and IISPH, one Jacobi loop for both.
 
 Both work with kappa_i = rho0 p_i / rho_i^2 (m^2 s^-2), in which the symmetric SPH
-pressure acceleration with Akinci boundaries (pressure mirrored onto boundary samples) is
+pressure acceleration with Akinci boundaries is
 
-    a_i = -sum_j V0 (kappa_i + kappa_j) grad W_ij - kappa_i sum_b V_b grad W_ib,      (1)
+    a_i = -sum_j V0 (kappa_i + kappa_j) grad W_ij - sum_b V_b (kappa_i + kappa_b) grad W_ib,   (1)
 
-and solve for the kappa that removes the compression a step would cause. With the source
-s_i (the compression the velocities alone would cause over dt, density.py) and the
-predicted compression with pressures,
+with kappa_b extrapolated from the fluid (``BoundaryPressure``), and solve for the kappa
+that removes the compression a step would cause. The compression predicted with the
+pressures kappa is, with the velocities they leave, u = v + dt a(kappa),
 
-    e_i = s_i + dt^2 (A kappa)_i,   (A kappa)_i = sum_j V0 (a_i - a_j) . grad W_ij + sum_b V_b a_i . grad W_ib,
+    constant density   e_i = c (rho_hat_i - 1) + dt D rho_hat_i/Dt [u]
+    divergence-free    e_i = expansion_i + dt D rho_hat_i/Dt [u]             (2)
 
-whose diagonal is -1/alpha_i (alpha the DFSPH factor), each iteration computes (1) from the
-current kappa, then updates every particle at once (Jacobi):
+(D rho_hat/Dt and the expansion as in density.py; c = 1 for a full step, below), that is
+e_i = s_i + dt^2 (A kappa)_i with the source s_i of the velocities alone and the matrix A
+of Bender and Koschier, whose diagonal is -1/alpha_i (alpha the DFSPH factor). Each
+iteration computes u from the current kappa, then updates every particle at once
+(Jacobi):
 
     DFSPH  kappa_i <- kappa_i + alpha_i max(e_i, 0) / dt^2           compression only, omega = 1
     IISPH  kappa_i <- max(kappa_i + omega alpha_i e_i / dt^2, 0)     omega = 0.5
 
 until the mean of max(e_i, 0) is below the tolerance and the minimum number of iterations is
-done; then v += dt a(kappa).
+done; then v = v + dt a(kappa). Written with u rather than with a(kappa) and a separate
+source, an iteration is the same two neighbour passes, and a solve needs no pass for its
+source.
 
 Tolerance per unit time: a step of dt solves to tolerance * min(1, dt / dt_ref), dt_ref the
 case's ``time.max_dt``, so that the density error allowed per second does not grow as
@@ -31,12 +37,17 @@ all of them, a shorter step asked for more iterations, which shortened the step 
 - DFSPH (Bender and Koschier 2017, "Divergence-free SPH for incompressible and viscous
   fluids", IEEE TVCG 23(3); this is the Jacobi form of SPlisHSPlasH's TimeStepDFSPH, which
   is equivalent to the paper's per-iteration velocity updates) runs two such solves per
-  step: at constant density, s_i = rho_hat_i - 1 + dt D rho_hat_i/Dt on the predicted
-  velocities, and divergence-free, s_i = max(dt D rho_hat_i/Dt, 0) after the positions and
-  densities were updated, leaving out particles with deficient neighbourhoods.
+  step: at constant density on the predicted velocities, and divergence-free after the
+  positions and densities were updated, leaving out particles with deficient
+  neighbourhoods (fewer than ``min_neighbours``, as in SPlisHSPlasH: at a free surface
+  the deficient neighbourhood shows a spurious divergence).
 - IISPH (Ihmsen et al. 2014, "Implicit incompressible SPH", IEEE TVCG 20(3), in the form
   of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
+
+Short steps: c = ``clock[CLOCK_CORRECTION]`` is dt / dt_full for a step the driver
+shortened to land on an output time: removing the existing compression within a step of
+a few microseconds would take velocities of metres per second.
 
 Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen
 et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
@@ -57,11 +68,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from .. import reduce
-
 from .boundary import BoundarySamples
-from .density import divergence_at, predict_source
-from .integration import CLOCK_DT, CLOCK_WARM
+from .density import divergence_at
+from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NeighbourLists
 
@@ -71,6 +80,7 @@ WARM_START = 0.5  # share of the previous step's pressure a solve starts from (S
 IISPH_OMEGA = 0.5  # Jacobi relaxation (Ihmsen et al. 2014)
 MIN_DENSITY_ITERATIONS = 2
 MIN_DIVERGENCE_ITERATIONS = 1
+SOLVE_BLOCK = 256  # CUDA threads per block of the Jacobi update
 # The divergence solve's tolerance, relative to the density tolerance: SPlisHSPlasH's
 # defaults (0.1 % against 0.01 %).
 DIVERGENCE_TOLERANCE_RATIO = 10.0
@@ -119,38 +129,23 @@ def pressure_acceleration_at(
     return -(fluid_volume * fluid + solid)
 
 
-@wp.kernel
-def boundary_weights(
-    x: wp.array(dtype=wp.vec3),
+@wp.func
+def scatter_wall_pressure(
+    i: int,
     lists: NeighbourLists,
+    x: wp.array(dtype=wp.vec3),
     boundary: BoundarySamples,
     kern: SphKernel,
-    walls: BoundaryPressure,
-):
-    """weight_b = sum_f W_bf, scattered from the fluid particles' boundary lists."""
-    i = wp.tid()
-    xi = x[i]
-    for k in range(lists.boundary_count[i]):
-        b = lists.boundary[k, i]
-        wp.atomic_add(walls.weight, b, kernel_w(xi - boundary.x[b], kern))
-
-
-@wp.kernel
-def extrapolate_boundary_pressure(
-    x: wp.array(dtype=wp.vec3),
-    lists: NeighbourLists,
-    boundary: BoundarySamples,
-    kern: SphKernel,
-    kappa: wp.array(dtype=float),
+    ki: float,
     body: wp.vec3,
     walls: BoundaryPressure,
 ):
-    """weighted_b = sum_f W_bf (kappa_f + body . (x_b - x_f)): the Shepard average of the
-    fluid pressures around b, carried to b through the body force as a hydrostatic
-    pressure would be (Adami, Hu and Adams 2012, Eq. 27, in kappa = p / rho0)."""
-    i = wp.tid()
+    """Add particle i's share W_bf (kappa_f + body . (x_b - x_f)) to weighted_b of its
+    boundary samples: the Shepard average of the fluid pressures around b, carried to b
+    through the body force as a hydrostatic pressure would be (Adami, Hu and Adams 2012,
+    Eq. 27, in kappa = p / rho0). The weights weight_b = sum_f W_bf come from the
+    density pass (density.py), whose positions the solve keeps."""
     xi = x[i]
-    ki = kappa[i]
     for k in range(lists.boundary_count[i]):
         b = lists.boundary[k, i]
         xb = boundary.x[b]
@@ -158,26 +153,41 @@ def extrapolate_boundary_pressure(
 
 
 @wp.kernel
-def warm_start(kappa: wp.array(dtype=float), share: float, clock: wp.array(dtype=float)):
-    """kappa = share * clock[CLOCK_WARM] * max(kappa, 0)."""
+def warm_start(
+    x: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    share: float,
+    clock: wp.array(dtype=float),
+    body: wp.vec3,
+    kappa: wp.array(dtype=float),
+    walls: BoundaryPressure,
+):
+    """kappa = share * clock[CLOCK_WARM] * max(kappa, 0), and its wall pressures."""
     i = wp.tid()
-    kappa[i] = share * clock[CLOCK_WARM] * wp.max(kappa[i], 0.0)
+    k = share * clock[CLOCK_WARM] * wp.max(kappa[i], 0.0)
+    kappa[i] = k
+    scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
 
 
 @wp.kernel
-def pressure_acceleration(
+def pressure_velocity(
     x: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
     fluid_volume: float,
     boundary: BoundarySamples,
     kern: SphKernel,
     walls: BoundaryPressure,
+    clock: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
-    accel: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    out: wp.array(dtype=wp.vec3),
 ):
-    """accel = a(kappa), Eq. (1)."""
+    """out = v + dt a(kappa), Eq. (1): the velocities the pressures kappa leave (``out``
+    may be ``v``: a thread reads only its own velocity)."""
     i = wp.tid()
-    accel[i] = pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
+    out[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
 
 
 @wp.kernel
@@ -188,56 +198,60 @@ def jacobi_update(
     boundary: BoundarySamples,
     kern: SphKernel,
     clock: wp.array(dtype=float),
-    accel: wp.array(dtype=wp.vec3),
-    source: wp.array(dtype=float),
+    trial: wp.array(dtype=wp.vec3),
+    constant_density: int,
+    density: wp.array(dtype=float),
+    expansion: wp.array(dtype=float),
     factor: wp.array(dtype=float),
+    count: int,
     min_neighbours: int,
     omega: float,
     compression_only: int,
+    body: wp.vec3,
     kappa: wp.array(dtype=float),
-    error: wp.array(dtype=float),
-):
-    """One Jacobi update of kappa from the accelerations ``accel`` = a(kappa); ``error`` =
-    max(e_i, 0), the compression predicted with kappa before the update."""
-    i = wp.tid()
-    dt = clock[CLOCK_DT]
-    e = source[i] + dt * dt * divergence_at(i, lists, x, accel, fluid_volume, boundary, kern)
-    if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
-        e = 0.0
-    k = kappa[i]
-    if compression_only == 1:
-        error[i] = wp.max(e, 0.0)
-        kappa[i] = k + factor[i] * wp.max(e, 0.0) / (dt * dt)
-    else:
-        # complementarity residual: where the pressure pushes, any density error counts
-        if k > 0.0:
-            error[i] = wp.abs(e)
-        else:
-            error[i] = wp.max(e, 0.0)
-        kappa[i] = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
-
-
-@wp.kernel
-def apply_pressure(
-    x: wp.array(dtype=wp.vec3),
-    lists: NeighbourLists,
-    fluid_volume: float,
-    boundary: BoundarySamples,
-    kern: SphKernel,
     walls: BoundaryPressure,
-    clock: wp.array(dtype=float),
-    kappa: wp.array(dtype=float),
-    v: wp.array(dtype=wp.vec3),
+    error_sum: wp.array(dtype=wp.float64),
 ):
-    """v += dt a(kappa)."""
-    i = wp.tid()
-    v[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
+    """One Jacobi update of kappa from the velocities ``trial`` = v + dt a(kappa) (Eq. 2),
+    one thread per particle in blocks; ``error_sum`` += the sum of max(e_i, 0), the
+    compression predicted with kappa before the update (a block sum, so that the solve
+    needs no pass of its own for it). The updated kappa goes on to the walls at once
+    (zero ``walls.weighted`` first): the next velocity pass reads it there."""
+    blk, lane = wp.tid()
+    i = blk * wp.block_dim() + lane
+    err = float(0.0)
+    if i < count:
+        dt = clock[CLOCK_DT]
+        e = dt * divergence_at(i, lists, x, trial, fluid_volume, boundary, kern)
+        if constant_density == 1:
+            e += clock[CLOCK_CORRECTION] * (density[i] - 1.0)
+        else:
+            e += expansion[i]
+        if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
+            e = 0.0
+        k = kappa[i]
+        if compression_only == 1:
+            err = wp.max(e, 0.0)
+            k = k + factor[i] * err / (dt * dt)
+        else:
+            # complementarity residual: where the pressure pushes, any density error counts
+            if k > 0.0:
+                err = wp.abs(e)
+            else:
+                err = wp.max(e, 0.0)
+            k = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
+        kappa[i] = k
+        scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
+    wp.tile_atomic_add(error_sum, wp.tile_sum(wp.tile(wp.float64(err))))
 
 
 @wp.kernel
-def begin_solve(slot: int, iterations: wp.array(dtype=int), keep_going: wp.array(dtype=int)):
+def begin_solve(
+    slot: int, iterations: wp.array(dtype=int), error_sum: wp.array(dtype=wp.float64), keep_going: wp.array(dtype=int)
+):
     iterations[slot] = 0
     iterations[slot + NOMINAL] = 0
+    error_sum[0] = wp.float64(0.0)
     keep_going[0] = 1
 
 
@@ -257,10 +271,12 @@ def check_convergence(
 ):
     """Count the iteration; go on while below the minimum, or the mean error is above the
     tolerance scaled to the step, and the limit is not reached. iterations[slot + NOMINAL]
-    gets the iteration that first met the unscaled tolerance (the last one, if none did)."""
+    gets the iteration that first met the unscaled tolerance (the last one, if none did).
+    The error sum is cleared for the next iteration."""
     it = iterations[slot] + 1
     iterations[slot] = it
     mean = float(error_sum[0] / wp.float64(count))
+    error_sum[0] = wp.float64(0.0)
     mean_error[slot] = mean
     if iterations[slot + NOMINAL] == 0 and it >= min_iterations and mean <= tolerance:
         iterations[slot + NOMINAL] = it
@@ -313,65 +329,58 @@ class PressureSolver:
         # DFSPH: compression-only updates, omega = 1 (SPlisHSPlasH); IISPH: signed, relaxed
         self.omega, self.compression_only = (1.0, 1) if method == "dfsph" else (IISPH_OMEGA, 0)
         n = fluid.count
-        self.source = wp.zeros(n, dtype=float, device=device)
-        self.error = wp.zeros(n, dtype=float, device=device)
+        self.trial = wp.zeros(n, dtype=wp.vec3, device=device)  # v + dt a(kappa) within a solve
         self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
         self.mean_error = wp.zeros(2, dtype=float, device=device)
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
+        # threads per block of the Jacobi update, whose block sums give the error
+        self._block = SOLVE_BLOCK if wp.get_device(device).is_cuda else 1  # a CPU block is one thread
 
     def correct_density(self):
         """Constant-density solve on the predicted velocities v* (updates v and kappa)."""
-        self._solve(self.fluid.kappa, 1.0, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS,
+        self._solve(self.fluid.kappa, 1, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS,
                     self.compression_only)  # fmt: skip
 
     def correct_divergence(self):
         """Divergence-free solve on the velocities at the new positions (DFSPH; updates v and
-        kappa_div). IISPH has no such stage and leaves the state alone."""
+        kappa_div), with the expansion the density pass computed. IISPH has no such stage
+        and leaves the state alone."""
         if self.method == "dfsph":
-            self._solve(self.fluid.kappa_div, 0.0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
+            self._solve(self.fluid.kappa_div, 0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
                         self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1)  # fmt: skip
 
     def _geometry(self):
         """The leading arguments of every neighbour-sum kernel."""
         return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
 
-    def _solve(self, kappa, density_weight, min_neighbours, body, slot, tolerance, min_iterations, compression_only):
-        """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls."""
+    def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only):
+        """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls,
+        whose weights the density pass left in ``walls.weight``."""
         f = self.fluid
         dev = self.device
         walls = self.walls
-        boundary_args = [f.x, self.lists, self.boundary, self.kern]
-        walls.weight.zero_()
-        wp.launch(boundary_weights, dim=f.count, inputs=[*boundary_args, walls], device=dev)
-
-        def wall_pressures():
-            walls.weighted.zero_()
-            wp.launch(extrapolate_boundary_pressure, dim=f.count, inputs=[*boundary_args, kappa, body, walls],
-                      device=dev)  # fmt: skip
-
-        wp.launch(predict_source, dim=f.count,
-                  inputs=[*self._geometry(), f.v, f.density, self.clock, float(density_weight), int(min_neighbours),
-                          self.source], device=dev)  # fmt: skip
-        wp.launch(warm_start, dim=f.count, inputs=[kappa, WARM_START, self.clock], device=dev)
-        wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._keep_going], device=dev)
+        walls.weighted.zero_()
+        wp.launch(warm_start, dim=f.count,
+                  inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
+                  device=dev)  # fmt: skip
+        wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._error_sum, self._keep_going], device=dev)
+        blocks = (f.count + self._block - 1) // self._block
 
         def iteration():
-            wall_pressures()
-            wp.launch(pressure_acceleration, dim=f.count, inputs=[*self._geometry(), walls, kappa, f.accel],
-                      device=dev)  # fmt: skip
-            wp.launch(jacobi_update, dim=f.count,
-                      inputs=[*self._geometry(), self.clock, f.accel, self.source, f.factor, int(min_neighbours),
-                              self.omega, compression_only, kappa, self.error], device=dev)  # fmt: skip
-            # gridwaves.reduce allocates nothing (wp.utils.array_sum does, which a CUDA
-            # conditional graph body may not) and sums in float64
-            self._error_sum.zero_()
-            reduce.total(self.error, self._error_sum)
+            wp.launch(pressure_velocity, dim=f.count,
+                      inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
+            walls.weighted.zero_()  # read above; the update below scatters the new pressures
+            wp.launch_tiled(jacobi_update, dim=[blocks],
+                            inputs=[*self._geometry(), self.clock, self.trial, int(constant_density), f.density,
+                                    f.expansion, f.factor, f.count, int(min_neighbours), self.omega, compression_only,
+                                    body, kappa, walls, self._error_sum],
+                            block_dim=self._block, device=dev)  # fmt: skip
             wp.launch(check_convergence, dim=1,
                       inputs=[self._error_sum, f.count, float(tolerance), self.reference_dt, self.clock, min_iterations,
                               self.max_iterations, slot, self.iterations, self.mean_error, self._keep_going],
                       device=dev)  # fmt: skip
 
         wp.capture_while(self._keep_going, iteration)
-        wall_pressures()
-        wp.launch(apply_pressure, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v], device=dev)
+        wp.launch(pressure_velocity, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v],
+                  device=dev)  # fmt: skip

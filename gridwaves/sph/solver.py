@@ -34,8 +34,10 @@ from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
 from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
+from .. import reduce
 from .integration import (
-    BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, WALL_CONTACTS, drift, kick, measure_state,
+    BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
+    REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, drift, kick, measure_state, write_report,
 )  # fmt: skip
 from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
@@ -129,9 +131,14 @@ class SphSolver:
         self.factor_floor = FACTOR_EPSILON / self.spacing**2
         self.density_error_limit = max(DENSITY_ERROR_FACTOR * spec.sph.density_tolerance, DENSITY_ERROR_FLOOR)
 
-        self._max_speed2 = wp.zeros(1, dtype=float, device=self.device)
+        self._max_speed = wp.zeros(1, dtype=float, device=self.device)
         self._counters = wp.zeros(N_COUNTERS, dtype=int, device=self.device)
-        self._compression_sum = wp.zeros(1, dtype=float, device=self.device)
+        self._compression_sum = wp.zeros(1, dtype=wp.float64, device=self.device)
+        size = REPORT_ITERATIONS + self.pressure_solver.iterations.shape[0]
+        self._report = wp.zeros(size, dtype=wp.float64, device=self.device)
+        self._report_host = wp.zeros(size, dtype=wp.float64, device="cpu", pinned=self.device.is_cuda)
+        # the divergence solve's expansion comes with the density (density.py); IISPH has none
+        self._divergence = int(spec.sph.solver == "dfsph")
         self._pressure = wp.zeros(n, dtype=float, device=self.device)
         self._pressure_elapsed = 0.0  # s of steps in fluid.pressure_sum
 
@@ -199,7 +206,6 @@ class SphSolver:
 
     def _advance(self):
         f = self.fluid
-        self._max_speed2.zero_()
         self._counters.zero_()
         with self._phase("forces"):
             self._accelerate()
@@ -242,34 +248,47 @@ class SphSolver:
 
     def _compute_density(self):
         f = self.fluid
+        weight = self.pressure_solver.walls.weight
+        weight.zero_()
         wp.launch(
             compute_density,
             dim=f.count,
-            inputs=[f.x, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
-                    f.density, f.factor, f.compression],  # fmt: skip
+            inputs=[f.x, f.v, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
+                    self.clock, self._divergence, f.density, f.factor, f.compression, f.expansion,
+                    weight],  # fmt: skip
             device=self.device,
         )
-        wp.utils.array_sum(f.compression, out=self._compression_sum)
+        self._compression_sum.zero_()
+        reduce.total(f.compression, self._compression_sum)
 
     def _check_state(self):
-        wp.launch(measure_state, dim=self.fluid.count,
-                  inputs=[self.fluid.x, self.fluid.v, self.lower, self.upper, self._max_speed2, self._counters],
+        """The state check and the step's report (integration.py)."""
+        f = self.fluid
+        wp.launch(measure_state, dim=f.count, inputs=[f.x, f.v, self.lower, self.upper, self._counters],
                   device=self.device)  # fmt: skip
+        self._max_speed.zero_()
+        reduce.max_norm(f.v, self._max_speed)
+        wp.launch(write_report, dim=1,
+                  inputs=[self._max_speed, self._compression_sum, self.neighbours.lists.overflow, self._counters,
+                          self.pressure_solver.iterations, self._report], device=self.device)  # fmt: skip
 
     def _measure(self):
         """Check the state as a step ends, outside a step (at the start, or after the state
         was set from outside)."""
-        self._max_speed2.zero_()
         self._counters.zero_()
         self._check_state()
         self._read_counters()
 
     def _read_counters(self):
         """The one read-back of a step: iterations, state check, density error."""
-        self.max_speed = float(np.sqrt(max(self._max_speed2.numpy()[0], 0.0)))
-        self._state_counters = self._counters.numpy()
-        self.density_error = float(self._compression_sum.numpy()[0]) / self.fluid.count
-        return self.pressure_solver.iterations.numpy()
+        wp.copy(self._report_host, self._report)
+        wp.synchronize_device(self.device)
+        report = self._report_host.numpy()
+        self.max_speed = float(report[REPORT_SPEED])
+        self._state_counters = report[REPORT_COUNTERS:REPORT_COUNTERS + N_COUNTERS].astype(np.int64)
+        self._overflow = bool(report[REPORT_OVERFLOW])
+        self.density_error = float(report[REPORT_COMPRESSION]) / self.fluid.count
+        return report[REPORT_ITERATIONS:].astype(np.int64)
 
     @contextlib.contextmanager
     def _phase(self, name):
@@ -317,7 +336,7 @@ class SphSolver:
         if self.density_error > self.density_error_limit:
             return Problem(f"mean density error {100 * self.density_error:.3g} % exceeds "
                            f"{100 * self.density_error_limit:.3g} %")  # fmt: skip
-        if self.neighbours.lists.overflow.numpy()[0]:
+        if self._overflow:
             return Problem("a particle has more neighbours than its list holds (the fluid is compressed)")
         return None
 
