@@ -40,6 +40,7 @@ class SphKernel:
     """The cubic spline for one support radius and dimension."""
 
     radius: float  # support radius R (m)
+    inv_radius: float  # 1 / R (m^-1): a multiplication where a division would cost more on the GPU
     w_scale: float  # sigma (m^-d)
     grad_scale: float  # 6 sigma / R (m^-(d+1))
 
@@ -53,6 +54,7 @@ def make_kernel(spacing: float, dimensions: int) -> SphKernel:
         sigma = 40.0 / (7.0 * math.pi * radius**2)
     kern = SphKernel()
     kern.radius = radius
+    kern.inv_radius = 1.0 / radius
     kern.w_scale = sigma
     kern.grad_scale = 6.0 * sigma / radius
     return kern
@@ -61,7 +63,7 @@ def make_kernel(spacing: float, dimensions: int) -> SphKernel:
 @wp.func
 def kernel_w(r: wp.vec3, kern: SphKernel):
     """W(|r|) (m^-d)."""
-    q = wp.length(r) / kern.radius
+    q = wp.length(r) * kern.inv_radius
     if q > 1.0:
         return 0.0
     if q <= 0.5:
@@ -74,15 +76,15 @@ def kernel_w(r: wp.vec3, kern: SphKernel):
 def kernel_grad(r: wp.vec3, kern: SphKernel):
     """grad W at r = x_i - x_j (m^-(d+1)); zero at r = 0 and beyond the support."""
     d = wp.length(r)
-    q = d / kern.radius
+    q = d * kern.inv_radius
     if q > 1.0 or d < 1.0e-9 * kern.radius:
         return wp.vec3(0.0)
     if q <= 0.5:
-        f = q * (3.0 * q - 2.0)
+        s = kern.grad_scale * (3.0 * q - 2.0) * kern.inv_radius  # q / d = 1 / R: no division
     else:
         t = 1.0 - q
-        f = -t * t
-    return (kern.grad_scale * f / d) * r
+        s = -kern.grad_scale * t * t / d
+    return s * r
 
 
 @wp.kernel

@@ -68,6 +68,7 @@ from __future__ import annotations
 
 import warp as wp
 
+from .. import reduce
 from .boundary import BoundarySamples
 from .density import divergence_at
 from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
@@ -80,7 +81,6 @@ WARM_START = 0.5  # share of the previous step's pressure a solve starts from (S
 IISPH_OMEGA = 0.5  # Jacobi relaxation (Ihmsen et al. 2014)
 MIN_DENSITY_ITERATIONS = 2
 MIN_DIVERGENCE_ITERATIONS = 1
-SOLVE_BLOCK = 256  # CUDA threads per block of the Jacobi update
 # The divergence solve's tolerance, relative to the density tolerance: SPlisHSPlasH's
 # defaults (0.1 % against 0.01 %).
 DIVERGENCE_TOLERANCE_RATIO = 10.0
@@ -203,46 +203,39 @@ def jacobi_update(
     density: wp.array(dtype=float),
     expansion: wp.array(dtype=float),
     factor: wp.array(dtype=float),
-    count: int,
     min_neighbours: int,
     omega: float,
     compression_only: int,
     body: wp.vec3,
     kappa: wp.array(dtype=float),
     walls: BoundaryPressure,
-    error_sum: wp.array(dtype=wp.float64),
+    error: wp.array(dtype=float),
 ):
-    """One Jacobi update of kappa from the velocities ``trial`` = v + dt a(kappa) (Eq. 2),
-    one thread per particle in blocks; ``error_sum`` += the sum of max(e_i, 0), the
-    compression predicted with kappa before the update (a block sum, so that the solve
-    needs no pass of its own for it). The updated kappa goes on to the walls at once
-    (zero ``walls.weighted`` first): the next velocity pass reads it there."""
-    blk, lane = wp.tid()
-    i = blk * wp.block_dim() + lane
-    err = float(0.0)
-    if i < count:
-        dt = clock[CLOCK_DT]
-        e = dt * divergence_at(i, lists, x, trial, fluid_volume, boundary, kern)
-        if constant_density == 1:
-            e += clock[CLOCK_CORRECTION] * (density[i] - 1.0)
-        else:
-            e += expansion[i]
-        if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
-            e = 0.0
-        k = kappa[i]
-        if compression_only == 1:
-            err = wp.max(e, 0.0)
-            k = k + factor[i] * err / (dt * dt)
-        else:
-            # complementarity residual: where the pressure pushes, any density error counts
-            if k > 0.0:
-                err = wp.abs(e)
-            else:
-                err = wp.max(e, 0.0)
-            k = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
-        kappa[i] = k
-        scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
-    wp.tile_atomic_add(error_sum, wp.tile_sum(wp.tile(wp.float64(err))))
+    """One Jacobi update of kappa from the velocities ``trial`` = v + dt a(kappa) (Eq. 2);
+    ``error`` = max(e_i, 0) (IISPH: the complementarity residual), the compression
+    predicted with kappa before the update. The updated kappa goes on to the walls at
+    once (zero ``walls.weighted`` first): the next velocity pass reads it there, and no
+    pass of its own is needed."""
+    i = wp.tid()
+    dt = clock[CLOCK_DT]
+    e = dt * divergence_at(i, lists, x, trial, fluid_volume, boundary, kern)
+    if constant_density == 1:
+        e += clock[CLOCK_CORRECTION] * (density[i] - 1.0)
+    else:
+        e += expansion[i]
+    if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
+        e = 0.0
+    k = kappa[i]
+    err = wp.max(e, 0.0)
+    if compression_only == 1:
+        k = k + factor[i] * err / (dt * dt)
+    else:
+        if k > 0.0:  # complementarity residual: where the pressure pushes, any density error counts
+            err = wp.abs(e)
+        k = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
+    kappa[i] = k
+    error[i] = err
+    scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
 
 
 @wp.kernel
@@ -330,12 +323,11 @@ class PressureSolver:
         self.omega, self.compression_only = (1.0, 1) if method == "dfsph" else (IISPH_OMEGA, 0)
         n = fluid.count
         self.trial = wp.zeros(n, dtype=wp.vec3, device=device)  # v + dt a(kappa) within a solve
+        self.error = wp.zeros(n, dtype=float, device=device)
         self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
         self.mean_error = wp.zeros(2, dtype=float, device=device)
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
-        # threads per block of the Jacobi update, whose block sums give the error
-        self._block = SOLVE_BLOCK if wp.get_device(device).is_cuda else 1  # a CPU block is one thread
 
     def correct_density(self):
         """Constant-density solve on the predicted velocities v* (updates v and kappa)."""
@@ -365,17 +357,19 @@ class PressureSolver:
                   inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
                   device=dev)  # fmt: skip
         wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._error_sum, self._keep_going], device=dev)
-        blocks = (f.count + self._block - 1) // self._block
 
         def iteration():
             wp.launch(pressure_velocity, dim=f.count,
                       inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
             walls.weighted.zero_()  # read above; the update below scatters the new pressures
-            wp.launch_tiled(jacobi_update, dim=[blocks],
-                            inputs=[*self._geometry(), self.clock, self.trial, int(constant_density), f.density,
-                                    f.expansion, f.factor, f.count, int(min_neighbours), self.omega, compression_only,
-                                    body, kappa, walls, self._error_sum],
-                            block_dim=self._block, device=dev)  # fmt: skip
+            wp.launch(jacobi_update, dim=f.count,
+                      inputs=[*self._geometry(), self.clock, self.trial, int(constant_density), f.density, f.expansion,
+                              f.factor, int(min_neighbours), self.omega, compression_only, body, kappa, walls,
+                              self.error], device=dev)  # fmt: skip
+            # gridwaves.reduce allocates nothing (wp.utils.array_sum does, which a CUDA
+            # conditional graph body may not) and sums in float64; check_convergence clears
+            # the sum for the next iteration
+            reduce.total(self.error, self._error_sum)
             wp.launch(check_convergence, dim=1,
                       inputs=[self._error_sum, f.count, float(tolerance), self.reference_dt, self.clock, min_iterations,
                               self.max_iterations, slot, self.iterations, self.mean_error, self._keep_going],
