@@ -83,10 +83,10 @@ def compute_density(
 ):
     """Eqs. (1) and (2); ``compression`` = max(rho_hat - 1, 0), whose mean is the
     density error of the state. The same loops give what both pressure solves read at
-    these positions, so that no solve needs a pass of its own for them: the
-    ``expansion`` (4) of the velocities v (with
-    ``divergence`` = 1, as DFSPH has a divergence-free solve) and the walls' Shepard
-    weights sum_f W_bf (pressure.py; scattered, so zero ``wall_weight`` first)."""
+    these positions, so that no solve needs a pass of its own for them: the walls'
+    Shepard weights sum_f W_bf (pressure.py; scattered, so zero ``wall_weight`` first)
+    and, with ``divergence`` = 1 (DFSPH, which has a divergence-free solve), the
+    ``expansion`` (4) of the velocities v; 0 otherwise."""
     i = wp.tid()
     xi = x[i]
     vi = v[i]
@@ -114,7 +114,8 @@ def compute_density(
         grad = kernel_grad(r, kern)
         rho += vb * w
         grad_sum += vb * grad
-        div += vb * wp.dot(vi, grad)
+        if divergence == 1:
+            div += vb * wp.dot(vi, grad)
         wp.atomic_add(wall_weight, b, w)
     denom = wp.dot(grad_sum, grad_sum) + grad_sq
     alpha = float(0.0)
