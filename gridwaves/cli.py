@@ -201,6 +201,9 @@ def cmd_bench(args):
         result = bench_sph(args.particles, device, steps=args.steps)
         label = str(args.particles)
         print(json.dumps(result, indent=2))
+        if result["health"] is not None:
+            print(f"warning: the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
+                  "of a healthy run")  # fmt: skip
     out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
     out.write_text(json.dumps(result, indent=2))
     print(f"wrote {out}")

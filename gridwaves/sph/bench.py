@@ -149,15 +149,28 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         dict with the particle count, per-phase median ms (neighbours, pressure: density
         and both solves, forces: gravity, waves and viscosity, integration), the median
         substep ms and whether it ran as a captured graph, mean solver iterations, the
-        density error, the neighbour-search comparison, Warp's example_sph ms per substep
-        at the same count and the ratio of the two substep times.
+        density error, what all steps went through (largest density error and iteration
+        count, shortest step, the first problem health() reported or None), the
+        neighbour-search comparison, Warp's example_sph ms per substep at the same count
+        and the ratio of the two substep times.
     """
     device = wp.get_device(device)
     case = dam_break_case(particles)
     solver = SphSolver(case, device)
+    # what every step of the run went through, so that a time is never quoted for a run
+    # that went bad: health() reads the step's report and adds no read-back
+    seen = {"density_error_max": 0.0, "iterations_max": 0, "dt_min_s": math.inf, "health": None}
 
     def step():
-        return solver.step(min(solver.stable_dt(), case.spec.time.max_dt))
+        dt = min(solver.stable_dt(), case.spec.time.max_dt)
+        result = solver.step(dt)
+        seen["density_error_max"] = max(seen["density_error_max"], solver.density_error)
+        seen["iterations_max"] = max(seen["iterations_max"], result["iterations"])
+        seen["dt_min_s"] = min(seen["dt_min_s"], dt)
+        problem = solver.health()
+        if problem is not None and seen["health"] is None:
+            seen["health"] = f"step {solver.step_index}, t = {solver.time:.4g} s: {problem.cause}"
+        return result
 
     for _ in range(WARMUP_STEPS):
         step()
@@ -186,6 +199,9 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         "divergence_iterations": float(np.mean([s["divergence_iterations"] for s in stats])),
         "density_error": solver.density_error,
         "dt_s": solver._dt_previous,
+        **seen,
+        "steps_run": solver.step_index,
+        "time_s": solver.time,
         "neighbours": bench_neighbours(solver),
         "warp_example_particles": warp_example["particles"],
         "warp_example_ms_per_substep": warp_example["ms_per_substep"],

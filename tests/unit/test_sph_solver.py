@@ -121,3 +121,4 @@ def test_bench_reports_positive_times(cpu):
     assert all(v > 0 for v in r["phases_ms"].values())
     assert r["neighbours"]["same_neighbour_counts"] and r["neighbours"]["hashgrid_ms"] > 0
     assert r["density_error"] < 1e-3
+    assert r["health"] is None and r["density_error_max"] < 1e-3 and r["steps_run"] == 3 + 2 * 3
