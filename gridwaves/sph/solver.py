@@ -58,12 +58,6 @@ MIN_NEIGHBOURS = {2: 15, 3: 20}
 # unconverged; the CFL and force steps stay the upper bound.
 ITERATIONS_MANY, ITERATIONS_FEW = 10, 5
 SHRINK, GROW, UNCONVERGED = 0.9, 1.1, 0.5
-# The step is also shortened by SHRINK while the state's mean density error is above the
-# tolerance: the solve meets the tolerance in its linear prediction of the step, and in a
-# deep column that prediction fell short of the compression the step made (bottom row of
-# the benchmark's dam break cut to a slab: 0.15 % predicted, 0.65 % made). Measured there
-# (docs/sph_solver.md): the worst state error of 70 steps went from 0.21 % to 0.06 %, for
-# 6 % more iterations per simulated second.
 FORCE_FACTOR = 0.25  # dt <= 0.25 sqrt(h / a), h = R / 2 (Monaghan 1992)
 # health(): a mean density error this many times the tolerance, and never below 1 %, is a blow-up
 DENSITY_ERROR_FACTOR = 10.0
@@ -136,7 +130,6 @@ class SphSolver:
         )  # fmt: skip
         self.factor_floor = FACTOR_EPSILON / self.spacing**2
         self.density_error_limit = max(DENSITY_ERROR_FACTOR * spec.sph.density_tolerance, DENSITY_ERROR_FLOOR)
-        self.state_error_limit = spec.sph.density_tolerance
 
         self._max_speed = wp.zeros(1, dtype=float, device=self.device)
         self._counters = wp.zeros(N_COUNTERS, dtype=int, device=self.device)
@@ -189,7 +182,7 @@ class SphSolver:
         n = int(iterations[DENSITY + NOMINAL])  # to the unscaled tolerance (pressure.py)
         if n >= self.pressure_solver.max_iterations:
             self._dt_solver = UNCONVERGED * dt
-        elif n > ITERATIONS_MANY or self.density_error > self.state_error_limit:
+        elif n > ITERATIONS_MANY:
             self._dt_solver = SHRINK * dt
         elif n < ITERATIONS_FEW:
             self._dt_solver = GROW * self._dt_proposed
