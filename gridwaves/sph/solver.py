@@ -26,6 +26,7 @@ import math
 import numpy as np
 import warp as wp
 
+from .. import reduce
 from ..errors import UserError
 from ..geometry import solid_distance
 from ..simulation import Problem
@@ -34,7 +35,6 @@ from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
 from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
-from .. import reduce
 from .integration import (
     BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
     REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, drift, kick, measure_state, write_report,
