@@ -31,7 +31,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import BoundarySamples
-from .integration import CLOCK_CORRECTION, CLOCK_DT
+from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NeighbourLists
 

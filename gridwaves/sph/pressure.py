@@ -259,7 +259,6 @@ def check_convergence(
     max_iterations: int,
     slot: int,
     iterations: wp.array(dtype=int),
-    mean_error: wp.array(dtype=float),
     keep_going: wp.array(dtype=int),
 ):
     """Count the iteration; go on while below the minimum, or the mean error is above the
@@ -270,7 +269,6 @@ def check_convergence(
     iterations[slot] = it
     mean = float(error_sum[0] / wp.float64(count))
     error_sum[0] = wp.float64(0.0)
-    mean_error[slot] = mean
     if iterations[slot + NOMINAL] == 0 and it >= min_iterations and mean <= tolerance:
         iterations[slot + NOMINAL] = it
     go = int(0)
@@ -325,7 +323,6 @@ class PressureSolver:
         self.trial = wp.zeros(n, dtype=wp.vec3, device=device)  # v + dt a(kappa) within a solve
         self.error = wp.zeros(n, dtype=float, device=device)
         self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
-        self.mean_error = wp.zeros(2, dtype=float, device=device)
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
 
@@ -372,7 +369,7 @@ class PressureSolver:
             reduce.total(self.error, self._error_sum)
             wp.launch(check_convergence, dim=1,
                       inputs=[self._error_sum, f.count, float(tolerance), self.reference_dt, self.clock, min_iterations,
-                              self.max_iterations, slot, self.iterations, self.mean_error, self._keep_going],
+                              self.max_iterations, slot, self.iterations, self._keep_going],
                       device=dev)  # fmt: skip
 
         wp.capture_while(self._keep_going, iteration)
