@@ -197,7 +197,8 @@ class SphSolver:
     def _upload_clock(self, dt):
         """dt, the time, the share of the existing compression this step removes (a step
         shorter than the stable one removes its share only) and the warm-start factor."""
-        full = self._dt_proposed if math.isfinite(self._dt_proposed) else dt
+        # the step the driver would take: the stable one within time.max_dt
+        full = min(self._dt_proposed, self.case.spec.time.max_dt)
         correction = min(1.0, dt / full)
         warm = min(1.0, (self._dt_previous / dt) ** 2)
         self._clock_host.numpy()[:] = (dt, self.time, correction, warm)

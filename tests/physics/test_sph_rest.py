@@ -54,3 +54,28 @@ def test_particles_do_not_drift(rested):
 def test_particles_are_still(rested):
     speed = np.linalg.norm(rested["solver"].particles()["velocity"], axis=1)
     assert speed.max() < 5e-3, f"max particle speed {speed.max():.2e} m/s"
+
+
+@pytest.mark.parametrize("method", SOLVERS)
+def test_steps_capped_by_max_dt_remove_the_compression(cpu, method):
+    """A step of time.max_dt, shorter than the stable step, is the driver's full step: it
+    removes the whole existing compression, not the share max_dt / stable_dt of it (which
+    let the compression of a deep column build up over the steps, to 0.18 % in the 255k
+    benchmark against its 0.05 % tolerance)."""
+    case = case_with("swell_2d.toml", "domain.length=0.1", "domain.height=0.1", "domain.cell_size=0.005",
+                     f"water.level={DEPTH}", "wave=[]", "output.gauges=[]", "time.max_dt=2e-4",
+                     f'sph.solver="{method}"')  # fmt: skip
+    s = SphSolver(case, cpu)
+    x = s.fluid.x.numpy()
+    x[:, 2] *= 0.99  # squeeze the column by 1 %
+    s.fluid.x.assign(x)
+    s._update_neighbourhoods()
+    s._compute_density()
+    s._measure()
+    squeezed = s.density_error
+    assert squeezed > 5e-3
+    assert s.stable_dt() > 2.0 * case.spec.time.max_dt
+    s.step(case.spec.time.max_dt)
+    # the solve stops on its linear prediction meeting the 0.05 % tolerance; the state it
+    # leaves must meet the backend's target, 0.1 % (0.06 % measured; 0.90 % without the fix)
+    assert s.density_error < 1e-3, (squeezed, s.density_error)
