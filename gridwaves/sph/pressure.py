@@ -49,8 +49,9 @@ Short steps: c = ``clock[CLOCK_CORRECTION]`` is dt / dt_full for a step the driv
 shortened to land on an output time: removing the existing compression within a step of
 a few microseconds would take velocities of metres per second. dt_full is the stable
 step within ``time.max_dt``: measured against the stable step alone, every step capped by
-max_dt removed only max_dt / dt_stable of the compression (a fifth in the 3D benchmark),
-and a deep column's compression built up over the steps (0.18 % at 255k particles).
+max_dt removed only max_dt / dt_stable of the compression (as little as a sixth in the
+3D benchmark), and a deep column's compression built up over the steps (0.18 % at 255k
+particles).
 
 Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen
 et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
