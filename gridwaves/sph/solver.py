@@ -196,8 +196,8 @@ class SphSolver:
 
     def _upload_clock(self, dt):
         """dt, the time, the share of the existing compression this step removes (a step
-        shorter than the stable one removes its share only) and the warm-start factor."""
-        # the step the driver would take: the stable one within time.max_dt
+        shorter than the driver's full step, the stable one within time.max_dt, removes
+        its share only) and the warm-start factor."""
         full = min(self._dt_proposed, self.case.spec.time.max_dt)
         correction = min(1.0, dt / full)
         warm = min(1.0, (self._dt_previous / dt) ** 2)
