@@ -54,7 +54,15 @@ def divergence_at(
     xi = x[i]
     fi = field[i]
     fluid = float(0.0)
-    for k in range(lists.fluid_count[i]):
+    n = lists.fluid_count[i]
+    k = int(0)
+    while k + 1 < n:  # two neighbours a turn, as in pressure.py
+        j0 = lists.fluid[k, i]
+        j1 = lists.fluid[k + 1, i]
+        fluid += wp.dot(fi - field[j0], kernel_grad(xi - x[j0], kern))
+        fluid += wp.dot(fi - field[j1], kernel_grad(xi - x[j1], kern))
+        k += 2
+    if k < n:
         j = lists.fluid[k, i]
         fluid += wp.dot(fi - field[j], kernel_grad(xi - x[j], kern))
     total = fluid_volume * fluid
