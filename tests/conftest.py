@@ -34,6 +34,18 @@ def advance(solver, until, max_dt=None):
         assert problem is None, problem
 
 
+def set_sph_state(solver, x=None, v=None):
+    """Set an SPH solver's particle positions and/or velocities (n, 3) from outside and
+    bring the state between steps up to date (neighbourhoods, densities, state check)."""
+    if x is not None:
+        solver.fluid.x.assign(x.astype("float32"))
+    if v is not None:
+        solver.fluid.v.assign(v.astype("float32"))
+    solver._update_neighbourhoods()
+    solver._compute_density()
+    solver._measure()
+
+
 def run_to_file(case, backend, path, device):
     """Run a whole case through the shared loop and writer; returns the open xarray Dataset."""
     import xarray as xr

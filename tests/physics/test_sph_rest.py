@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gridwaves.sph.solver import SphSolver
-from tests.conftest import advance, case_with
+from tests.conftest import advance, case_with, set_sph_state
 
 DEPTH = 0.05  # m
 SOLVERS = ["iisph", "dfsph"]
@@ -68,10 +68,7 @@ def test_steps_capped_by_max_dt_remove_the_compression(cpu, method):
     s = SphSolver(case, cpu)
     x = s.fluid.x.numpy()
     x[:, 2] *= 0.99  # squeeze the column by 1 %
-    s.fluid.x.assign(x)
-    s._update_neighbourhoods()
-    s._compute_density()
-    s._measure()
+    set_sph_state(s, x=x)
     squeezed = s.density_error
     assert squeezed > 5e-3
     assert s.stable_dt() > 2.0 * case.spec.time.max_dt

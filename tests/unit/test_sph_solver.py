@@ -8,22 +8,12 @@ import pytest
 
 from gridwaves.sph.bench import bench_sph
 from gridwaves.sph.solver import SphSolver
-from tests.conftest import case_with, run_to_file
+from tests.conftest import case_with, run_to_file, set_sph_state
 
 
 @pytest.fixture
 def solver(cpu):
     return SphSolver(case_with("dam_break_2d.toml", "domain.cell_size=0.01"), cpu)
-
-
-def _set(s, x=None, v=None):
-    if x is not None:
-        s.fluid.x.assign(x.astype(np.float32))
-    if v is not None:
-        s.fluid.v.assign(v.astype(np.float32))
-    s._update_neighbourhoods()
-    s._compute_density()
-    s._measure()
 
 
 def test_health_is_quiet_at_the_start(solver):
@@ -35,7 +25,7 @@ def test_health_reports_nan_with_its_location(solver):
     v = solver.fluid.v.numpy()
     v[17] = np.nan
     where = tuple(solver.fluid.x.numpy()[17])
-    _set(solver, v=v)
+    set_sph_state(solver, v=v)
     problem = solver.health()
     assert "NaN" in problem.cause
     assert np.allclose(problem.location, where, atol=solver.spacing)
@@ -44,7 +34,7 @@ def test_health_reports_nan_with_its_location(solver):
 def test_health_reports_particles_leaving_the_domain(solver):
     x = solver.fluid.x.numpy()
     x[3, 2] = -0.01
-    _set(solver, x=x)
+    set_sph_state(solver, x=x)
     problem = solver.health()
     assert "left the domain" in problem.cause and problem.location[2] == pytest.approx(-0.01)
 
@@ -52,14 +42,14 @@ def test_health_reports_particles_leaving_the_domain(solver):
 def test_health_reports_speed_past_the_bound(solver):
     v = solver.fluid.v.numpy()
     v[5, 0] = 60.0  # output.max_speed is 50 m/s
-    _set(solver, v=v)
+    set_sph_state(solver, v=v)
     assert "exceeds output.max_speed" in solver.health().cause
 
 
 def test_health_reports_a_compressed_fluid(solver):
     x = solver.fluid.x.numpy()
     x[:, [0, 2]] *= 0.95  # 10 % denser
-    _set(solver, x=x)
+    set_sph_state(solver, x=x)
     assert "density error" in solver.health().cause
 
 
@@ -70,7 +60,7 @@ def test_stable_dt_follows_cfl_and_forces(solver):
     assert dt == pytest.approx(0.25 * math.sqrt(0.5 * solver.radius / 9.81), rel=1e-9)
     v = solver.fluid.v.numpy()
     v[0, 0] = 4.0
-    _set(solver, v=v)
+    set_sph_state(solver, v=v)
     # a particle at 4 m/s may not advance more than cfl spacings
     dt = solver.stable_dt()
     assert 4.0 * dt + 0.5 * 9.81 * dt**2 == pytest.approx(solver.case.spec.time.cfl * s, rel=1e-6)
