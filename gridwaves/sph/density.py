@@ -33,7 +33,7 @@ import warp as wp
 from .boundary import BoundarySamples
 from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
-from .neighbours import NeighbourLists
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -72,7 +72,7 @@ def divergence_at(
     return total
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def compute_density(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),

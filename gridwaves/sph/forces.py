@@ -25,7 +25,7 @@ import warp as wp
 from ..waves.forcing import WaveTable, wave_acceleration
 from .integration import CLOCK_DT, CLOCK_TIME
 from .kernels import SphKernel, kernel_grad, kernel_w
-from .neighbours import NeighbourLists
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -46,7 +46,7 @@ def sponge_rate(p: wp.vec3, sponges: wp.array(dtype=wp.vec4)):
     return sigma
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def nonpressure_acceleration(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),

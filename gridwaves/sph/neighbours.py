@@ -26,6 +26,15 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
+# Launch options of the kernels that loop over the lists. A loop's gathers keep a thread
+# waiting (ncu on one H100, 250k particles: half the pressure pass's stall cycles wait on
+# L1 loads), so what counts is how many threads an SM holds: at most 32 registers let
+# 8 blocks of 256 threads share one, and 250k particles run in one wave where 48 or 64
+# registers made 1.5 or 1.9 (a few bytes spill). No grid-stride loop: one particle a
+# thread, fewer registers. Measured on one H100, graph-replayed pressure passes: 0.051
+# against 0.067 ms at 250k particles, 0.142 against 0.196 ms at 1M. The CPU ignores both.
+NEIGHBOUR_LOOP = {"grid_stride": False, "launch_bounds": (256, 8)}
+
 # List capacities per particle (fluid, boundary). A disordered fluid has on average
 # (4/3) pi 2^3 = 33.5 neighbours in 3D (R = 2 spacings) and pi 2.5^2 = 19.6 in 2D
 # (R = 2.5 spacings); a particle in a three-wall corner sees about 30 boundary samples in
@@ -121,7 +130,7 @@ def cell_starts(keys: wp.array(dtype=int), count: int, start: wp.array(dtype=int
     start[c] = lo
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def build_lists(
     x: wp.array(dtype=wp.vec3),
     fluid_grid: CellGrid,

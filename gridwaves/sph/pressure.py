@@ -78,7 +78,7 @@ from .boundary import BoundarySamples
 from .density import divergence_at
 from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
-from .neighbours import NeighbourLists
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -165,7 +165,7 @@ def scatter_wall_pressure(
         wp.atomic_add(walls.weighted, b, kernel_w(xi - xb, kern) * (ki + wp.dot(body, xb - xi)))
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def warm_start(
     x: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
@@ -184,7 +184,7 @@ def warm_start(
     scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def pressure_velocity(
     x: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
@@ -203,7 +203,7 @@ def pressure_velocity(
     out[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
 
 
-@wp.kernel
+@wp.kernel(**NEIGHBOUR_LOOP)
 def jacobi_update(
     x: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
