@@ -170,7 +170,7 @@ class SphSolver:
 
     def step(self, dt):
         """Advance by dt (s); returns {"iterations", "divergence_iterations"}."""
-        self._upload_clock(dt)
+        self._set_clock(dt)
         if self._graph is not None and self.timings is None:
             wp.capture_launch(self._graph)
         else:  # per-phase timing needs the phases launched one by one
@@ -194,19 +194,21 @@ class SphSolver:
             "wall_contacts": int(self._state_counters[WALL_CONTACTS]),
         }
 
-    def _upload_clock(self, dt):
+    def _set_clock(self, dt):
         """dt, the time, the share of the existing compression this step removes (a step
         shorter than the driver's full step, the stable one within time.max_dt, removes
-        its share only) and the warm-start factor."""
+        its share only) and the warm-start factor, in the pinned host clock that the step
+        copies to the device as it begins."""
         full = min(self._dt_proposed, self.case.spec.time.max_dt)
         correction = min(1.0, dt / full)
         warm = min(1.0, (self._dt_previous / dt) ** 2)
         self._clock_host.numpy()[:] = (dt, self.time, correction, warm)
-        wp.copy(self.clock, self._clock_host)
         self._dt_previous = dt
 
     def _advance(self):
         f = self.fluid
+        # the step (and its graph) holds both host-device copies: no API calls of their own between steps
+        wp.copy(self.clock, self._clock_host)
         self._counters.zero_()
         with self._phase("forces"):
             self._accelerate()
@@ -263,7 +265,7 @@ class SphSolver:
         reduce.total(f.compression, self._compression_sum)
 
     def _check_state(self):
-        """The state check and the step's report (integration.py)."""
+        """The state check and the step's report (integration.py), copied to the host."""
         f = self.fluid
         wp.launch(measure_state, dim=f.count, inputs=[f.x, f.v, self.lower, self.upper, self._counters],
                   device=self.device)  # fmt: skip
@@ -272,6 +274,7 @@ class SphSolver:
         wp.launch(write_report, dim=1,
                   inputs=[self._max_speed, self._compression_sum, self.neighbours.lists.overflow, self._counters,
                           self.pressure_solver.iterations, self._report], device=self.device)  # fmt: skip
+        wp.copy(self._report_host, self._report)
 
     def _measure(self):
         """Check the state as a step ends, outside a step (at the start, or after the state
@@ -282,7 +285,6 @@ class SphSolver:
 
     def _read_counters(self):
         """The one read-back of a step: iterations, state check, density error."""
-        wp.copy(self._report_host, self._report)
         wp.synchronize_device(self.device)
         report = self._report_host.numpy()
         self.max_speed = float(report[REPORT_SPEED])
