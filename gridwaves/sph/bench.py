@@ -67,7 +67,8 @@ def hashgrid_lists(grid: wp.uint64, x: wp.array(dtype=wp.vec3), radius: float, l
     lists.fluid_count[i] = wp.min(n, cap)
 
 
-def _median_ms(fn, repeats, device):
+def _times_ms(fn, repeats, device):
+    """ms of each of ``repeats`` calls of fn, synchronised before and after."""
     times = []
     for _ in range(repeats):
         wp.synchronize_device(device)
@@ -75,7 +76,11 @@ def _median_ms(fn, repeats, device):
         fn()
         wp.synchronize_device(device)
         times.append(1000.0 * (time.perf_counter() - t0))
-    return float(np.median(times))
+    return times
+
+
+def _median_ms(fn, repeats, device):
+    return float(np.median(_times_ms(fn, repeats, device)))
 
 
 def bench_neighbours(solver: SphSolver, repeats: int = 10) -> dict:
@@ -148,7 +153,8 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
     Returns:
         dict with the particle count, per-phase median ms (neighbours, pressure: density
         and both solves, forces: gravity, waves and viscosity, integration), the median
-        substep ms and whether it ran as a captured graph, mean solver iterations, the
+        substep ms (and the mean) and whether it ran as a captured graph, mean (and
+        median) solver iterations, the
         density error, what all steps went through (largest density error and iteration
         count, shortest step, the first problem health() reported or None), the
         neighbour-search comparison, Warp's example_sph ms per substep at the same count
@@ -185,7 +191,8 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
     def timed_step():
         stats.append(step())
 
-    substep = _median_ms(timed_step, steps, device)
+    substeps = _times_ms(timed_step, steps, device)
+    substep = float(np.median(substeps))
     warp_example = bench_warp_example(solver.fluid.count, device, steps)
     return {
         "device": str(device),
@@ -194,8 +201,11 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         "solver": solver.pressure_solver.method,
         "phases_ms": phases,
         "substep_ms": substep,
+        # the iterations vary between steps (a few take many): the mean step, beside the median
+        "substep_mean_ms": float(np.mean(substeps)),
         "captured": solver._graph is not None,
         "iterations": float(np.mean([s["iterations"] for s in stats])),
+        "iterations_median": float(np.median([s["iterations"] for s in stats])),
         "divergence_iterations": float(np.mean([s["divergence_iterations"] for s in stats])),
         "density_error": solver.density_error,
         "dt_s": solver._dt_previous,

@@ -105,7 +105,8 @@ def test_runs_through_the_simulation_loop(cpu, tmp_path):
 def test_bench_reports_positive_times(cpu):
     r = bench_sph(2000, cpu, steps=3)
     assert 1500 < r["particles"] < 2500 and r["warp_example_particles"] > 1500
-    for key in ("substep_ms", "warp_example_ms_per_substep", "ratio_to_warp_example", "iterations"):
+    for key in ("substep_ms", "substep_mean_ms", "warp_example_ms_per_substep", "ratio_to_warp_example", "iterations",
+                "iterations_median"):  # fmt: skip
         assert r[key] > 0, key
     assert set(r["phases_ms"]) == {"neighbours", "pressure", "forces", "integration"}
     assert all(v > 0 for v in r["phases_ms"].values())
