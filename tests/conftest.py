@@ -35,15 +35,15 @@ def advance(solver, until, max_dt=None):
 
 
 def set_sph_state(solver, x=None, v=None):
-    """Set an SPH solver's particle positions and/or velocities (n, 3) from outside and
-    bring the state between steps up to date (neighbourhoods, densities, state check)."""
+    """Set an SPH solver's particle positions and/or velocities (n, 3, in the solver's
+    current order) through its state() and restore(), which rebuild what a step leaves
+    (neighbourhoods, densities, state check)."""
+    state = solver.state()
     if x is not None:
-        solver.fluid.x.assign(x.astype("float32"))
+        state["x"] = x.astype("float32")
     if v is not None:
-        solver.fluid.v.assign(v.astype("float32"))
-    solver._update_neighbourhoods()
-    solver._compute_density()
-    solver._measure()
+        state["v"] = v.astype("float32")
+    solver.restore(state)
 
 
 def run_to_file(case, backend, path, device):
