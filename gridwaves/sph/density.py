@@ -33,7 +33,7 @@ import warp as wp
 from .boundary import BoundarySamples
 from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
-from .neighbours import NEIGHBOUR_LOOP, NeighbourLists, deficient
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -83,12 +83,10 @@ def compute_density(
     factor_floor: float,
     clock: wp.array(dtype=float),
     divergence: int,
-    min_neighbours: int,
     density: wp.array(dtype=float),
     factor: wp.array(dtype=float),
     compression: wp.array(dtype=float),
     expansion: wp.array(dtype=float),
-    source_error: wp.array(dtype=float),
     wall_weight: wp.array(dtype=float),
 ):
     """Eqs. (1) and (2); ``compression`` = max(rho_hat - 1, 0), whose mean is the
@@ -96,9 +94,7 @@ def compute_density(
     these positions, so that no solve needs a pass of its own for them: the walls'
     Shepard weights sum_f W_bf (pressure.py; scattered, so zero ``wall_weight`` first)
     and, with ``divergence`` = 1 (DFSPH, which has a divergence-free solve), the
-    ``expansion`` (4) of the velocities v and the ``source_error`` max(s_i, 0), the
-    compression the divergence-free solve starts from (0 where the neighbourhood is
-    deficient, as in the solve); the expansion is 0 otherwise and the error not written."""
+    ``expansion`` (4) of the velocities v; 0 otherwise."""
     i = wp.tid()
     xi = x[i]
     vi = v[i]
@@ -136,9 +132,4 @@ def compute_density(
     density[i] = rho
     factor[i] = alpha
     compression[i] = wp.max(rho - 1.0, 0.0)
-    if divergence == 1:
-        s = clock[CLOCK_DT] * div
-        expansion[i] = wp.max(-s, 0.0)
-        source_error[i] = wp.where(deficient(i, lists, min_neighbours), 0.0, wp.max(s, 0.0))
-    else:
-        expansion[i] = 0.0
+    expansion[i] = wp.max(-clock[CLOCK_DT] * div, 0.0)

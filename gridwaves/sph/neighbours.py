@@ -106,12 +106,6 @@ def row_range(grid: CellGrid, c: wp.vec3i, row: int):
     return grid.start[base + lo], grid.start[base + hi + 1]
 
 
-@wp.func
-def deficient(i: int, lists: NeighbourLists, min_neighbours: int):
-    """Whether particle i has fewer than ``min_neighbours`` neighbours, fluid and boundary."""
-    return lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours
-
-
 @wp.kernel
 def assign_cells(
     x: wp.array(dtype=wp.vec3), grid: CellGrid, keys: wp.array(dtype=int), order: wp.array(dtype=int)

@@ -40,13 +40,7 @@ all of them, a shorter step asked for more iterations, which shortened the step 
   step: at constant density on the predicted velocities, and divergence-free after the
   positions and densities were updated, leaving out particles with deficient
   neighbourhoods (fewer than ``min_neighbours``, as in SPlisHSPlasH: at a free surface
-  the deficient neighbourhood shows a spurious divergence). Unlike SPlisHSPlasH, the
-  divergence-free solve starts cold (kappa_div = 0) and does not run at all when the
-  compression its source predicts, which the density pass computes at no extra pass, is
-  already within its tolerance: measured on the CPU (docs/sph_solver.md, "The
-  divergence-free solve runs when it is needed"), that was every step of the 2D dam
-  break and of the 3D slab at the benchmark's spacing, with the same density iterations
-  and front, where the warm-started solve's one forced iteration cost three passes a step.
+  the deficient neighbourhood shows a spurious divergence).
 - IISPH (Ihmsen et al. 2014, "Implicit incompressible SPH", IEEE TVCG 20(3), in the form
   of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
@@ -59,8 +53,8 @@ max_dt removed only max_dt / dt_stable of the compression (as little as a sixth 
 3D benchmark), and a deep column's compression built up over the steps (0.18 % at 255k
 particles).
 
-Warm start: the constant-density solve starts from WARM_START = 0.5 times the previous
-step's kappa (Ihmsen et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
+Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen
+et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
 pressures of a short step (which scale like 1/dt^2) do not carry into a full one. With
 compression-only updates this decay is what lets DFSPH pressures fall again: measured on
 the dam break (before 1239657 counted capped steps as full ones; not re-measured), 0.8
@@ -84,7 +78,7 @@ from .boundary import BoundarySamples
 from .density import divergence_at
 from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
-from .neighbours import NEIGHBOUR_LOOP, NeighbourLists, deficient
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -242,7 +236,7 @@ def jacobi_update(
         e += clock[CLOCK_CORRECTION] * (density[i] - 1.0)
     else:
         e += expansion[i]
-    if deficient(i, lists, min_neighbours):
+    if lists.fluid_count[i] + lists.boundary_count[i] < min_neighbours:
         e = 0.0
     k = kappa[i]
     err = wp.max(e, 0.0)
@@ -259,31 +253,12 @@ def jacobi_update(
 
 @wp.kernel
 def begin_solve(
-    slot: int,
-    cold: int,
-    error_sum: wp.array(dtype=wp.float64),
-    count: int,
-    tolerance: float,
-    reference_dt: float,
-    clock: wp.array(dtype=float),
-    iterations: wp.array(dtype=int),
-    keep_going: wp.array(dtype=int),
-    iterating: wp.array(dtype=int),
+    slot: int, iterations: wp.array(dtype=int), error_sum: wp.array(dtype=wp.float64), keep_going: wp.array(dtype=int)
 ):
-    """Clear the counters. A warm solve always iterates; a cold one (kappa = 0) only if
-    the mean of the error it starts from, summed in ``error_sum``, is above the
-    tolerance scaled to the step. ``iterating`` keeps the answer for the final pass.
-    The error sum is cleared for the first iteration."""
     iterations[slot] = 0
     iterations[slot + NOMINAL] = 0
-    go = int(1)
-    if cold == 1:
-        mean = float(error_sum[0] / wp.float64(count))
-        if mean <= tolerance * wp.min(1.0, clock[CLOCK_DT] / reference_dt):
-            go = 0
     error_sum[0] = wp.float64(0.0)
-    keep_going[0] = go
-    iterating[0] = go
+    keep_going[0] = 1
 
 
 @wp.kernel
@@ -363,49 +338,35 @@ class PressureSolver:
         self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
         self._keep_going = wp.zeros(1, dtype=int, device=device)
-        self._iterating = wp.zeros(1, dtype=int, device=device)  # whether the solve ran at all
 
     def correct_density(self):
-        """Constant-density solve on the predicted velocities v* (updates v and kappa),
-        warm-started from the previous step's kappa."""
+        """Constant-density solve on the predicted velocities v* (updates v and kappa)."""
         self._solve(self.fluid.kappa, 1, 0, self.gravity, DENSITY, self.tolerance, MIN_DENSITY_ITERATIONS,
-                    self.compression_only, cold=False)  # fmt: skip
+                    self.compression_only)  # fmt: skip
 
     def correct_divergence(self):
         """Divergence-free solve on the velocities at the new positions (DFSPH; updates v and
-        kappa_div), with the expansion the density pass computed. It starts cold, from
-        kappa_div = 0, whose error the density pass also computed (``error``), and runs
-        only if that error is above its tolerance. IISPH has no such stage and leaves the
-        state alone."""
+        kappa_div), with the expansion the density pass computed. IISPH has no such stage
+        and leaves the state alone."""
         if self.method == "dfsph":
             self._solve(self.fluid.kappa_div, 0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
-                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1, cold=True)  # fmt: skip
+                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1)  # fmt: skip
 
     def _geometry(self):
         """The leading arguments of every neighbour-sum kernel."""
         return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
 
-    def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only,
-               cold):  # fmt: skip
+    def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only):
         """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls,
-        whose weights the density pass left in ``walls.weight``. A warm solve starts from
-        the previous kappa (WARM_START); a cold one from kappa = 0 with the error of that
-        start already in ``self.error``, and does nothing when it meets the tolerance."""
+        whose weights the density pass left in ``walls.weight``."""
         f = self.fluid
         dev = self.device
         walls = self.walls
         walls.weighted.zero_()
-        if cold:
-            kappa.zero_()
-            self._error_sum.zero_()
-            reduce.total(self.error, self._error_sum)
-        else:
-            wp.launch(warm_start, dim=f.count,
-                      inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
-                      device=dev)  # fmt: skip
-        wp.launch(begin_solve, dim=1,
-                  inputs=[slot, int(cold), self._error_sum, f.count, float(tolerance), self.reference_dt, self.clock,
-                          self.iterations, self._keep_going, self._iterating], device=dev)  # fmt: skip
+        wp.launch(warm_start, dim=f.count,
+                  inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
+                  device=dev)  # fmt: skip
+        wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._error_sum, self._keep_going], device=dev)
 
         def iteration():
             wp.launch(pressure_velocity, dim=f.count,
@@ -424,12 +385,6 @@ class PressureSolver:
                               self.max_iterations, slot, self.iterations, self._keep_going],
                       device=dev)  # fmt: skip
 
-        def velocities():
-            wp.launch(pressure_velocity, dim=f.count,
-                      inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v], device=dev)  # fmt: skip
-
         wp.capture_while(self._keep_going, iteration)
-        if cold:  # kappa is still 0 where the solve did not run: v stays
-            wp.capture_if(self._iterating, velocities)
-        else:
-            velocities()
+        wp.launch(pressure_velocity, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v],
+                  device=dev)  # fmt: skip

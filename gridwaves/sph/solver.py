@@ -251,14 +251,14 @@ class SphSolver:
 
     def _compute_density(self):
         f = self.fluid
-        solve = self.pressure_solver
-        solve.walls.weight.zero_()
+        weight = self.pressure_solver.walls.weight
+        weight.zero_()
         wp.launch(
             compute_density,
             dim=f.count,
             inputs=[f.x, f.v, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
-                    self.clock, self._divergence, solve.min_neighbours, f.density, f.factor, f.compression,
-                    f.expansion, solve.error, solve.walls.weight],  # fmt: skip
+                    self.clock, self._divergence, f.density, f.factor, f.compression, f.expansion,
+                    weight],  # fmt: skip
             device=self.device,
         )
         self._compression_sum.zero_()

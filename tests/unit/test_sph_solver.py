@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from gridwaves.sph.bench import bench_sph
-from gridwaves.sph.pressure import DIVERGENCE
 from gridwaves.sph.solver import SphSolver
 from tests.conftest import case_with, run_to_file, set_sph_state
 
@@ -65,44 +64,6 @@ def test_stable_dt_follows_cfl_and_forces(solver):
     # a particle at 4 m/s may not advance more than cfl spacings
     dt = solver.stable_dt()
     assert 4.0 * dt + 0.5 * 9.81 * dt**2 == pytest.approx(solver.case.spec.time.cfl * s, rel=1e-6)
-
-
-def _divergence_solve(solver, dt):
-    """The divergence-free stage alone at the solver's current positions and velocities,
-    as a step runs it (density pass, then the solve); returns its iteration count and the
-    mean compression its source predicts afterwards (the density pass's source error)."""
-    import warp as wp
-
-    ps = solver.pressure_solver
-    solver._set_clock(dt)
-    wp.copy(solver.clock, solver._clock_host)
-    solver._compute_density()
-    ps.correct_divergence()
-    iterations = int(ps.iterations.numpy()[DIVERGENCE])
-    solver._compute_density()
-    return iterations, float(ps.error.numpy().astype(np.float64).mean())
-
-
-def test_divergence_solve_runs_only_when_its_source_is_above_tolerance(solver):
-    dt = solver.case.spec.time.max_dt  # the tolerance applies unscaled
-    tolerance = solver.pressure_solver.divergence_tolerance
-    # at rest the source is rounding noise: no iteration, nothing changed
-    iterations, _ = _divergence_solve(solver, dt)
-    assert iterations == 0
-    assert not solver.fluid.v.numpy().any() and not solver.fluid.kappa_div.numpy().any()
-    # a flow converging on the column's centre, rho_hat rising 2 % a step (4 times the tolerance)
-    x = solver.fluid.x.numpy()
-    rate = 0.02 / dt / 2.0  # D rho_hat / Dt = -div v = 2 rate in the x-z plane
-    v = np.zeros_like(x)
-    v[:, [0, 2]] = -rate * (x[:, [0, 2]] - x[:, [0, 2]].mean(axis=0))
-    set_sph_state(solver, v=v)
-    iterations, after = _divergence_solve(solver, dt)
-    assert iterations >= 1
-    assert after <= tolerance
-    assert solver.fluid.kappa_div.numpy().max() > 0.0
-    # it removed compression and only that: the flow still converges, less
-    w = solver.fluid.v.numpy()
-    assert np.einsum("ij,ij->", w, v) > 0.0 and np.abs(w).sum() < np.abs(v).sum()
 
 
 def test_captured_step_matches_uncaptured(cpu):
