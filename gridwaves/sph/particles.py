@@ -2,7 +2,8 @@
 
 All per-particle arrays live here so that sorting by cell (every step) permutes every
 quantity that outlives a step: position, velocity, rest height z0, the particle's
-original index, and the two warm-start pressures. Everything else (density, factor,
+original index, and the pressures of both solves (the density solve's warm start, and
+the output's pressure between steps). Everything else (density, factor,
 accelerations, solver scratch) is recomputed from those each step.
 """
 
@@ -54,7 +55,7 @@ class Fluid:
         z0: rest height, the initial z (m), for the wave force.
         ident: index of the particle at t = 0 (output order).
         kappa, kappa_div: pressures of the density and divergence solves, as
-            kappa = rho0 p / rho^2 (m^2 s^-2); warm starts of the next step.
+            kappa = rho0 p / rho^2 (m^2 s^-2); kappa is the next step's warm start.
         pressure_sum: the integral of the particle's pressure over the steps of the
             current frame (Pa s), for the frame's mean pressure.
         density: rho / rho0; factor: DFSPH factor alpha (m^2); compression:

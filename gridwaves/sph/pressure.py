@@ -40,7 +40,15 @@ all of them, a shorter step asked for more iterations, which shortened the step 
   step: at constant density on the predicted velocities, and divergence-free after the
   positions and densities were updated, leaving out particles with deficient
   neighbourhoods (fewer than ``min_neighbours``, as in SPlisHSPlasH: at a free surface
-  the deficient neighbourhood shows a spurious divergence).
+  the deficient neighbourhood shows a spurious divergence). Unlike SPlisHSPlasH's, the
+  divergence-free solve starts cold, from kappa_div = 0, so its first iteration needs no
+  velocity pass (the trial velocities are v): with at least one iteration, as in
+  SPlisHSPlasH, a step makes two passes for it where the warm start made three, with the
+  same density iterations on the 3D slab at the 1M benchmark's spacing (docs/sph_solver.md,
+  "The divergence-free solve starts cold"). Skipping the solve where its source was within
+  its tolerance instead (every step of the slab and of the 2D dam break) let a deep
+  column's compression build up: 15 density iterations a step against 3 to 5.5 in the
+  1M benchmark on one H100.
 - IISPH (Ihmsen et al. 2014, "Implicit incompressible SPH", IEEE TVCG 20(3), in the form
   of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
@@ -53,8 +61,8 @@ max_dt removed only max_dt / dt_stable of the compression (as little as a sixth 
 3D benchmark), and a deep column's compression built up over the steps (0.18 % at 255k
 particles).
 
-Warm start: a solve starts from WARM_START = 0.5 times the previous step's kappa (Ihmsen
-et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
+Warm start: the constant-density solve starts from WARM_START = 0.5 times the previous
+step's kappa (Ihmsen et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
 pressures of a short step (which scale like 1/dt^2) do not carry into a full one. With
 compression-only updates this decay is what lets DFSPH pressures fall again: measured on
 the dam break (before 1239657 counted capped steps as full ones; not re-measured), 0.8
@@ -346,34 +354,36 @@ class PressureSolver:
 
     def correct_divergence(self):
         """Divergence-free solve on the velocities at the new positions (DFSPH; updates v and
-        kappa_div), with the expansion the density pass computed. IISPH has no such stage
-        and leaves the state alone."""
+        kappa_div), with the expansion the density pass computed, from kappa_div = 0.
+        IISPH has no such stage and leaves the state alone."""
         if self.method == "dfsph":
             self._solve(self.fluid.kappa_div, 0, self.min_neighbours, wp.vec3(0.0), DIVERGENCE,
-                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1)  # fmt: skip
+                        self.divergence_tolerance, MIN_DIVERGENCE_ITERATIONS, 1, cold=True)  # fmt: skip
 
     def _geometry(self):
         """The leading arguments of every neighbour-sum kernel."""
         return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
 
-    def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only):
+    def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only,
+               cold=False):  # fmt: skip
         """One Jacobi solve for ``kappa``; ``body`` carries the pressure into the walls,
-        whose weights the density pass left in ``walls.weight``."""
+        whose weights the density pass left in ``walls.weight``. A warm solve starts from
+        WARM_START times the previous kappa, a cold one from kappa = 0."""
         f = self.fluid
         dev = self.device
         walls = self.walls
         walls.weighted.zero_()
-        wp.launch(warm_start, dim=f.count,
-                  inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
-                  device=dev)  # fmt: skip
+        if cold:
+            kappa.zero_()
+        else:
+            wp.launch(warm_start, dim=f.count,
+                      inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
+                      device=dev)  # fmt: skip
         wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._error_sum, self._keep_going], device=dev)
 
-        def iteration():
-            wp.launch(pressure_velocity, dim=f.count,
-                      inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
-            walls.weighted.zero_()  # read above; the update below scatters the new pressures
+        def update(trial):
             wp.launch(jacobi_update, dim=f.count,
-                      inputs=[*self._geometry(), self.clock, self.trial, int(constant_density), f.density, f.expansion,
+                      inputs=[*self._geometry(), self.clock, trial, int(constant_density), f.density, f.expansion,
                               f.factor, int(min_neighbours), self.omega, compression_only, body, kappa, walls,
                               self.error], device=dev)  # fmt: skip
             # gridwaves.reduce allocates nothing (wp.utils.array_sum does, which a CUDA
@@ -385,6 +395,14 @@ class PressureSolver:
                               self.max_iterations, slot, self.iterations, self._keep_going],
                       device=dev)  # fmt: skip
 
+        def iteration():
+            wp.launch(pressure_velocity, dim=f.count,
+                      inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
+            walls.weighted.zero_()  # read above; the update below scatters the new pressures
+            update(self.trial)
+
+        if cold:  # kappa = 0: the first iteration's trial velocities are v
+            update(f.v)
         wp.capture_while(self._keep_going, iteration)
         wp.launch(pressure_velocity, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v],
                   device=dev)  # fmt: skip

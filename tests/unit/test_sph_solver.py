@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gridwaves.sph.bench import bench_sph
+from gridwaves.sph.pressure import DIVERGENCE
 from gridwaves.sph.solver import SphSolver
 from tests.conftest import case_with, run_to_file, set_sph_state
 
@@ -64,6 +65,49 @@ def test_stable_dt_follows_cfl_and_forces(solver):
     # a particle at 4 m/s may not advance more than cfl spacings
     dt = solver.stable_dt()
     assert 4.0 * dt + 0.5 * 9.81 * dt**2 == pytest.approx(solver.case.spec.time.cfl * s, rel=1e-6)
+
+
+def _divergence_solve(solver, dt):
+    """The divergence-free stage alone at the solver's current positions and velocities,
+    as a step runs it (density pass, then the solve); returns its iteration count and the
+    mean compression (max(e, 0)) its last iteration measured before its update."""
+    import warp as wp
+
+    ps = solver.pressure_solver
+    solver._set_clock(dt)
+    wp.copy(solver.clock, solver._clock_host)
+    solver._compute_density()
+    ps.correct_divergence()
+    return int(ps.iterations.numpy()[DIVERGENCE]), float(ps.error.numpy().astype(np.float64).mean())
+
+
+def test_divergence_solve_removes_compression_from_a_cold_start(solver):
+    dt = solver.case.spec.time.max_dt  # the tolerance applies unscaled
+    tolerance = solver.pressure_solver.divergence_tolerance
+    # at rest: the one iteration finds nothing to remove
+    assert _divergence_solve(solver, dt) == (1, 0.0)
+    assert not solver.fluid.v.numpy().any() and not solver.fluid.kappa_div.numpy().any()
+    # a flow converging on the column's centre, rho_hat rising 2 % a step (4 times the tolerance)
+    x = solver.fluid.x.numpy()
+    rate = 0.02 / dt / 2.0  # D rho_hat / Dt = -div v = 2 rate in the x-z plane
+    v = np.zeros_like(x)
+    v[:, [0, 2]] = -rate * (x[:, [0, 2]] - x[:, [0, 2]].mean(axis=0))
+    results = []
+    for stale in (0.0, 50.0):  # whatever the last step's kappa_div, the solve starts from 0
+        state = solver.state()
+        state["v"] = v.astype(np.float32)
+        state["kappa_div"] = np.full_like(state["kappa_div"], stale)
+        solver.restore(state)
+        iterations, first = _divergence_solve(solver, dt)
+        assert iterations > 1 and first <= tolerance
+        results.append(solver.fluid.v.numpy().copy())
+        # the velocities it leaves: a new solve starts within the tolerance and stops after one iteration
+        assert _divergence_solve(solver, dt)[0] == 1
+        assert solver.pressure_solver.error.numpy().astype(np.float64).mean() <= tolerance
+    np.testing.assert_array_equal(results[0], results[1])
+    # it removed compression and only that: the flow still converges, less
+    w = results[0]
+    assert np.einsum("ij,ij->", w, v) > 0.0 and np.abs(w).sum() < np.abs(v).sum()
 
 
 def test_captured_step_matches_uncaptured(cpu):
