@@ -31,7 +31,6 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import BoundarySamples
-from .forces import MORRIS_EPSILON, viscous_terms
 from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
@@ -89,16 +88,13 @@ def compute_density(
     compression: wp.array(dtype=float),
     expansion: wp.array(dtype=float),
     wall_weight: wp.array(dtype=float),
-    smoothing: wp.array(dtype=wp.vec3),
-    laplacian: wp.array(dtype=wp.vec3),
 ):
     """Eqs. (1) and (2); ``compression`` = max(rho_hat - 1, 0), whose mean is the
     density error of the state. The same loops give what both pressure solves read at
     these positions, so that no solve needs a pass of its own for them: the walls'
     Shepard weights sum_f W_bf (pressure.py; scattered, so zero ``wall_weight`` first)
     and, with ``divergence`` = 1 (DFSPH, which has a divergence-free solve), the
-    ``expansion`` (4) of the velocities v; 0 otherwise. Also the next step's viscous
-    sums times V0 (forces.py), from the same pairs."""
+    ``expansion`` (4) of the velocities v; 0 otherwise."""
     i = wp.tid()
     xi = x[i]
     vi = v[i]
@@ -106,25 +102,16 @@ def compute_density(
     grad_sum = wp.vec3(0.0)
     grad_sq = float(0.0)
     div_fluid = float(0.0)
-    smooth = wp.vec3(0.0)
-    laplace = wp.vec3(0.0)
-    eps = MORRIS_EPSILON * kern.radius * kern.radius
     for k in range(lists.fluid_count[i]):
         j = lists.fluid[k, i]
         r = xi - x[j]
-        w = kernel_w(r, kern)
-        w_fluid += w
+        w_fluid += kernel_w(r, kern)
         grad = kernel_grad(r, kern)
         g = fluid_volume * grad
         grad_sum += g
         grad_sq += wp.dot(g, g)
-        vij = vi - v[j]
-        div_fluid += wp.dot(vij, grad)
-        smooth_ij, laplace_ij = viscous_terms(r, vij, w, grad, eps)
-        smooth += smooth_ij
-        laplace += laplace_ij
-    smoothing[i] = fluid_volume * smooth
-    laplacian[i] = fluid_volume * laplace
+        if divergence == 1:
+            div_fluid += wp.dot(vi - v[j], grad)
     rho = fluid_volume * w_fluid
     div = fluid_volume * div_fluid
     for k in range(lists.boundary_count[i]):
@@ -135,7 +122,8 @@ def compute_density(
         grad = kernel_grad(r, kern)
         rho += vb * w
         grad_sum += vb * grad
-        div += vb * wp.dot(vi, grad)
+        if divergence == 1:
+            div += vb * wp.dot(vi, grad)
         wp.atomic_add(wall_weight, b, w)
     denom = wp.dot(grad_sum, grad_sum) + grad_sq
     alpha = float(0.0)
@@ -144,4 +132,4 @@ def compute_density(
     density[i] = rho
     factor[i] = alpha
     compression[i] = wp.max(rho - 1.0, 0.0)
-    expansion[i] = wp.where(divergence == 1, wp.max(-clock[CLOCK_DT] * div, 0.0), 0.0)
+    expansion[i] = wp.max(-clock[CLOCK_DT] * div, 0.0)

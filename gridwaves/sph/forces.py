@@ -15,15 +15,6 @@
 - A sponge relaxes the velocity to rest, dv/dt = -sigma v, with sigma rising
   quadratically from 0 at the zone's inner edge to ``rate`` at the wall. It is taken
   implicitly over the step, a = (a_other - sigma v) / (1 + sigma dt), so any rate is stable.
-
-The two viscous sums need the neighbours' velocities, and the density pass at the end of
-the previous step (density.py) already gathers them at the same positions: it adds the
-pairs' terms (``viscous_terms``) and leaves the sums per particle, so that this stage is
-one pass over the particles with no neighbour loop of its own: one neighbour pass fewer
-a step (docs/sph_solver.md). The sums are of the velocities before the divergence-free
-solve (DFSPH; IISPH has none), not after it as SPlisHSPlasH takes them: on the 2D dam
-break that solve changes the velocities by 0.6 % of their norm in the median step (4 %
-at most over 0.2 s), and the smoothing acts on 1 % of that.
 """
 
 from __future__ import annotations
@@ -33,6 +24,8 @@ import warp as wp
 
 from ..waves.forcing import WaveTable, wave_acceleration
 from .integration import CLOCK_DT, CLOCK_TIME
+from .kernels import SphKernel, kernel_grad, kernel_w
+from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
 wp.set_module_options({"enable_backward": False})
 
@@ -53,19 +46,14 @@ def sponge_rate(p: wp.vec3, sponges: wp.array(dtype=wp.vec4)):
     return sigma
 
 
-@wp.func
-def viscous_terms(r: wp.vec3, vij: wp.vec3, w: float, grad: wp.vec3, eps: float):
-    """The pair's summands of the XSPH sum, -W_ij v_ij, and of the Morris sum, with
-    r = x_i - x_j, v_ij = v_i - v_j, W_ij, grad W_ij and eps = MORRIS_EPSILON R^2."""
-    return -w * vij, (wp.dot(vij, r) / (wp.dot(r, r) + eps)) * grad
-
-
-@wp.kernel
-def accelerate(
+@wp.kernel(**NEIGHBOUR_LOOP)
+def nonpressure_acceleration(
     x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
     z0: wp.array(dtype=float),
-    smoothing: wp.array(dtype=wp.vec3),
-    laplacian: wp.array(dtype=wp.vec3),
+    lists: NeighbourLists,
+    fluid_volume: float,
+    kern: SphKernel,
     waves: WaveTable,
     clock: wp.array(dtype=float),
     gravity: wp.vec3,
@@ -73,18 +61,26 @@ def accelerate(
     xsph: float,
     morris: float,
     sponges: wp.array(dtype=wp.vec4),
-    v: wp.array(dtype=wp.vec3),
+    accel: wp.array(dtype=wp.vec3),
 ):
-    """v += dt a with the non-pressure acceleration a; ``smoothing`` and ``laplacian``
-    are the XSPH and Morris sums times V0, from the density pass."""
     i = wp.tid()
     dt = clock[CLOCK_DT]
     xi = x[i]
     vi = v[i]
     wave = wave_acceleration(waves, xi[0], xi[1], xi[2], z0[i], clock[CLOCK_TIME])
-    a = gravity + wp.cw_mul(wave, plane) + (xsph / dt) * smoothing[i] + morris * laplacian[i]
+    a = gravity + wp.cw_mul(wave, plane)
+    smooth = wp.vec3(0.0)
+    laplace = wp.vec3(0.0)
+    eps = MORRIS_EPSILON * kern.radius * kern.radius
+    for k in range(lists.fluid_count[i]):
+        j = lists.fluid[k, i]
+        r = xi - x[j]
+        vij = vi - v[j]
+        smooth -= kernel_w(r, kern) * vij
+        laplace += (wp.dot(vij, r) / (wp.dot(r, r) + eps)) * kernel_grad(r, kern)
+    a += (xsph / dt) * fluid_volume * smooth + morris * fluid_volume * laplace
     sigma = sponge_rate(xi, sponges)
-    v[i] = vi + dt * (a - sigma * vi) / (1.0 + sigma * dt)
+    accel[i] = (a - sigma * vi) / (1.0 + sigma * dt)
 
 
 def sponge_table(case, device):

@@ -35,6 +35,13 @@ REPORT_ITERATIONS = REPORT_COUNTERS + N_COUNTERS  # the pressure solves' counter
 
 
 @wp.kernel
+def kick(v: wp.array(dtype=wp.vec3), accel: wp.array(dtype=wp.vec3), clock: wp.array(dtype=float)):
+    """v += dt a."""
+    i = wp.tid()
+    v[i] = v[i] + clock[CLOCK_DT] * accel[i]
+
+
+@wp.kernel
 def drift(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), clock: wp.array(dtype=float)):
     """x += dt v, with the velocity after the pressure solve."""
     i = wp.tid()

@@ -60,9 +60,8 @@ class Fluid:
             current frame (Pa s), for the frame's mean pressure.
         density: rho / rho0; factor: DFSPH factor alpha (m^2); compression:
             max(rho / rho0 - 1, 0); expansion: what the divergence solve adds back to
-            its prediction, computed with the density (density.py); smoothing,
-            laplacian: the next step's XSPH and Morris sums times V0, from the density
-            pass (forces.py).
+            its prediction, computed with the density (density.py); accel: scratch
+            accelerations (m s^-2).
     """
 
     SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div", "pressure_sum")
@@ -82,8 +81,7 @@ class Fluid:
         self.factor = wp.zeros(n, dtype=float, device=device)
         self.compression = wp.zeros(n, dtype=float, device=device)
         self.expansion = wp.zeros(n, dtype=float, device=device)
-        self.smoothing = wp.zeros(n, dtype=wp.vec3, device=device)
-        self.laplacian = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.accel = wp.zeros(n, dtype=wp.vec3, device=device)
         self._scratch = {name: wp.empty_like(getattr(self, name)) for name in self.SORTED}
 
     def reorder(self, order: wp.array):

@@ -7,7 +7,7 @@ A step (Bender and Koschier 2017, Algorithm 1; IISPH has no divergence stage):
     walls        no particle may come closer than the clearance to a solid (walls.py)
     integrate    x += dt v
     neighbours   sort by cell, bin, neighbour lists
-    density      rho_hat and alpha at the new positions (and the next step's viscous sums)
+    density      rho_hat and alpha at the new positions
     divergence   divergence-free solve on v (DFSPH)
     state check  max speed, non-finite or escaped particles
 
@@ -34,10 +34,10 @@ from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
-from .forces import accelerate, morris_coefficient, sponge_table
+from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
 from .integration import (
     BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
-    REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, drift, measure_state, write_report,
+    REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, drift, kick, measure_state, write_report,
 )  # fmt: skip
 from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
@@ -212,6 +212,7 @@ class SphSolver:
         self._counters.zero_()
         with self._phase("forces"):
             self._accelerate()
+            wp.launch(kick, dim=f.count, inputs=[f.v, f.accel, self.clock], device=self.device)
         with self._phase("pressure"):
             self.pressure_solver.correct_density()
         with self._phase("integration"):
@@ -231,13 +232,15 @@ class SphSolver:
                       device=self.device)  # fmt: skip
 
     def _accelerate(self):
-        """v += dt a, the non-pressure acceleration (forces.py)."""
         f = self.fluid
-        wp.launch(accelerate, dim=f.count,
-                  inputs=[f.x, f.z0, f.smoothing, f.laplacian, self.wave_table, self.clock,
-                          wp.vec3(0.0, 0.0, -self.gravity), self.plane, float(self.case.spec.sph.viscosity),
-                          float(morris_coefficient(self.case)), self.sponges, f.v],
-                  device=self.device)  # fmt: skip
+        wp.launch(
+            nonpressure_acceleration,
+            dim=f.count,
+            inputs=[f.x, f.v, f.z0, self.neighbours.lists, self.fluid_volume, self.kernel, self.wave_table,
+                    self.clock, wp.vec3(0.0, 0.0, -self.gravity), self.plane, float(self.case.spec.sph.viscosity),
+                    float(morris_coefficient(self.case)), self.sponges, f.accel],  # fmt: skip
+            device=self.device,
+        )
 
     def _update_neighbourhoods(self):
         f = self.fluid
@@ -255,7 +258,7 @@ class SphSolver:
             dim=f.count,
             inputs=[f.x, f.v, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
                     self.clock, self._divergence, f.density, f.factor, f.compression, f.expansion,
-                    weight, f.smoothing, f.laplacian],  # fmt: skip
+                    weight],  # fmt: skip
             device=self.device,
         )
         self._compression_sum.zero_()

@@ -29,12 +29,10 @@ def test_particle_wave_acceleration_matches_reference(t):
     f.x.assign(x)
     f.v.fill_(wp.vec3(0.0, 0.0, 0.0))
     s._update_neighbourhoods()
-    dt = 1e-3
-    s._clock_host.numpy()[:] = (dt, t, 1.0, 1.0)
+    s._clock_host.numpy()[:] = (1e-3, t, 1.0, 1.0)
     wp.copy(s.clock, s._clock_host)
-    s._compute_density()  # the viscous sums (zero here: uniform velocity)
     s._accelerate()
-    a = f.v.numpy().astype(np.float64) / dt  # from rest
+    a = f.accel.numpy().astype(np.float64)
     x = f.x.numpy().astype(np.float64)
     z0 = f.z0.numpy().astype(np.float64)
     ax, ay, az = evaluate(s.waves, x[:, 0], x[:, 1], x[:, 2], z0, t)
