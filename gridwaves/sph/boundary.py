@@ -249,7 +249,8 @@ def make_boundary(points, scale, spacing, dimensions, kern, fluid_volume, grid, 
     into ``grid`` (a ``UniformGrid``) and give them their volumes.
 
     Returns:
-        BoundarySamples on ``device``; ``grid.start`` then holds their cell ranges.
+        BoundarySamples on ``device``; ``grid.start`` then holds their cell ranges and
+        ``grid.occupied`` the cells with samples around them.
     """
     pts = np.asarray(points, dtype=np.float32)
     n = len(pts)
@@ -257,6 +258,7 @@ def make_boundary(points, scale, spacing, dimensions, kern, fluid_volume, grid, 
     grid.sort(x_unsorted, n)
     order = grid.order.numpy()[:n]
     grid.bin(n)
+    grid.mark_occupied_blocks()
     samples = BoundarySamples()
     samples.x = wp.array(pts[order], dtype=wp.vec3, device=device)
     samples.volume = wp.array((fluid_volume * np.asarray(scale)[order]).astype(np.float32), dtype=float, device=device)

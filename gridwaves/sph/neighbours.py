@@ -132,20 +132,37 @@ def cell_starts(keys: wp.array(dtype=int), count: int, start: wp.array(dtype=int
     start[c] = lo
 
 
+@wp.kernel
+def mark_occupied_blocks(grid: CellGrid, occupied: wp.array(dtype=int)):
+    """occupied[c] = 1 where cell c or one of the cells around it holds a point."""
+    c = wp.tid()
+    cell = wp.vec3i(c % grid.nx, (c / grid.nx) % grid.ny, c / (grid.nx * grid.ny))
+    found = int(0)
+    for row in range(search_rows(grid)):
+        first, last = row_range(grid, cell, row)
+        if last > first:
+            found = 1
+    occupied[c] = found
+
+
 @wp.kernel(**NEIGHBOUR_LOOP)
 def build_lists(
     x: wp.array(dtype=wp.vec3),
     fluid_grid: CellGrid,
     boundary_x: wp.array(dtype=wp.vec3),
     boundary_grid: CellGrid,
+    boundary_near: wp.array(dtype=int),
     radius: float,
     lists: NeighbourLists,
 ):
-    """Neighbour lists of every fluid particle (x sorted by cell)."""
+    """Neighbour lists of every fluid particle (x sorted by cell). The two grids have
+    the same cells; ``boundary_near`` marks the cells with boundary samples around them
+    (``UniformGrid.mark_occupied_blocks``), and only their particles search for them."""
     i = wp.tid()
     xi = x[i]
     r2 = radius * radius
     c = cell_of(fluid_grid, xi)
+    near = boundary_near[cell_index(fluid_grid, c)] == 1
     cap_f = lists.fluid.shape[0]
     cap_b = lists.boundary.shape[0]
     nf = int(0)
@@ -158,13 +175,14 @@ def build_lists(
                 if nf < cap_f:
                     lists.fluid[nf, i] = j
                 nf += 1
-        first, last = row_range(boundary_grid, c, row)
-        for b in range(first, last):
-            d = xi - boundary_x[b]
-            if wp.dot(d, d) < r2:
-                if nb < cap_b:
-                    lists.boundary[nb, i] = b
-                nb += 1
+        if near:
+            first, last = row_range(boundary_grid, c, row)
+            for b in range(first, last):
+                d = xi - boundary_x[b]
+                if wp.dot(d, d) < r2:
+                    if nb < cap_b:
+                        lists.boundary[nb, i] = b
+                    nb += 1
     lists.fluid_count[i] = wp.min(nf, cap_f)
     lists.boundary_count[i] = wp.min(nb, cap_b)
     if nf > cap_f or nb > cap_b:
@@ -214,6 +232,13 @@ class UniformGrid:
         """Cell ranges ``grid.start`` of the points sorted by the last ``sort``."""
         wp.launch(cell_starts, dim=self.ncells + 1, inputs=[self.keys, count, self.grid.start], device=self.device)
 
+    def mark_occupied_blocks(self):
+        """``occupied``: 1 for each cell with a point in it or in a cell around it, after
+        ``bin``. For points that do not move (the boundary samples): a fluid particle
+        elsewhere need not search their cells at all."""
+        self.occupied = wp.zeros(self.ncells, dtype=int, device=self.device)
+        wp.launch(mark_occupied_blocks, dim=self.ncells, inputs=[self.grid, self.occupied], device=self.device)
+
 
 class Neighbours:
     """Owner of the neighbour lists of ``count`` fluid particles.
@@ -240,6 +265,7 @@ class Neighbours:
         wp.launch(
             build_lists,
             dim=self.count,
-            inputs=[x, fluid_grid.grid, boundary_x, boundary_grid.grid, float(radius), self.lists],
+            inputs=[x, fluid_grid.grid, boundary_x, boundary_grid.grid, boundary_grid.occupied, float(radius),
+                    self.lists],
             device=self.device,
         )
