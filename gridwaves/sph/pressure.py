@@ -92,7 +92,11 @@ wp.set_module_options({"enable_backward": False})
 
 WARM_START = 0.5  # share of the previous step's pressure a solve starts from (SPlisHSPlasH)
 IISPH_OMEGA = 0.5  # Jacobi relaxation (Ihmsen et al. 2014)
-MIN_DENSITY_ITERATIONS = 2
+# One, not SPlisHSPlasH's two: a step whose warm start already meets the tolerance takes
+# its one update and stops. One H100, the benchmark at 250k particles: 0.77 against 1.00
+# ms a substep, 3.0 against 6.0 iterations a step on average, the worst state density
+# error 0.050 % both (docs/sph_solver.md, "One density iteration at least")
+MIN_DENSITY_ITERATIONS = 1
 MIN_DIVERGENCE_ITERATIONS = 1
 # The divergence solve's tolerance, relative to the density tolerance: SPlisHSPlasH's
 # defaults (0.1 % against 0.01 %).
