@@ -62,11 +62,11 @@ max_dt removed only max_dt / dt_stable of the compression (as little as a sixth 
 particles).
 
 Warm start: the constant-density solve starts from WARM_START = 0.5 times the previous
-step's kappa (Ihmsen et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so that the large
-pressures of a short step (which scale like 1/dt^2) do not carry into a full one. With
-compression-only updates this decay is what lets DFSPH pressures fall again: measured on
-the dam break (before 1239657 counted capped steps as full ones; not re-measured), 0.8
-lets the column burst (+65 % on the front) and 1.0 diverges.
+step's kappa (Ihmsen et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so
+that the large pressures of a short step (which scale like 1/dt^2) do not carry into a
+full one. With compression-only updates this decay is what lets DFSPH pressures fall
+again: measured on the dam break (before 1239657 counted capped steps as full ones; not
+re-measured), 0.8 lets the column burst (+65 % on the front) and 1.0 diverges.
 SPlisHSPlasH warm-starts only particles whose source is a compression; on a lattice at
 rest the source of interior particles is rounding noise around zero, so that rule
 warm-starts a random half of them and the checkerboard pressure blows the still tank up

@@ -98,8 +98,8 @@ def test_divergence_solve_removes_compression_from_a_cold_start(solver):
         state["v"] = v.astype(np.float32)
         state["kappa_div"] = np.full_like(state["kappa_div"], stale)
         solver.restore(state)
-        iterations, first = _divergence_solve(solver, dt)
-        assert iterations > 1 and first <= tolerance
+        iterations, last_error = _divergence_solve(solver, dt)
+        assert iterations > 1 and last_error <= tolerance
         results.append(solver.fluid.v.numpy().copy())
         # the velocities it leaves: a new solve starts within the tolerance and stops after one iteration
         assert _divergence_solve(solver, dt)[0] == 1
