@@ -104,9 +104,9 @@ def bench_neighbours(solver: SphSolver, repeats: int = 10) -> dict:
 
     hashed_ms = _median_ms(hashed, repeats, dev)
     same = bool(np.array_equal(lists.fluid_count.numpy(), counts) and np.array_equal(f.ident.numpy(), ident))
-    # what sorting buys the ~15 neighbour loops of a step: the density loop on cell-sorted
-    # particles, then on the same particles in a random order, as a hash grid leaves a
-    # fluid that has mixed
+    # what sorting buys the neighbour loops of a step (5, and 2 per density iteration):
+    # the density loop on cell-sorted particles, then on the same particles in a random
+    # order, as a hash grid leaves a fluid that has mixed
     sorted_ms = _median_ms(solver._compute_density, repeats, dev)
     f.reorder(wp.array(np.random.default_rng(0).permutation(f.count).astype(np.int32), dtype=int, device=dev))
     solver.neighbours.build(f.x, solver.fluid_grid, solver.boundary.x, solver.boundary_grid, solver.radius)
