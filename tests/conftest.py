@@ -46,6 +46,15 @@ def set_sph_state(solver, x=None, v=None):
     solver.restore(state)
 
 
+def set_sph_clock(solver, dt):
+    """Put a step of dt at the solver's time on its device clock, as a step does as it
+    begins, for running one stage of a step alone."""
+    import warp as wp
+
+    solver._set_clock(dt)
+    wp.copy(solver.clock, solver._clock_host)
+
+
 def run_to_file(case, backend, path, device):
     """Run a whole case through the shared loop and writer; returns the open xarray Dataset."""
     import xarray as xr

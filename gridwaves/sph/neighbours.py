@@ -133,7 +133,7 @@ def cell_starts(keys: wp.array(dtype=int), count: int, start: wp.array(dtype=int
 
 
 @wp.kernel
-def mark_occupied_blocks(grid: CellGrid, occupied: wp.array(dtype=int)):
+def occupied_blocks(grid: CellGrid, occupied: wp.array(dtype=int)):
     """occupied[c] = 1 where cell c or one of the cells around it holds a point."""
     c = wp.tid()
     cell = wp.vec3i(c % grid.nx, (c / grid.nx) % grid.ny, c / (grid.nx * grid.ny))
@@ -237,7 +237,7 @@ class UniformGrid:
         ``bin``. For points that do not move (the boundary samples): a fluid particle
         elsewhere need not search their cells at all."""
         self.occupied = wp.zeros(self.ncells, dtype=int, device=self.device)
-        wp.launch(mark_occupied_blocks, dim=self.ncells, inputs=[self.grid, self.occupied], device=self.device)
+        wp.launch(occupied_blocks, dim=self.ncells, inputs=[self.grid, self.occupied], device=self.device)
 
 
 class Neighbours:

@@ -2,9 +2,10 @@
 
 All per-particle arrays live here so that sorting by cell (every step) permutes every
 quantity that outlives a step: position, velocity, rest height z0, the particle's
-original index, and the pressures of both solves (the density solve's warm start, and
-the output's pressure between steps). Everything else (density, factor,
-accelerations, solver scratch) is recomputed from those each step.
+original index, the density solve's pressure (the next warm start) and the frame's
+pressure integral. The divergence solve's pressure is kept between steps for the output
+but not permuted: that solve zeroes it after every sort. Everything else (density,
+factor, accelerations, solver scratch) is recomputed from those each step.
 """
 
 from __future__ import annotations
@@ -24,14 +25,12 @@ def gather_state(
     z0: wp.array(dtype=float),
     ident: wp.array(dtype=int),
     kappa: wp.array(dtype=float),
-    kappa_div: wp.array(dtype=float),
     pressure_sum: wp.array(dtype=float),
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     z0_out: wp.array(dtype=float),
     ident_out: wp.array(dtype=int),
     kappa_out: wp.array(dtype=float),
-    kappa_div_out: wp.array(dtype=float),
     pressure_sum_out: wp.array(dtype=float),
 ):
     i = wp.tid()
@@ -43,7 +42,6 @@ def gather_state(
     z0_out[i] = z0[src]
     ident_out[i] = ident[src]
     kappa_out[i] = kappa[src]
-    kappa_div_out[i] = kappa_div[src]
     pressure_sum_out[i] = pressure_sum[src]
 
 
@@ -64,7 +62,8 @@ class Fluid:
             accelerations (m s^-2).
     """
 
-    SORTED = ("x", "v", "z0", "ident", "kappa", "kappa_div", "pressure_sum")
+    SORTED = ("x", "v", "z0", "ident", "kappa", "pressure_sum")
+    SAVED = SORTED + ("kappa_div",)  # what a state holds (solver.state())
 
     def __init__(self, positions, velocities, kappa, device):
         n = len(positions)

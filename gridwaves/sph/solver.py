@@ -371,7 +371,7 @@ class SphSolver:
         out = {"time": self.time, "step_index": self.step_index, "dt_solver": self._dt_solver,
                "dt_proposed": self._dt_proposed, "dt_previous": self._dt_previous,
                "pressure_elapsed": self._pressure_elapsed}  # fmt: skip
-        for name in Fluid.SORTED:
+        for name in Fluid.SAVED:
             out[name] = getattr(f, name).numpy().copy()
         return out
 
@@ -380,7 +380,7 @@ class SphSolver:
         lists (sorting particles already in cell order keeps their order), the densities and
         the state check. A full list flagged by the step being retried is cleared."""
         f = self.fluid
-        for name in Fluid.SORTED:
+        for name in Fluid.SAVED:
             getattr(f, name).assign(state[name])
         self.time = float(state["time"])
         self.step_index = int(state["step_index"])

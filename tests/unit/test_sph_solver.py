@@ -9,7 +9,7 @@ import pytest
 from gridwaves.sph.bench import bench_sph
 from gridwaves.sph.pressure import DIVERGENCE
 from gridwaves.sph.solver import SphSolver
-from tests.conftest import case_with, run_to_file, set_sph_state
+from tests.conftest import case_with, run_to_file, set_sph_clock, set_sph_state
 
 
 @pytest.fixture
@@ -71,11 +71,8 @@ def _divergence_solve(solver, dt):
     """The divergence-free stage alone at the solver's current positions and velocities,
     as a step runs it (density pass, then the solve); returns its iteration count and the
     mean compression (max(e, 0)) its last iteration measured before its update."""
-    import warp as wp
-
     ps = solver.pressure_solver
-    solver._set_clock(dt)
-    wp.copy(solver.clock, solver._clock_host)
+    set_sph_clock(solver, dt)
     solver._compute_density()
     ps.correct_divergence()
     return int(ps.iterations.numpy()[DIVERGENCE]), float(ps.error.numpy().astype(np.float64).mean())

@@ -7,19 +7,18 @@ import pytest
 
 from gridwaves.device import init_warp
 from gridwaves.sph.solver import SphSolver
-from tests.conftest import case_with, set_sph_state
+from tests.conftest import case_with, set_sph_clock, set_sph_state
 
-wp = init_warp()
+init_warp()
 DT = 1e-3
 A = 40.0  # s^-1 m^-1: v_x = A (z - z_c)^2
 
 
 def _acceleration(solver, v):
-    """The non-pressure acceleration of every particle with velocities v, as a step
-    starts (steps of DT, at t = 0)."""
+    """The non-pressure acceleration of every particle with velocities v, as a step of
+    DT at t = 0 starts."""
     set_sph_state(solver, v=v)
-    solver._clock_host.numpy()[:] = (DT, 0.0, 1.0, 1.0)
-    wp.copy(solver.clock, solver._clock_host)
+    set_sph_clock(solver, DT)
     solver._accelerate()
     return solver.fluid.accel.numpy().astype(np.float64)
 

@@ -11,6 +11,7 @@ from gridwaves.device import init_warp
 from gridwaves.sph.seeding import seed_fluid
 from gridwaves.sph.solver import SphSolver
 from gridwaves.waves import evaluate, load_waves
+from tests.conftest import set_sph_clock
 
 wp = init_warp()
 CASES = Path(__file__).resolve().parents[2] / "cases"
@@ -29,8 +30,8 @@ def test_particle_wave_acceleration_matches_reference(t):
     f.x.assign(x)
     f.v.fill_(wp.vec3(0.0, 0.0, 0.0))
     s._update_neighbourhoods()
-    s._clock_host.numpy()[:] = (1e-3, t, 1.0, 1.0)
-    wp.copy(s.clock, s._clock_host)
+    s.time = t
+    set_sph_clock(s, 1e-3)
     s._accelerate()
     a = f.accel.numpy().astype(np.float64)
     x = f.x.numpy().astype(np.float64)
