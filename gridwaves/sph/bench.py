@@ -203,7 +203,7 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         "substep_ms": substep,
         # the iterations vary between steps (a few take many): the mean step, beside the median
         "substep_mean_ms": float(np.mean(substeps)),
-        "captured": solver._graph is not None,
+        "captured": solver.captured,
         "iterations": float(np.mean([s["iterations"] for s in stats])),
         "iterations_median": float(np.median([s["iterations"] for s in stats])),
         "divergence_iterations": float(np.mean([s["divergence_iterations"] for s in stats])),
@@ -218,7 +218,7 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         "ratio_to_warp_example": substep / warp_example["ms_per_substep"],
         "steps_timed": steps,
         "note": "substep includes the step's one read-back of its counters; "
-        + ("phases from uncaptured steps" if solver._graph is not None else "uncaptured on this device"),
+        + ("phases from uncaptured steps" if solver.captured else "uncaptured on this device"),
         "spacing_m": solver.spacing,
         "kernel_support_m": solver.radius,
         "mean_neighbours": float(math.nan if solver.fluid.count == 0 else solver.neighbours.lists.fluid_count.numpy().mean()),

@@ -19,7 +19,6 @@ wp.set_module_options({"enable_backward": False})
 @wp.kernel
 def gather_state(
     order: wp.array(dtype=int),
-    permute: int,
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     z0: wp.array(dtype=float),
@@ -34,9 +33,7 @@ def gather_state(
     pressure_sum_out: wp.array(dtype=float),
 ):
     i = wp.tid()
-    src = i
-    if permute == 1:
-        src = order[i]
+    src = order[i]
     x_out[i] = x[src]
     v_out[i] = v[src]
     z0_out[i] = z0[src]
@@ -84,10 +81,18 @@ class Fluid:
         self._scratch = {name: wp.empty_like(getattr(self, name)) for name in self.SORTED}
 
     def reorder(self, order: wp.array):
-        """Permute the sorted quantities: particle i takes the state of particle order[i]."""
+        """Permute the sorted quantities: particle i takes the state of particle order[i].
+        The permuted state is written to the second set of arrays, which then becomes the
+        state (``swap``): a captured step keeps the addresses it was recorded with, so the
+        solver records one graph from each set (solver.py)."""
         state = [getattr(self, name) for name in self.SORTED]
         scratch = [self._scratch[name] for name in self.SORTED]
-        wp.launch(gather_state, dim=self.count, inputs=[order, 1, *state, *scratch], device=self.device)
-        # copy back rather than swap, since captured graphs keep array addresses: one launch
-        # for all the arrays rather than a copy each
-        wp.launch(gather_state, dim=self.count, inputs=[order, 0, *scratch, *state], device=self.device)
+        wp.launch(gather_state, dim=self.count, inputs=[order, *state, *scratch], device=self.device)
+        self.swap()
+
+    def swap(self):
+        """Exchange the sorted quantities with their second set of arrays."""
+        for name in self.SORTED:
+            current = getattr(self, name)
+            setattr(self, name, self._scratch[name])
+            self._scratch[name] = current

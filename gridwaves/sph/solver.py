@@ -154,25 +154,36 @@ class SphSolver:
         self._compute_density()
         self._measure()
 
-        self._graph = None
+        self._graphs = {}
         if capture is None:
             capture = self.device.is_cuda and wp.is_mempool_enabled(self.device) and wp.is_conditional_graph_supported()
         if capture:
             self._capture()
 
+    @property
+    def captured(self):
+        """Whether steps run as captured graphs."""
+        return bool(self._graphs)
+
     def _capture(self):
-        """Record one step as a graph (nothing runs until it is launched)."""
-        with wp.ScopedCapture(device=self.device) as cap:
-            self._advance()
-        self._graph = cap.graph
+        """Record the step as graphs (nothing runs until one is launched). A step moves the
+        sorted state to the fluid's other set of arrays (particles.py), so there is one
+        graph for each set, keyed by the address of the positions it starts from."""
+        self._graphs = {}
+        for _ in range(2):
+            start = self.fluid.x.ptr
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._advance()
+            self._graphs[start] = cap.graph
 
     # ---- the step ---------------------------------------------------------------
 
     def step(self, dt):
         """Advance by dt (s); returns {"iterations", "divergence_iterations"}."""
         self._set_clock(dt)
-        if self._graph is not None and self.timings is None:
-            wp.capture_launch(self._graph)
+        if self._graphs and self.timings is None:
+            wp.capture_launch(self._graphs[self.fluid.x.ptr])
+            self.fluid.swap()  # as the graph's reorder did on the device
         else:  # per-phase timing needs the phases launched one by one
             self._advance()
         self.time += dt
@@ -397,7 +408,7 @@ class SphSolver:
         """Use ``waves`` (resolved gridwaves.waves.Wave objects) from the next step on."""
         self.waves = tuple(waves)
         self.wave_table = upload_waves(self.waves, self.device)
-        if self._graph is not None:  # the graph holds the old table's arrays
+        if self._graphs:  # the graphs hold the old table's arrays
             self._capture()
 
     def indicator(self):

@@ -112,7 +112,7 @@ def test_captured_step_matches_uncaptured(cpu):
     runs = []
     for capture in (False, True):
         s = SphSolver(case, cpu, capture=capture)
-        assert (s._graph is not None) == capture
+        assert s.captured == capture
         its = [s.step(1e-3)["iterations"] for _ in range(6)]
         runs.append((s.particles()["position"], its))
     np.testing.assert_allclose(runs[0][0], runs[1][0], atol=1e-7)
