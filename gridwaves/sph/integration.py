@@ -42,13 +42,6 @@ def kick(v: wp.array(dtype=wp.vec3), accel: wp.array(dtype=wp.vec3), clock: wp.a
 
 
 @wp.kernel
-def drift(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), clock: wp.array(dtype=float)):
-    """x += dt v, with the velocity after the pressure solve."""
-    i = wp.tid()
-    x[i] = x[i] + clock[CLOCK_DT] * v[i]
-
-
-@wp.kernel
 def measure_state(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),

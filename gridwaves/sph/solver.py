@@ -4,8 +4,7 @@ A step (Bender and Koschier 2017, Algorithm 1; IISPH has no divergence stage):
 
     forces       a = g + wave + viscosity + sponge;   v* = v + dt a
     density      pressure solve: v* -> v with rho_hat(x + dt v) = 1 to the tolerance
-    walls        no particle may come closer than the clearance to a solid (walls.py)
-    integrate    x += dt v
+    drift        x += dt v, no particle coming closer than the clearance to a solid (walls.py)
     neighbours   sort by cell, bin, neighbour lists
     density      rho_hat and alpha at the new positions
     divergence   divergence-free solve on v (DFSPH)
@@ -37,7 +36,7 @@ from .density import FACTOR_EPSILON, compute_density
 from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
 from .integration import (
     BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
-    REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, drift, kick, measure_state, write_report,
+    REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, kick, measure_state, write_report,
 )  # fmt: skip
 from .kernels import lattice_volume, make_kernel
 from .neighbours import Neighbours, UniformGrid
@@ -45,7 +44,7 @@ from .particles import Fluid
 from .pressure import DENSITY, DIVERGENCE, NOMINAL, PressureSolver
 from .sampling import GridSampler, accumulate_pressure, particle_pressures
 from .seeding import seed_fluid
-from .walls import CLEARANCE, enforce_clearance, make_solids
+from .walls import CLEARANCE, drift_clear_of_solids, make_solids
 
 # Fewest neighbours (fluid and boundary) for the divergence solve to act on a particle:
 # SPlisHSPlasH's 20 in 3D, about 75 % of the lattice's 26; in 2D the same share of the
@@ -227,10 +226,9 @@ class SphSolver:
         with self._phase("pressure"):
             self.pressure_solver.correct_density()
         with self._phase("integration"):
-            wp.launch(enforce_clearance, dim=f.count,
+            wp.launch(drift_clear_of_solids, dim=f.count,
                       inputs=[f.x, f.v, self.solids, self.clock, self.clearance, self.normal_step, self._counters],
                       device=self.device)  # fmt: skip
-            wp.launch(drift, dim=f.count, inputs=[f.x, f.v, self.clock], device=self.device)
         with self._phase("neighbours"):
             self._update_neighbourhoods()
         with self._phase("pressure"):

@@ -9,7 +9,7 @@ on a fluid particle only through its density, once rho_i > rho0. A particle with
 neighbourhood is held at its rest distance s/2 from a wall that way; a particle with a
 deficient one (a thin film, the tip of a surge, a drop) is not, and sinks until the
 boundary samples make up its missing neighbours, which for a particle alone is when its
-centre reaches the surface. So before the positions are updated, a particle that would
+centre reaches the surface. So as the positions are updated, a particle that would
 come closer to a solid than ``clearance`` in this step loses the velocity that takes it
 there (free slip: only the normal component changes):
 
@@ -121,7 +121,7 @@ def solid_normal(solids: Solids, p: wp.vec3, step: float):
 
 
 @wp.kernel
-def enforce_clearance(
+def drift_clear_of_solids(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     solids: Solids,
@@ -130,25 +130,26 @@ def enforce_clearance(
     step: float,
     counters: wp.array(dtype=int),
 ):
-    """The kinematic wall condition of the module docstring, applied at the end point
-    x + dt v of the step and repeated so that a corner (two solids) is left too; counts
-    the corrected particles."""
+    """The drift x += dt v, with the kinematic wall condition of the module docstring
+    applied first at the end point x + dt v and repeated so that a corner (two solids)
+    is left too; counts the corrected particles. One kernel for both: each is a pass over
+    the particles alone, and the drift needs the corrected velocity."""
     i = wp.tid()
     p = x[i]
     u = v[i]
     dt = clock[CLOCK_DT]
-    if solid_distance_at(solids, p) - dt * wp.length(u) > clearance:
-        return  # cannot reach the clearance in this step
-    corrected = int(0)
-    for _ in range(CORNER_PASSES):
-        q = p + dt * u
-        d = solid_distance_at(solids, q)
-        if d < clearance:
-            u = u + ((clearance - d) / dt) * solid_normal(solids, q, step)
-            corrected = 1
-    if corrected == 1:
-        v[i] = u
-        wp.atomic_add(counters, WALL_CONTACTS, 1)
+    if solid_distance_at(solids, p) - dt * wp.length(u) <= clearance:  # it can reach the clearance in this step
+        corrected = int(0)
+        for _ in range(CORNER_PASSES):
+            q = p + dt * u
+            d = solid_distance_at(solids, q)
+            if d < clearance:
+                u = u + ((clearance - d) / dt) * solid_normal(solids, q, step)
+                corrected = 1
+        if corrected == 1:
+            v[i] = u
+            wp.atomic_add(counters, WALL_CONTACTS, 1)
+    x[i] = p + dt * u
 
 
 @wp.kernel

@@ -8,7 +8,7 @@ from gridwaves.case import Case, validate_raw
 from gridwaves.device import init_warp
 from gridwaves.sph.boundary import fluid_region_distance, sample_solids
 from gridwaves.sph.seeding import seed_fluid
-from gridwaves.sph.walls import enforce_clearance, make_solids, solid_distances
+from gridwaves.sph.walls import drift_clear_of_solids, make_solids, solid_distances
 
 wp = init_warp()
 
@@ -62,9 +62,10 @@ def test_clearance_stops_particles_before_walls_and_corners():
     v = np.array([[0.0, 0.0, -20.0], [-8.0, 0.0, 3.0], [-3.0, 0.0, 3.0], [1.0, 0.0, 0.0]], dtype=np.float32)
     xa, va = wp.array(x, dtype=wp.vec3), wp.array(v, dtype=wp.vec3)
     counters = wp.zeros(4, dtype=int)
-    wp.launch(enforce_clearance, dim=len(x), inputs=[xa, va, solids, wp.array([dt, 0.0], dtype=float), clearance,
-                                                      1e-5, counters])  # fmt: skip
-    end = x + dt * va.numpy()
+    wp.launch(drift_clear_of_solids, dim=len(x), inputs=[xa, va, solids, wp.array([dt, 0.0], dtype=float),
+                                                          clearance, 1e-5, counters])  # fmt: skip
+    end = xa.numpy()
+    np.testing.assert_allclose(end, x + dt * va.numpy(), atol=1e-7)  # moved with the corrected velocities
     d = solid_distances(solids, end, "cpu")
     assert np.all(d[:3] > 0.0)  # a slope, a wall, a corner
     np.testing.assert_allclose(va.numpy()[3], v[3])  # far from solids: untouched
