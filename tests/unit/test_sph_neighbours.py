@@ -61,3 +61,51 @@ def test_two_dimensional_search_is_planar():
     # the 2D kernel normalisation: interior lattice particles have exactly the rest density
     rho = s.fluid.density.numpy()
     assert np.median(rho) == pytest.approx(1.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("dimensions", [2, 3])
+def test_neighbours_at_the_edge_of_the_support_are_found_from_anywhere_in_a_cell(dimensions):
+    # the search reads, row by row, only the cells the support's slice reaches: a
+    # neighbour just inside R, in any direction, from query points at the corners and the
+    # middle of their cells, must still be in the list
+    s = SphSolver(_case(dimensions), "cpu")
+    f = s.fluid
+    g = s.fluid_grid.grid
+    R = s.radius
+    rng = np.random.default_rng(11)
+    cap = s.neighbours.lists.fluid.shape[0] // 2  # a query and its shell; room in its list for others near it
+    axes = [0, 2] if dimensions == 2 else [0, 1, 2]
+    grid_dirs = np.array(np.meshgrid(*[[-1, 0, 1]] * len(axes), indexing="ij")).reshape(len(axes), -1).T
+    grid_dirs = grid_dirs[np.any(grid_dirs != 0, axis=1)]
+    random_dirs = rng.normal(size=(cap - 1 - len(grid_dirs), len(axes)))
+    dirs = np.zeros((cap - 1, 3))
+    dirs[:, axes] = np.concatenate([grid_dirs, random_dirs])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    cell = 1.0 / np.broadcast_to(np.array(g.inv_cell, dtype=float), (3,))
+    origin = np.array(g.origin)
+    # query points in cells along x, 3 R apart, at offsets within their cells from a corner to the middle
+    offsets = [(0.001, 0.001, 0.001), (0.999, 0.999, 0.999), (0.999, 0.001, 0.5), (0.5, 0.5, 0.999)]
+    queries = []
+    for k, off in enumerate(offsets):
+        base = np.array([0.015 + 0.03 * k, 0.02, 0.03])
+        q = origin + (np.floor((base - origin) / cell) + off) * cell
+        if dimensions == 2:
+            q[1] = 0.0
+        queries.append(q)
+    shells = [q + (1.0 - 1e-5) * R * dirs for q in queries]
+    placed = np.concatenate([np.concatenate([[q], sh]) for q, sh in zip(queries, shells)])
+    # the other particles anywhere above, more than R from every shell
+    rest = rng.uniform([0.002, 0.002, 0.06], [0.118, 0.038, 0.078], (f.count - len(placed), 3))
+    if dimensions == 2:
+        rest[:, 1] = 0.0
+    f.x.assign(np.concatenate([placed, rest]).astype(np.float32))
+    names = f.ident.numpy().copy()  # who is where, before the sort moves them
+    s._update_neighbourhoods()
+    ident = f.ident.numpy()
+    lists = s.neighbours.lists
+    fc, fl = lists.fluid_count.numpy(), lists.fluid.numpy()
+    for k in range(len(queries)):
+        query, shell = names[k * cap], set(names[k * cap + 1 : (k + 1) * cap])
+        i = int(np.nonzero(ident == query)[0][0])
+        found = set(ident[fl[: fc[i], i]])
+        assert fc[i] < 2 * cap and shell <= found, f"query {k}: {len(shell - found)} of {len(shell)} missing"
