@@ -83,7 +83,7 @@ def test_neighbours_at_the_edge_of_the_support_are_found_from_anywhere_in_a_cell
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     cell = 1.0 / np.broadcast_to(np.array(g.inv_cell, dtype=float), (3,))
     origin = np.array(g.origin)
-    # query points in cells along x, 3 R apart, at offsets within their cells from a corner to the middle
+    # query points in cells 0.03 m apart along x, at offsets within their cells from a corner to the middle
     offsets = [(0.001, 0.001, 0.001), (0.999, 0.999, 0.999), (0.999, 0.001, 0.5), (0.5, 0.5, 0.999)]
     queries = []
     for k, off in enumerate(offsets):
@@ -94,7 +94,7 @@ def test_neighbours_at_the_edge_of_the_support_are_found_from_anywhere_in_a_cell
         queries.append(q)
     shells = [q + (1.0 - 1e-5) * R * dirs for q in queries]
     placed = np.concatenate([np.concatenate([[q], sh]) for q, sh in zip(queries, shells)])
-    # the other particles anywhere above, more than R from every shell
+    # the other particles anywhere above, more than R from every query point
     rest = rng.uniform([0.002, 0.002, 0.06], [0.118, 0.038, 0.078], (f.count - len(placed), 3))
     if dimensions == 2:
         rest[:, 1] = 0.0
