@@ -65,9 +65,9 @@ def test_two_dimensional_search_is_planar():
 
 @pytest.mark.parametrize("dimensions", [2, 3])
 def test_neighbours_at_the_edge_of_the_support_are_found_from_anywhere_in_a_cell(dimensions):
-    # the search reads, row by row, only the cells the support's slice reaches: a
-    # neighbour just inside R, in any direction, from query points at the corners and the
-    # middle of their cells, must still be in the list
+    # a neighbour just inside R, in any direction, from query points at the corners and
+    # the middle of their cells, is in the list: whatever cells a search skips, it may not
+    # skip these (the grid's cell edges are read per axis, so the test holds for any)
     s = SphSolver(_case(dimensions), "cpu")
     f = s.fluid
     g = s.fluid_grid.grid
