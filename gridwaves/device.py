@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import platform
+import re
+from pathlib import Path
 
 from .errors import UserError
 
@@ -34,6 +37,21 @@ def init_warp():
     with _quiet_stderr():
         wp.init()  # a no-op once initialised
     return wp
+
+
+def process_kernel_cache(group: str, slot: str) -> Path:
+    """A Warp kernel cache of its own for one of several processes that compile at once
+    (Warp's docs: such processes must not share a cache directory).
+
+    Under ``$WARP_CACHE_PATH`` when that is set, else under ``~/.cache/gridwaves``
+    (``$XDG_CACHE_HOME`` honoured), in ``<group>/<host>-<slot>``. It outlives the
+    process, so the next one in the same slot starts with compiled kernels.
+    """
+    root = os.environ.get("WARP_CACHE_PATH")
+    if root is None:
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gridwaves"
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{platform.node()}-{slot}")
+    return Path(root) / group / name
 
 
 def resolve_device(name: str | None):

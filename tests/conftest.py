@@ -6,11 +6,11 @@ from pathlib import Path
 import pytest
 
 # Under pytest-xdist (the README's test command runs the suite on every core) each worker
-# compiles into a kernel cache of its own: Warp's docs warn that processes compiling the
-# same module at once must not share one ("Multiple Processes").
+# compiles into a kernel cache of its own.
 if os.environ.get("PYTEST_XDIST_WORKER"):
-    _base = os.environ.get("WARP_CACHE_PATH") or os.path.join(os.path.expanduser("~"), ".cache", "gridwaves-tests")
-    os.environ["WARP_CACHE_PATH"] = os.path.join(_base, os.environ["PYTEST_XDIST_WORKER"])
+    from gridwaves.device import process_kernel_cache
+
+    os.environ["WARP_CACHE_PATH"] = str(process_kernel_cache("test-workers", os.environ["PYTEST_XDIST_WORKER"]))
 
 CASES = Path(__file__).resolve().parents[1] / "cases"
 

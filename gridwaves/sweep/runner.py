@@ -31,13 +31,13 @@ import contextlib
 import logging
 import os
 import platform
-import re
 import subprocess
 import sys
 import time
 import uuid
 from pathlib import Path
 
+from ..device import process_kernel_cache
 from ..errors import UserError
 from . import status as S
 from .spec import load_sweep
@@ -49,17 +49,9 @@ LOG_TAIL_LINES = 8
 
 
 def worker_cache_dir(slot):
-    """The Warp kernel cache of one worker slot.
-
-    Under ``$WARP_CACHE_PATH`` when that is set, else under ``~/.cache/gridwaves``
-    (``$XDG_CACHE_HOME`` honoured), in ``sweep-workers/<host>-<slot>``. It outlives the
-    sweep, so the next sweep on this machine starts with compiled kernels.
-    """
-    root = os.environ.get("WARP_CACHE_PATH")
-    if root is None:
-        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gridwaves"
-    name = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{platform.node()}-{slot}")
-    return Path(root) / "sweep-workers" / name
+    """The Warp kernel cache of one worker slot, in ``sweep-workers`` (see
+    ``process_kernel_cache``)."""
+    return process_kernel_cache("sweep-workers", slot)
 
 
 def _worker_slot():
