@@ -109,7 +109,7 @@ def bench_neighbours(solver: SphSolver, repeats: int = 10) -> dict:
     # order, as a hash grid leaves a fluid that has mixed
     sorted_ms = _median_ms(solver._compute_density, repeats, dev)
     f.reorder(wp.array(np.random.default_rng(0).permutation(f.count).astype(np.int32), dtype=int, device=dev))
-    solver.neighbours.build(f.x, solver.fluid_grid, solver.boundary.x, solver.boundary_grid, solver.radius)
+    solver.neighbours.build(f.xp, solver.fluid_grid, solver.boundary.xv, solver.boundary_grid, solver.radius)
     hashed()  # the boundary lists above hold for any order; the fluid lists now come from the hash grid
     shuffled_ms = _median_ms(solver._compute_density, repeats, dev)
     solver._update_neighbourhoods()  # back to the solver's own order and lists

@@ -68,6 +68,7 @@ class BoundarySamples:
 
     x: wp.array(dtype=wp.vec3)  # positions (m)
     volume: wp.array(dtype=float)  # V_b (m^d)
+    xv: wp.array(dtype=wp.vec4)  # (x, V_b), which the neighbour loops gather in one load (gather.load_vec4)
 
 
 def _axis_sets(extents, spacing, depths):
@@ -265,4 +266,6 @@ def make_boundary(points, scale, spacing, dimensions, kern, fluid_volume, grid, 
     delta0 = flat_wall_density(kern, spacing, dimensions, device)
     wp.launch(corrected_volumes, dim=n, inputs=[samples.x, grid.grid, kern, fluid_volume, delta0, samples.volume],
               device=device)  # fmt: skip
+    packed = np.column_stack([samples.x.numpy(), samples.volume.numpy()])
+    samples.xv = wp.array(packed.reshape(-1, 4), dtype=wp.vec4, device=device)
     return samples

@@ -31,6 +31,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundary import BoundarySamples
+from .gather import list_entry, load_vec4, load_xyz
 from .integration import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
@@ -44,37 +45,38 @@ FACTOR_EPSILON = 1.0e-6  # relative to the factor's lattice value: below it a pa
 def divergence_at(
     i: int,
     lists: NeighbourLists,
-    x: wp.array(dtype=wp.vec3),
-    field: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
+    field: wp.array(dtype=wp.vec4),
     fluid_volume: float,
     boundary: BoundarySamples,
     kern: SphKernel,
 ):
-    """Eq. (3) for ``field`` at particle i (s^-1 for velocities)."""
-    xi = x[i]
-    fi = field[i]
+    """Eq. (3) for ``field`` at particle i (s^-1 for velocities); ``xp`` the padded
+    positions, ``field`` padded to vec4 too."""
+    xi = load_xyz(xp, i)
+    fi = load_xyz(field, i)
     fluid = float(0.0)
     n = lists.fluid_count[i]
     k = int(0)
     while k + 1 < n:  # two neighbours a turn, as in pressure.py
-        j0 = lists.fluid[k, i]
-        j1 = lists.fluid[k + 1, i]
-        fluid += wp.dot(fi - field[j0], kernel_grad(xi - x[j0], kern))
-        fluid += wp.dot(fi - field[j1], kernel_grad(xi - x[j1], kern))
+        j0 = list_entry(lists.fluid, k, i)
+        j1 = list_entry(lists.fluid, k + 1, i)
+        fluid += wp.dot(fi - load_xyz(field, j0), kernel_grad(xi - load_xyz(xp, j0), kern))
+        fluid += wp.dot(fi - load_xyz(field, j1), kernel_grad(xi - load_xyz(xp, j1), kern))
         k += 2
     if k < n:
-        j = lists.fluid[k, i]
-        fluid += wp.dot(fi - field[j], kernel_grad(xi - x[j], kern))
+        j = list_entry(lists.fluid, k, i)
+        fluid += wp.dot(fi - load_xyz(field, j), kernel_grad(xi - load_xyz(xp, j), kern))
     total = fluid_volume * fluid
     for k in range(lists.boundary_count[i]):
-        b = lists.boundary[k, i]
-        total += boundary.volume[b] * wp.dot(fi, kernel_grad(xi - boundary.x[b], kern))
+        q = load_vec4(boundary.xv, list_entry(lists.boundary, k, i))
+        total += q[3] * wp.dot(fi, kernel_grad(xi - wp.vec3(q[0], q[1], q[2]), kern))
     return total
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
 def compute_density(
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     v: wp.array(dtype=wp.vec3),
     lists: NeighbourLists,
     fluid_volume: float,
@@ -96,15 +98,17 @@ def compute_density(
     and, with ``divergence`` = 1 (DFSPH, which has a divergence-free solve), the
     ``expansion`` (4) of the velocities v; 0 otherwise."""
     i = wp.tid()
-    xi = x[i]
+    xi = load_xyz(xp, i)
     vi = v[i]
     w_fluid = kernel_w(wp.vec3(0.0), kern)
     grad_sum = wp.vec3(0.0)
     grad_sq = float(0.0)
     div_fluid = float(0.0)
+    # Warp's own indexing here: with gather.list_entry and gather.load_vec3 this kernel
+    # spilled 104 bytes against 36 and took 74 against 64 us (one H200, 250k particles)
     for k in range(lists.fluid_count[i]):
         j = lists.fluid[k, i]
-        r = xi - x[j]
+        r = xi - load_xyz(xp, j)
         w_fluid += kernel_w(r, kern)
         grad = kernel_grad(r, kern)
         g = fluid_volume * grad
@@ -116,8 +120,9 @@ def compute_density(
     div = fluid_volume * div_fluid
     for k in range(lists.boundary_count[i]):
         b = lists.boundary[k, i]
-        r = xi - boundary.x[b]
-        vb = boundary.volume[b]
+        q = load_vec4(boundary.xv, b)
+        r = xi - wp.vec3(q[0], q[1], q[2])
+        vb = q[3]
         w = kernel_w(r, kern)
         grad = kernel_grad(r, kern)
         rho += vb * w

@@ -23,6 +23,7 @@ import numpy as np
 import warp as wp
 
 from ..waves.forcing import WaveTable, wave_acceleration
+from .gather import list_entry, load_vec3, load_xyz
 from .integration import CLOCK_DT, CLOCK_TIME
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
@@ -48,7 +49,7 @@ def sponge_rate(p: wp.vec3, sponges: wp.array(dtype=wp.vec4)):
 
 @wp.kernel(**NEIGHBOUR_LOOP)
 def nonpressure_acceleration(
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     v: wp.array(dtype=wp.vec3),
     z0: wp.array(dtype=float),
     lists: NeighbourLists,
@@ -65,7 +66,7 @@ def nonpressure_acceleration(
 ):
     i = wp.tid()
     dt = clock[CLOCK_DT]
-    xi = x[i]
+    xi = load_xyz(xp, i)
     vi = v[i]
     wave = wave_acceleration(waves, xi[0], xi[1], xi[2], z0[i], clock[CLOCK_TIME])
     a = gravity + wp.cw_mul(wave, plane)
@@ -73,9 +74,9 @@ def nonpressure_acceleration(
     laplace = wp.vec3(0.0)
     eps = MORRIS_EPSILON * kern.radius * kern.radius
     for k in range(lists.fluid_count[i]):
-        j = lists.fluid[k, i]
-        r = xi - x[j]
-        vij = vi - v[j]
+        j = list_entry(lists.fluid, k, i)
+        r = xi - load_xyz(xp, j)
+        vij = vi - load_vec3(v, j)
         smooth -= kernel_w(r, kern) * vij
         laplace += (wp.dot(vij, r) / (wp.dot(r, r) + eps)) * kernel_grad(r, kern)
     a += (xsph / dt) * fluid_volume * smooth + morris * fluid_volume * laplace

@@ -24,6 +24,8 @@ import math
 import numpy as np
 import warp as wp
 
+from .gather import load_xyz, store_list_entry
+
 wp.set_module_options({"enable_backward": False})
 
 # Launch options of the kernels that loop over the lists. A loop's gathers keep a thread
@@ -147,19 +149,20 @@ def occupied_blocks(grid: CellGrid, occupied: wp.array(dtype=int)):
 
 @wp.kernel(**NEIGHBOUR_LOOP)
 def build_lists(
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     fluid_grid: CellGrid,
-    boundary_x: wp.array(dtype=wp.vec3),
+    boundary_xv: wp.array(dtype=wp.vec4),
     boundary_grid: CellGrid,
     boundary_near: wp.array(dtype=int),
     radius: float,
     lists: NeighbourLists,
 ):
-    """Neighbour lists of every fluid particle (x sorted by cell). The two grids have
-    the same cells; ``boundary_near`` marks the cells with boundary samples around them
-    (``UniformGrid.mark_occupied_blocks``), and only their particles search for them."""
+    """Neighbour lists of every fluid particle (positions ``xp``, padded to vec4, sorted
+    by cell). The two grids have the same cells; ``boundary_near`` marks the cells with
+    boundary samples around them (``UniformGrid.mark_occupied_blocks``), and only their
+    particles search for them."""
     i = wp.tid()
-    xi = x[i]
+    xi = load_xyz(xp, i)
     r2 = radius * radius
     c = cell_of(fluid_grid, xi)
     near = boundary_near[cell_index(fluid_grid, c)] == 1
@@ -170,18 +173,18 @@ def build_lists(
     for row in range(search_rows(fluid_grid)):
         first, last = row_range(fluid_grid, c, row)
         for j in range(first, last):
-            d = xi - x[j]
+            d = xi - load_xyz(xp, j)
             if j != i and wp.dot(d, d) < r2:
                 if nf < cap_f:
-                    lists.fluid[nf, i] = j
+                    store_list_entry(lists.fluid, nf, i, j)
                 nf += 1
         if near:
             first, last = row_range(boundary_grid, c, row)
             for b in range(first, last):
-                d = xi - boundary_x[b]
+                d = xi - load_xyz(boundary_xv, b)
                 if wp.dot(d, d) < r2:
                     if nb < cap_b:
-                        lists.boundary[nb, i] = b
+                        store_list_entry(lists.boundary, nb, i, b)
                     nb += 1
     lists.fluid_count[i] = wp.min(nf, cap_f)
     lists.boundary_count[i] = wp.min(nb, cap_b)
@@ -260,12 +263,13 @@ class Neighbours:
         self.lists.boundary_count = wp.zeros(count, dtype=int, device=device)
         self.lists.overflow = wp.zeros(1, dtype=int, device=device)
 
-    def build(self, x, fluid_grid: UniformGrid, boundary_x, boundary_grid: UniformGrid, radius):
-        """Lists for sorted positions ``x`` binned in ``fluid_grid``."""
+    def build(self, xp, fluid_grid: UniformGrid, boundary_xv, boundary_grid: UniformGrid, radius):
+        """Lists for sorted positions ``xp`` (padded to vec4) binned in ``fluid_grid``,
+        and for the boundary samples ``boundary_xv`` (BoundarySamples.xv)."""
         wp.launch(
             build_lists,
             dim=self.count,
-            inputs=[x, fluid_grid.grid, boundary_x, boundary_grid.grid, boundary_grid.occupied, float(radius),
+            inputs=[xp, fluid_grid.grid, boundary_xv, boundary_grid.grid, boundary_grid.occupied, float(radius),
                     self.lists],
             device=self.device,
         )

@@ -31,10 +31,13 @@ def gather_state(
     ident_out: wp.array(dtype=int),
     kappa_out: wp.array(dtype=float),
     pressure_sum_out: wp.array(dtype=float),
+    xp_out: wp.array(dtype=wp.vec4),
 ):
     i = wp.tid()
     src = order[i]
-    x_out[i] = x[src]
+    p = x[src]
+    x_out[i] = p
+    xp_out[i] = wp.vec4(p[0], p[1], p[2], 0.0)
     v_out[i] = v[src]
     z0_out[i] = z0[src]
     ident_out[i] = ident[src]
@@ -47,6 +50,9 @@ class Fluid:
 
     Attributes:
         x, v: position (m) and velocity (m/s), vec3 (y = 0 in 2D).
+        xp: the positions of the last reorder padded to vec4, which the neighbour loops
+            gather with one load each (gather.load_xyz); x and xp agree from a reorder
+            to the next drift.
         z0: rest height, the initial z (m), for the wave force.
         ident: index of the particle at t = 0 (output order).
         kappa, kappa_div: pressures of the density and divergence solves, as
@@ -78,16 +84,18 @@ class Fluid:
         self.compression = wp.zeros(n, dtype=float, device=device)
         self.expansion = wp.zeros(n, dtype=float, device=device)
         self.accel = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.xp = wp.zeros(n, dtype=wp.vec4, device=device)
         self._scratch = {name: wp.empty_like(getattr(self, name)) for name in self.SORTED}
 
     def reorder(self, order: wp.array):
-        """Permute the sorted quantities: particle i takes the state of particle order[i].
+        """Permute the sorted quantities: particle i takes the state of particle order[i],
+        and its position is padded into ``xp``.
         The permuted state is written to the second set of arrays, which then becomes the
         state (``swap``): a captured step keeps the addresses it was recorded with, so the
         solver records one graph from each set (solver.py)."""
         state = [getattr(self, name) for name in self.SORTED]
         scratch = [self._scratch[name] for name in self.SORTED]
-        wp.launch(gather_state, dim=self.count, inputs=[order, *state, *scratch], device=self.device)
+        wp.launch(gather_state, dim=self.count, inputs=[order, *state, *scratch, self.xp], device=self.device)
         self.swap()
 
     def swap(self):

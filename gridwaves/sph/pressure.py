@@ -84,6 +84,7 @@ import warp as wp
 from .. import reduce
 from .boundary import BoundarySamples
 from .density import divergence_at
+from .gather import list_entry, load_float, load_vec4, load_xyz
 from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
@@ -122,35 +123,37 @@ class BoundaryPressure:
 def pressure_acceleration_at(
     i: int,
     lists: NeighbourLists,
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     kappa: wp.array(dtype=float),
     fluid_volume: float,
     boundary: BoundarySamples,
     walls: BoundaryPressure,
     kern: SphKernel,
 ):
-    """Eq. (1) at particle i (m s^-2)."""
-    xi = x[i]
+    """Eq. (1) at particle i (m s^-2); ``xp`` the padded positions."""
+    xi = load_xyz(xp, i)
     ki = kappa[i]
     fluid = wp.vec3(0.0)
     n = lists.fluid_count[i]
     k = int(0)
     while k + 1 < n:  # two neighbours a turn, two gathers in flight (steps 4 % faster on an H100), same sum order
-        j0 = lists.fluid[k, i]
-        j1 = lists.fluid[k + 1, i]
-        fluid += (ki + kappa[j0]) * kernel_grad(xi - x[j0], kern)
-        fluid += (ki + kappa[j1]) * kernel_grad(xi - x[j1], kern)
+        j0 = list_entry(lists.fluid, k, i)
+        j1 = list_entry(lists.fluid, k + 1, i)
+        fluid += (ki + load_float(kappa, j0)) * kernel_grad(xi - load_xyz(xp, j0), kern)
+        fluid += (ki + load_float(kappa, j1)) * kernel_grad(xi - load_xyz(xp, j1), kern)
         k += 2
     if k < n:
-        j = lists.fluid[k, i]
-        fluid += (ki + kappa[j]) * kernel_grad(xi - x[j], kern)
+        j = list_entry(lists.fluid, k, i)
+        fluid += (ki + load_float(kappa, j)) * kernel_grad(xi - load_xyz(xp, j), kern)
     solid = wp.vec3(0.0)
     for k in range(lists.boundary_count[i]):
-        b = lists.boundary[k, i]
+        b = list_entry(lists.boundary, k, i)
         kb = float(0.0)
-        if walls.weight[b] > 0.0:  # a sample just inside R can weigh nothing in float32
-            kb = wp.max(walls.weighted[b] / walls.weight[b], 0.0)  # walls push, never pull
-        solid += (boundary.volume[b] * (ki + kb)) * kernel_grad(xi - boundary.x[b], kern)
+        weight = load_float(walls.weight, b)
+        if weight > 0.0:  # a sample just inside R can weigh nothing in float32
+            kb = wp.max(load_float(walls.weighted, b) / weight, 0.0)  # walls push, never pull
+        q = load_vec4(boundary.xv, b)
+        solid += (q[3] * (ki + kb)) * kernel_grad(xi - wp.vec3(q[0], q[1], q[2]), kern)
     return -(fluid_volume * fluid + solid)
 
 
@@ -158,7 +161,7 @@ def pressure_acceleration_at(
 def scatter_wall_pressure(
     i: int,
     lists: NeighbourLists,
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     boundary: BoundarySamples,
     kern: SphKernel,
     ki: float,
@@ -170,16 +173,16 @@ def scatter_wall_pressure(
     through the body force as a hydrostatic pressure would be (Adami, Hu and Adams 2012,
     Eq. 27, in kappa = p / rho0). The weights weight_b = sum_f W_bf come from the
     density pass (density.py), whose positions the solve keeps."""
-    xi = x[i]
+    xi = load_xyz(xp, i)
     for k in range(lists.boundary_count[i]):
-        b = lists.boundary[k, i]
-        xb = boundary.x[b]
+        b = list_entry(lists.boundary, k, i)
+        xb = load_xyz(boundary.xv, b)
         wp.atomic_add(walls.weighted, b, kernel_w(xi - xb, kern) * (ki + wp.dot(body, xb - xi)))
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
 def warm_start(
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     lists: NeighbourLists,
     boundary: BoundarySamples,
     kern: SphKernel,
@@ -193,12 +196,12 @@ def warm_start(
     i = wp.tid()
     k = share * clock[CLOCK_WARM] * wp.max(kappa[i], 0.0)
     kappa[i] = k
-    scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
+    scatter_wall_pressure(i, lists, xp, boundary, kern, k, body, walls)
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
-def pressure_velocity(
-    x: wp.array(dtype=wp.vec3),
+def trial_velocity(
+    xp: wp.array(dtype=wp.vec4),
     lists: NeighbourLists,
     fluid_volume: float,
     boundary: BoundarySamples,
@@ -207,23 +210,50 @@ def pressure_velocity(
     clock: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
     v: wp.array(dtype=wp.vec3),
-    out: wp.array(dtype=wp.vec3),
+    trial: wp.array(dtype=wp.vec4),
 ):
-    """out = v + dt a(kappa), Eq. (1): the velocities the pressures kappa leave (``out``
-    may be ``v``: a thread reads only its own velocity)."""
+    """trial = v + dt a(kappa), Eq. (1): the velocities the pressures kappa leave, padded
+    to vec4 for the update's gathers (gather.load_xyz)."""
     i = wp.tid()
-    out[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, x, kappa, fluid_volume, boundary, walls, kern)
+    u = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, xp, kappa, fluid_volume, boundary, walls, kern)
+    trial[i] = wp.vec4(u[0], u[1], u[2], 0.0)
+
+
+@wp.kernel(**NEIGHBOUR_LOOP)
+def apply_pressure(
+    xp: wp.array(dtype=wp.vec4),
+    lists: NeighbourLists,
+    fluid_volume: float,
+    boundary: BoundarySamples,
+    kern: SphKernel,
+    walls: BoundaryPressure,
+    clock: wp.array(dtype=float),
+    kappa: wp.array(dtype=float),
+    v: wp.array(dtype=wp.vec3),
+):
+    """v = v + dt a(kappa), Eq. (1), in place (a thread reads only its own velocity)."""
+    i = wp.tid()
+    v[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, xp, kappa, fluid_volume, boundary, walls, kern)
+
+
+@wp.kernel
+def cold_start(v: wp.array(dtype=wp.vec3), kappa: wp.array(dtype=float), trial: wp.array(dtype=wp.vec4)):
+    """kappa = 0, so that the first trial velocities are v (padded)."""
+    i = wp.tid()
+    kappa[i] = 0.0
+    u = v[i]
+    trial[i] = wp.vec4(u[0], u[1], u[2], 0.0)
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
 def jacobi_update(
-    x: wp.array(dtype=wp.vec3),
+    xp: wp.array(dtype=wp.vec4),
     lists: NeighbourLists,
     fluid_volume: float,
     boundary: BoundarySamples,
     kern: SphKernel,
     clock: wp.array(dtype=float),
-    trial: wp.array(dtype=wp.vec3),
+    trial: wp.array(dtype=wp.vec4),
     constant_density: int,
     density: wp.array(dtype=float),
     expansion: wp.array(dtype=float),
@@ -236,14 +266,14 @@ def jacobi_update(
     walls: BoundaryPressure,
     error: wp.array(dtype=float),
 ):
-    """One Jacobi update of kappa from the velocities ``trial`` = v + dt a(kappa) (Eq. 2);
+    """One Jacobi update of kappa from the velocities ``trial`` = v + dt a(kappa) (Eq. 2, padded);
     ``error`` = max(e_i, 0) (IISPH: the complementarity residual), the compression
     predicted with kappa before the update. The updated kappa goes on to the walls at
     once (zero ``walls.weighted`` first): the next velocity pass reads it there, and no
     pass of its own is needed."""
     i = wp.tid()
     dt = clock[CLOCK_DT]
-    e = dt * divergence_at(i, lists, x, trial, fluid_volume, boundary, kern)
+    e = dt * divergence_at(i, lists, xp, trial, fluid_volume, boundary, kern)
     if constant_density == 1:
         e += clock[CLOCK_CORRECTION] * (density[i] - 1.0)
     else:
@@ -260,7 +290,7 @@ def jacobi_update(
         k = wp.max(k + omega * factor[i] * e / (dt * dt), 0.0)
     kappa[i] = k
     error[i] = err
-    scatter_wall_pressure(i, lists, x, boundary, kern, k, body, walls)
+    scatter_wall_pressure(i, lists, xp, boundary, kern, k, body, walls)
 
 
 @wp.kernel
@@ -345,7 +375,7 @@ class PressureSolver:
         # DFSPH: compression-only updates, omega = 1 (SPlisHSPlasH); IISPH: signed, relaxed
         self.omega, self.compression_only = (1.0, 1) if method == "dfsph" else (IISPH_OMEGA, 0)
         n = fluid.count
-        self.trial = wp.zeros(n, dtype=wp.vec3, device=device)  # v + dt a(kappa) within a solve
+        self.trial = wp.zeros(n, dtype=wp.vec4, device=device)  # v + dt a(kappa) within a solve, padded
         self.error = wp.zeros(n, dtype=float, device=device)
         self.iterations = wp.zeros(2 * NOMINAL, dtype=int, device=device)  # both solves, then their nominal counts
         self._error_sum = wp.zeros(1, dtype=wp.float64, device=device)
@@ -366,7 +396,7 @@ class PressureSolver:
 
     def _geometry(self):
         """The leading arguments of every neighbour-sum kernel."""
-        return [self.fluid.x, self.lists, self.fluid_volume, self.boundary, self.kern]
+        return [self.fluid.xp, self.lists, self.fluid_volume, self.boundary, self.kern]
 
     def _solve(self, kappa, constant_density, min_neighbours, body, slot, tolerance, min_iterations, compression_only,
                cold=False):  # fmt: skip
@@ -378,16 +408,16 @@ class PressureSolver:
         walls = self.walls
         walls.weighted.zero_()
         if cold:
-            kappa.zero_()
+            wp.launch(cold_start, dim=f.count, inputs=[f.v, kappa, self.trial], device=dev)
         else:
             wp.launch(warm_start, dim=f.count,
-                      inputs=[f.x, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
+                      inputs=[f.xp, self.lists, self.boundary, self.kern, WARM_START, self.clock, body, kappa, walls],
                       device=dev)  # fmt: skip
         wp.launch(begin_solve, dim=1, inputs=[slot, self.iterations, self._error_sum, self._keep_going], device=dev)
 
-        def update(trial):
+        def update():
             wp.launch(jacobi_update, dim=f.count,
-                      inputs=[*self._geometry(), self.clock, trial, int(constant_density), f.density, f.expansion,
+                      inputs=[*self._geometry(), self.clock, self.trial, int(constant_density), f.density, f.expansion,
                               f.factor, int(min_neighbours), self.omega, compression_only, body, kappa, walls,
                               self.error], device=dev)  # fmt: skip
             # gridwaves.reduce allocates nothing (wp.utils.array_sum does, which a CUDA
@@ -400,13 +430,13 @@ class PressureSolver:
                       device=dev)  # fmt: skip
 
         def iteration():
-            wp.launch(pressure_velocity, dim=f.count,
+            wp.launch(trial_velocity, dim=f.count,
                       inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
             walls.weighted.zero_()  # read above; the update below scatters the new pressures
-            update(self.trial)
+            update()
 
-        if cold:  # kappa = 0: the first iteration's trial velocities are v
-            update(f.v)
+        if cold:  # kappa = 0: the first iteration's trial velocities are v, set by cold_start
+            update()
         wp.capture_while(self._keep_going, iteration)
-        wp.launch(pressure_velocity, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v],
+        wp.launch(apply_pressure, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v],
                   device=dev)  # fmt: skip

@@ -245,7 +245,7 @@ class SphSolver:
         wp.launch(
             nonpressure_acceleration,
             dim=f.count,
-            inputs=[f.x, f.v, f.z0, self.neighbours.lists, self.fluid_volume, self.kernel, self.wave_table,
+            inputs=[f.xp, f.v, f.z0, self.neighbours.lists, self.fluid_volume, self.kernel, self.wave_table,
                     self.clock, wp.vec3(0.0, 0.0, -self.gravity), self.plane, float(self.case.spec.sph.viscosity),
                     float(morris_coefficient(self.case)), self.sponges, f.accel],  # fmt: skip
             device=self.device,
@@ -256,7 +256,7 @@ class SphSolver:
         self.fluid_grid.sort(f.x, f.count)
         f.reorder(self.fluid_grid.order)
         self.fluid_grid.bin(f.count)
-        self.neighbours.build(f.x, self.fluid_grid, self.boundary.x, self.boundary_grid, self.radius)
+        self.neighbours.build(f.xp, self.fluid_grid, self.boundary.xv, self.boundary_grid, self.radius)
 
     def _compute_density(self):
         f = self.fluid
@@ -265,7 +265,7 @@ class SphSolver:
         wp.launch(
             compute_density,
             dim=f.count,
-            inputs=[f.x, f.v, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
+            inputs=[f.xp, f.v, self.neighbours.lists, self.fluid_volume, self.boundary, self.kernel, self.factor_floor,
                     self.clock, self._divergence, f.density, f.factor, f.compression, f.expansion,
                     weight],  # fmt: skip
             device=self.device,
