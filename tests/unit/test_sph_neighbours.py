@@ -109,3 +109,20 @@ def test_neighbours_at_the_edge_of_the_support_are_found_from_anywhere_in_a_cell
         i = int(np.nonzero(ident == query)[0][0])
         found = set(ident[fl[: fc[i], i]])
         assert fc[i] < 2 * cap and shell <= found, f"query {k}: {len(shell - found)} of {len(shell)} missing"
+
+
+@pytest.mark.parametrize("dimensions", [2, 3])
+def test_padded_copies_that_the_loops_gather_match_the_state(dimensions):
+    # the neighbour loops read positions and boundary samples from vec4 copies (gather.py):
+    # they must be the state's own values, after a sort and after a step
+    s = SphSolver(_case(dimensions), "cpu")
+    f = s.fluid
+    x = f.x.numpy()
+    f.x.assign(x[np.random.default_rng(2).permutation(len(x))])
+    s._update_neighbourhoods()
+    for _ in range(2):
+        xp = f.xp.numpy()
+        assert np.array_equal(xp[:, :3], f.x.numpy()) and np.all(xp[:, 3] == 0.0)
+        s.step(min(s.stable_dt(), s.case.spec.time.max_dt))
+    xv = s.boundary.xv.numpy()
+    assert np.array_equal(xv[:, :3], s.boundary.x.numpy()) and np.array_equal(xv[:, 3], s.boundary.volume.numpy())
