@@ -53,6 +53,21 @@ def test_scene_runs_on_the_sph_backend(scene, tmp_path, capsys):
         assert np.all(np.abs(ds.water_volume.values / ds.water_volume.values[0] - 1.0) < 0.01)
 
 
+def test_both_backends_write_the_same_variables_on_the_same_grid(tmp_path, capsys):
+    # comparing SPH and grid is a subtraction: same names, dimensions and coordinates
+    files = {}
+    for backend in ("grid", "sph"):
+        (tmp_path / backend).mkdir()
+        status, files[backend] = run(tmp_path / backend, "plunging_2d", "--backend", backend, "--no-preview")
+        assert status == 0, capsys.readouterr().err
+    with xr.open_dataset(files["grid"]) as grid, xr.open_dataset(files["sph"]) as sph:
+        assert grid.backend == "grid" and sph.backend == "sph"
+        assert set(grid.variables) == set(sph.variables)
+        assert all(grid[name].dims == sph[name].dims for name in grid.variables)
+        for name in ("x", "y", "z", "time", "station"):
+            np.testing.assert_array_equal(grid[name].values, sph[name].values)
+
+
 @pytest.mark.parametrize("scene", ["plunging_2d", "oblique_3d"])
 def test_mesh_and_particle_export_every_frame(scene, tmp_path, capsys):
     status, _ = run(tmp_path, scene, "--no-preview", "--export-mesh", "--export-particles")
