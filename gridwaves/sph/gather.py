@@ -8,7 +8,8 @@ that addressing is a good part of the instructions. These functions read dense a
 (whole allocations, as every array of the SPH state is) with int offsets and no checks:
 
 - ``list_entry`` and ``store_list_entry``: the k-th neighbour of particle i in a
-  neighbour-major list;
+  neighbour-major list (a 32-bit offset, so the solver refuses more than
+  ``neighbours.MAX_PARTICLES`` fluid particles);
 - ``load_float`` and ``load_vec3``: one element;
 - ``load_vec4`` and ``load_xyz``: a vec4 (or its first three components) in one 16-byte
   load through the read-only cache, for what every sum gathers, which the state keeps

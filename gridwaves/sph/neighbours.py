@@ -44,6 +44,9 @@ NEIGHBOUR_LOOP = {"grid_stride": False, "launch_bounds": (256, 8)}
 # (R = 2.5 spacings); a particle in a three-wall corner sees about 30 boundary samples in
 # 3D, one in a 2D corner about 24.
 CAPACITY = {2: (48, 40), 3: (80, 64)}
+# gather.list_entry offsets a list in 32 bits, k * count + i: the most fluid particles
+# whose lists stay within that (26.8 million)
+MAX_PARTICLES = (2**31 - 1) // max(max(capacities) for capacities in CAPACITY.values())
 
 
 @wp.struct

@@ -39,7 +39,7 @@ from .integration import (
     REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, kick, measure_state, write_report,
 )  # fmt: skip
 from .kernels import lattice_volume, make_kernel
-from .neighbours import Neighbours, UniformGrid
+from .neighbours import MAX_PARTICLES, Neighbours, UniformGrid
 from .particles import Fluid
 from .pressure import DENSITY, DIVERGENCE, NOMINAL, PressureSolver
 from .sampling import GridSampler, accumulate_pressure, particle_pressures
@@ -95,6 +95,10 @@ class SphSolver:
         positions, velocities, depths = seed_fluid(case, self.spacing)
         if len(positions) == 0:
             raise UserError("the case holds no water for the SPH backend (water.level = 0 and no [[column]])")
+        if len(positions) > MAX_PARTICLES:
+            raise UserError(f"the case seeds {len(positions):,} fluid particles, more than the SPH backend's "
+                            f"{MAX_PARTICLES:,} (its neighbour lists are indexed in 32 bits): set a larger "
+                            f"sph.spacing (now {self.spacing:g} m)")  # fmt: skip
         # hydrostatic start: kappa = rho0 p / rho^2 = g depth at rest density
         self.fluid = Fluid(positions, velocities, self.gravity * depths, self.device)
         n = self.fluid.count

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from gridwaves.errors import UserError
 from gridwaves.sph.bench import bench_sph
 from gridwaves.sph.pressure import DIVERGENCE
 from gridwaves.sph.solver import SphSolver
@@ -154,3 +155,12 @@ def test_bench_reports_positive_times(cpu):
     assert r["neighbours"]["same_neighbour_counts"] and r["neighbours"]["hashgrid_ms"] > 0
     assert r["density_error"] < 1e-3
     assert r["health"] is None and r["density_error_max"] < 1e-3 and r["steps_run"] == 3 + 2 * 3
+
+
+def test_more_particles_than_the_lists_can_index_is_a_user_error(cpu, monkeypatch):
+    import gridwaves.sph.solver as sph_solver
+
+    case = case_with("dam_break_2d.toml")  # 3200 particles
+    monkeypatch.setattr(sph_solver, "MAX_PARTICLES", 3000)
+    with pytest.raises(UserError, match=r"3,200 fluid particles.*set a larger sph\.spacing"):
+        SphSolver(case, cpu)
