@@ -8,6 +8,7 @@ tests: the front reaches the right wall (Z = 6) at about T = 4.5, t = 0.32 s.
 import numpy as np
 import pytest
 
+from gridwaves.analysis.validation import MARTIN_MOYCE_1952
 from gridwaves.sph.boundary import fluid_region_distance
 from gridwaves.sph.solver import SphSolver
 from tests.conftest import case_with, run_to_file
@@ -16,8 +17,7 @@ A = 0.1  # column width (m)
 G = 9.81
 T_PER_S = np.sqrt(2 * G / A)
 # Martin and Moyce (1952), Table 2, n^2 = 2 (shared/validation/martin_moyce_1952.md)
-TABLE = np.array([(0.41, 1.11), (0.84, 1.22), (1.19, 1.44), (1.43, 1.67), (1.63, 1.89), (1.83, 2.11), (1.98, 2.33),
-                  (2.20, 2.56), (2.32, 2.78), (2.51, 3.00), (2.65, 3.22), (2.83, 3.44), (2.98, 3.67), (3.11, 3.89)])  # fmt: skip
+TABLE = np.column_stack([MARTIN_MOYCE_1952["T"], MARTIN_MOYCE_1952["Z"]])
 # The experiment's gate took time to open, so it lags an instantaneous release at small T;
 # the shared validation note gives the shift studies use.
 GATE_DELAY_T = 0.175
