@@ -11,6 +11,8 @@ that addressing is a good part of the instructions. These functions read dense a
   neighbour-major list (a 32-bit offset, so the solver refuses more than
   ``neighbours.MAX_PARTICLES`` fluid particles);
 - ``load_float`` and ``load_vec3``: one element;
+- ``padded`` and ``store_vector``: the write side, (u, 0) into a vec4 array (or u into a
+  vec3 one);
 - ``load_vec4`` and ``load_xyz``: a vec4 (or its first three components) in one 16-byte
   load through the read-only cache, for what every sum gathers, which the state keeps
   padded to vec4: the positions (particles.Fluid.xp), the boundary samples with their
@@ -60,6 +62,24 @@ def load_xyz(a: wp.array(dtype=wp.vec4), j: int):
     """The first three components of a[j], in one load."""
     q = load_vec4(a, j)
     return wp.vec3(q[0], q[1], q[2])
+
+
+@wp.func
+def padded(u: wp.vec3):
+    """u as the vec4 (u, 0) that ``load_xyz`` reads back."""
+    return wp.vec4(u[0], u[1], u[2], 0.0)
+
+
+@wp.func
+def store_vector(a: wp.array(dtype=wp.vec3), i: int, u: wp.vec3):
+    """a[i] = u, for a kernel that writes either layout."""
+    a[i] = u
+
+
+@wp.func
+def store_vector(a: wp.array(dtype=wp.vec4), i: int, u: wp.vec3):
+    """a[i] = (u, 0)."""
+    a[i] = padded(u)
 
 
 @wp.func_native("a.data[k * a.shape[1] + i] = value;")

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .gather import padded
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -37,7 +39,7 @@ def gather_state(
     src = order[i]
     p = x[src]
     x_out[i] = p
-    xp_out[i] = wp.vec4(p[0], p[1], p[2], 0.0)
+    xp_out[i] = padded(p)
     v_out[i] = v[src]
     z0_out[i] = z0[src]
     ident_out[i] = ident[src]

@@ -79,12 +79,14 @@ condition is read on the host after each iteration.
 
 from __future__ import annotations
 
+from typing import Any
+
 import warp as wp
 
 from .. import reduce
 from .boundary import BoundarySamples
 from .density import divergence_at
-from .gather import list_entry, load_float, load_vec4, load_xyz
+from .gather import list_entry, load_float, load_vec4, load_xyz, padded, store_vector
 from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
@@ -200,7 +202,7 @@ def warm_start(
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
-def trial_velocity(
+def pressure_velocity(
     xp: wp.array(dtype=wp.vec4),
     lists: NeighbourLists,
     fluid_volume: float,
@@ -210,30 +212,18 @@ def trial_velocity(
     clock: wp.array(dtype=float),
     kappa: wp.array(dtype=float),
     v: wp.array(dtype=wp.vec3),
-    trial: wp.array(dtype=wp.vec4),
+    out: wp.array(dtype=Any),
 ):
-    """trial = v + dt a(kappa), Eq. (1): the velocities the pressures kappa leave, padded
-    to vec4 for the update's gathers (gather.load_xyz)."""
+    """out = v + dt a(kappa), Eq. (1): the velocities the pressures kappa leave; padded
+    into the solve's trial velocities (vec4, for the update's gathers), or into v itself
+    (vec3, in place: a thread reads only its own velocity)."""
     i = wp.tid()
     u = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, xp, kappa, fluid_volume, boundary, walls, kern)
-    trial[i] = wp.vec4(u[0], u[1], u[2], 0.0)
+    store_vector(out, i, u)
 
 
-@wp.kernel(**NEIGHBOUR_LOOP)
-def apply_pressure(
-    xp: wp.array(dtype=wp.vec4),
-    lists: NeighbourLists,
-    fluid_volume: float,
-    boundary: BoundarySamples,
-    kern: SphKernel,
-    walls: BoundaryPressure,
-    clock: wp.array(dtype=float),
-    kappa: wp.array(dtype=float),
-    v: wp.array(dtype=wp.vec3),
-):
-    """v = v + dt a(kappa), Eq. (1), in place (a thread reads only its own velocity)."""
-    i = wp.tid()
-    v[i] = v[i] + clock[CLOCK_DT] * pressure_acceleration_at(i, lists, xp, kappa, fluid_volume, boundary, walls, kern)
+wp.overload(pressure_velocity, {"out": wp.array(dtype=wp.vec4)})
+wp.overload(pressure_velocity, {"out": wp.array(dtype=wp.vec3)})
 
 
 @wp.kernel
@@ -241,8 +231,7 @@ def cold_start(v: wp.array(dtype=wp.vec3), kappa: wp.array(dtype=float), trial: 
     """kappa = 0, so that the first trial velocities are v (padded)."""
     i = wp.tid()
     kappa[i] = 0.0
-    u = v[i]
-    trial[i] = wp.vec4(u[0], u[1], u[2], 0.0)
+    trial[i] = padded(v[i])
 
 
 @wp.kernel(**NEIGHBOUR_LOOP)
@@ -430,7 +419,7 @@ class PressureSolver:
                       device=dev)  # fmt: skip
 
         def iteration():
-            wp.launch(trial_velocity, dim=f.count,
+            wp.launch(pressure_velocity, dim=f.count,
                       inputs=[*self._geometry(), walls, self.clock, kappa, f.v, self.trial], device=dev)  # fmt: skip
             walls.weighted.zero_()  # read above; the update below scatters the new pressures
             update()
@@ -438,5 +427,5 @@ class PressureSolver:
         if cold:  # kappa = 0: the first iteration's trial velocities are v, set by cold_start
             update()
         wp.capture_while(self._keep_going, iteration)
-        wp.launch(apply_pressure, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v],
+        wp.launch(pressure_velocity, dim=f.count, inputs=[*self._geometry(), walls, self.clock, kappa, f.v, f.v],
                   device=dev)  # fmt: skip
