@@ -79,7 +79,7 @@ def build_parser():
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
 
-    p = sub.add_parser("bench", help="time a backend's phases on a device, print them and write JSON")
+    p = sub.add_parser("bench", help="time a backend's phases (or a case's steps) on a device, print them and write JSON")
     p.add_argument("--backend", choices=BACKENDS, default="grid")
     p.add_argument("--size", type=int, default=64, help="grid: cells per side (default 64)")
     p.add_argument("--dim", type=int, choices=(2, 3), default=3, help="grid: 2D or 3D (default 3)")
@@ -87,9 +87,17 @@ def build_parser():
     p.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     p.add_argument("--pressure-solver", choices=("mgpcg", "amg"), default=None, help="grid: force a pressure solver")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="grid: override a value of the benchmark case, e.g. --set grid.narrow_band=off")  # fmt: skip
+                   help="override a value of the benchmark case (grid) or of --case, e.g. --set grid.narrow_band=off")  # fmt: skip
+    p.add_argument("--case", default=None, metavar="CASE",
+                   help="time this case file's steps from --from instead of the flat-water benchmark (docs/bench.md)")
+    p.add_argument("--from", dest="start", type=float, default=None, metavar="T",
+                   help="with --case: simulated time to start timing at, s (default: the first wave's breaking "
+                        "time, else half the duration)")  # fmt: skip
+    p.add_argument("--profile", action="store_true",
+                   help="CUDA only: also time every kernel launch of --steps more steps (Warp's activity timing)")
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
-    p.add_argument("--json", default=None, help="JSON file (default: bench_<backend>_<size>.json here)")
+    p.add_argument("--json", default=None,
+                   help="JSON file (default: bench_<backend>_<size, particles or case name>.json here)")
 
     p = sub.add_parser("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
     p.add_argument("a", help="first output file (NetCDF)")
@@ -183,28 +191,47 @@ def cmd_bench(args):
 
     if args.steps < 1:
         raise UserError(f"--steps {args.steps}: must be at least 1")
+    if args.start is not None and args.case is None:
+        raise UserError("--from: only with --case (the flat-water benchmark starts at t = 0)")
+    if args.case is None and args.backend == "grid" and args.size < 8:
+        raise UserError(f"--size {args.size}: must be at least 8 cells per side")
+    if args.case is None and args.backend == "sph" and args.particles < 1000:
+        raise UserError(f"--particles {args.particles}: must be at least 1000")
+    case = None
+    if args.case is not None:
+        from .case import load_case
+
+        case = load_case(args.case, args.overrides)
+    label = case.name if case else f"{args.dim}d_{args.size}" if args.backend == "grid" else str(args.particles)
+    out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
     device = resolve_device(args.device)
-    if args.backend == "grid":
-        if args.size < 8:
-            raise UserError(f"--size {args.size}: must be at least 8 cells per side")
+    if args.profile:
+        from .profiling import require_cuda
+
+        require_cuda(device)
+    if case is not None:
+        from .scene_bench import bench_scene, format_report
+
+        result = bench_scene(case, args.backend, device, start=args.start, steps=args.steps, profile=args.profile)
+        print(format_report(result))
+    elif args.backend == "grid":
         from .grid.bench import bench_grid, format_report
 
         result = bench_grid(args.size, device, dim=args.dim, steps=args.steps, pressure_solver=args.pressure_solver,
-                            overrides=args.overrides)  # fmt: skip
-        label = f"{args.dim}d_{args.size}"
+                            overrides=args.overrides, profile=args.profile)  # fmt: skip
         print(format_report(result))
     else:
-        if args.particles < 1000:
-            raise UserError(f"--particles {args.particles}: must be at least 1000")
         from .sph.bench import bench_sph
 
-        result = bench_sph(args.particles, device, steps=args.steps)
-        label = str(args.particles)
-        print(json.dumps(result, indent=2))
+        result = bench_sph(args.particles, device, steps=args.steps, profile=args.profile)
+        print(json.dumps({k: v for k, v in result.items() if k != "profile"}, indent=2))
+        if "profile" in result:
+            from .profiling import format_report
+
+            print(format_report(result["profile"]))
         if result["health"] is not None:
             print(f"warning: the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
                   "of a healthy run")  # fmt: skip
-    out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
     out.write_text(json.dumps(result, indent=2))
     print(f"wrote {out}")
     return EXIT_OK

@@ -4,11 +4,18 @@ Runs ``cases/bench_3d.toml`` (or its 2D slice) at N cells per side: a few warm-u
 steps (kernel compilation), then ``steps`` steps with a synchronisation around each
 phase to time it, then the same steps without those synchronisations for the true
 time per step. Reports medians, like the seed paper's table 1, plus the pressure
-solver's iterations and throughput.
+solver's iterations and throughput. The ``output`` phase is one frame's
+``collect_frame``, warmed up once first (its first call loads the surface module) and
+the median of three timed calls.
+
+With ``profile`` (CUDA only) the same solver then runs two more sets of ``steps`` steps
+under Warp's activity timing (``gridwaves.profiling``): as it runs them, and with its
+phases launched kernel by kernel.
 """
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 from pathlib import Path
@@ -16,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from .. import profiling
 from ..case import load_case
 from ..simulation import collect_frame
 from ..surface import Surface
@@ -32,38 +40,65 @@ def bench_case(size, dim, overrides=()):
     return load_case(BENCH_CASE, over + list(overrides))
 
 
-def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=()):
+OUTPUT_REPEATS = 3
+
+
+@contextlib.contextmanager
+def uncaptured(solver):
+    """The solver's phases launched kernel by kernel, not as its recorded graphs (its
+    phase timing mode; the pressure solver's own graphs stay)."""
+    solver.timing = True
+    try:
+        yield
+    finally:
+        solver.timing = False
+
+
+def time_output(solver, case, device, repeats=OUTPUT_REPEATS):
+    """Median s of ``collect_frame`` on the solver's state, after one untimed call that
+    loads the modules and builds the caches a frame uses."""
+    surface = Surface(case, device)
+    collect_frame(solver, surface, case.spec.output.fields)
+    times = []
+    for _ in range(repeats):
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        collect_frame(solver, surface, case.spec.output.fields)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=(), profile=False):
     """Time the solver; returns a JSON-ready dict (milliseconds unless named otherwise)."""
+    if profile:
+        profiling.require_cuda(device)
     extra = [f'grid.pressure_solver="{pressure_solver}"'] if pressure_solver else []
     case = bench_case(size, dim, extra + list(overrides))
-    t0 = time.perf_counter()
-    solver = FlipSolver(case, device)
-    wp.synchronize_device(device)
-    setup = time.perf_counter() - t0
-    dt = dt or 0.5 * case.spec.domain.cell_size / 2.0  # a CFL-bounded step at wave speeds
-    for _ in range(warmup):
-        solver.step(dt)
-    solver.timing = True
-    iterations = []
-    for _ in range(steps):
-        iterations.append(solver.step(dt)["iterations"])
-    solver.timing = False
-    wp.synchronize_device(device)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        solver.step(dt)
-    wp.synchronize_device(device)
-    per_step = (time.perf_counter() - t0) / steps
-    surface = Surface(case, device)
-    solver.velocity()  # first call builds cached masks; time a later frame
-    t0 = time.perf_counter()
-    collect_frame(solver, surface, case.spec.output.fields)
-    output = time.perf_counter() - t0
-    phases = {k: 1e3 * statistics.median(v) for k, v in solver.phase_seconds.items() if v}
-    phases["output"] = 1e3 * output
+    # installed before the solver exists, so that it sees every graph being recorded
+    with profiling.LaunchRecorder() if profile else contextlib.nullcontext() as recorder:
+        t0 = time.perf_counter()
+        solver = FlipSolver(case, device)
+        wp.synchronize_device(device)
+        setup = time.perf_counter() - t0
+        dt = dt or 0.5 * case.spec.domain.cell_size / 2.0  # a CFL-bounded step at wave speeds
+        for _ in range(warmup):
+            solver.step(dt)
+        with uncaptured(solver):
+            iterations = [solver.step(dt)["iterations"] for _ in range(steps)]
+        wp.synchronize_device(device)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            solver.step(dt)
+        wp.synchronize_device(device)
+        per_step = (time.perf_counter() - t0) / steps
+        phases = {k: 1e3 * statistics.median(v) for k, v in solver.phase_seconds.items() if v}
+        phases["output"] = 1e3 * time_output(solver, case, device)
+        kernels = None
+        if profile:
+            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver))
     cells = solver.grid.nx * solver.grid.ny * solver.grid.nz
     pressure_s = phases["pressure"] / 1e3
-    return {
+    result = {
         "backend": "grid",
         "device": str(device),
         "device_name": device.name if device.is_cuda else "cpu",
@@ -84,6 +119,9 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "pressure_iterations_max": max(iterations),
         "pressure_cells_per_s": cells / pressure_s,
     }
+    if kernels is not None:
+        result["profile"] = kernels
+    return result
 
 
 def format_report(r):
@@ -95,7 +133,9 @@ def format_report(r):
     ]
     for k, v in r["phases_ms"].items():
         share = 100 * v / r["phases_sum_ms"] if k != "output" else float("nan")
-        lines.append(f"    {k:<12s} {v:9.3f} ms" + (f"  {share:5.1f}%" if k != "output" else "  (once per frame)"))
+        lines.append(f"    {k:<12s} {v:9.3f} ms" + (f"  {share:5.1f}%" if k != "output" else "  (per frame, warmed up)"))
     lines.append(f"  pressure: {r['pressure_solver']}, {r['pressure_iterations_median']} iterations (max "
                  f"{r['pressure_iterations_max']}), {r['pressure_cells_per_s'] / 1e6:.1f} M cells/s")  # fmt: skip
+    if "profile" in r:
+        lines.append(profiling.format_report(r["profile"]))
     return "\n".join(lines)

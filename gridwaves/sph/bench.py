@@ -23,6 +23,7 @@ import time
 import numpy as np
 import warp as wp
 
+from .. import profiling
 from ..case import Case, validate_raw
 from .neighbours import NeighbourLists
 from .solver import SphSolver
@@ -147,7 +148,30 @@ def bench_warp_example(particles: int, device, steps: int) -> dict:
     return {"particles": int(example.n), "ms_per_substep": ms}
 
 
-def bench_sph(particles: int, device, steps: int = 50) -> dict:
+@contextlib.contextmanager
+def uncaptured(solver: SphSolver):
+    """The solver's steps launched phase by phase, not as its captured graph (its phase
+    timing mode)."""
+    solver.timings = {}
+    try:
+        yield
+    finally:
+        solver.timings = None
+
+
+def bench_sph(particles: int, device, steps: int = 50, profile: bool = False) -> dict:
+    """Time the SPH backend (``_bench_sph``); with ``profile`` (CUDA only) add the per-kernel
+    profile of ``steps`` more steps, as run and phase by phase (``gridwaves.profiling``)."""
+    device = wp.get_device(device)
+    if not profile:
+        return _bench_sph(particles, device, steps)
+    profiling.require_cuda(device)
+    # installed before the solver exists, so that it sees its graph being recorded
+    with profiling.LaunchRecorder() as recorder:
+        return _bench_sph(particles, device, steps, recorder)
+
+
+def _bench_sph(particles: int, device, steps: int, recorder=None) -> dict:
     """Time the SPH backend on a 3D dam break of about ``particles`` particles.
 
     Returns:
@@ -160,7 +184,6 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         neighbour-search comparison, Warp's example_sph ms per substep at the same count
         and the ratio of the two substep times.
     """
-    device = wp.get_device(device)
     case = dam_break_case(particles)
     solver = SphSolver(case, device)
     # what every step of the run went through, so that a time is never quoted for a run
@@ -193,8 +216,9 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
 
     substeps = _times_ms(timed_step, steps, device)
     substep = float(np.median(substeps))
+    kernels = None if recorder is None else profiling.profile_steps(step, steps, recorder, lambda: uncaptured(solver))
     warp_example = bench_warp_example(solver.fluid.count, device, steps)
-    return {
+    result = {
         "device": str(device),
         "particles": solver.fluid.count,
         "boundary_samples": int(solver.boundary.x.shape[0]),
@@ -223,3 +247,6 @@ def bench_sph(particles: int, device, steps: int = 50) -> dict:
         "kernel_support_m": solver.radius,
         "mean_neighbours": float(math.nan if solver.fluid.count == 0 else solver.neighbours.lists.fluid_count.numpy().mean()),
     }
+    if kernels is not None:
+        result["profile"] = kernels
+    return result

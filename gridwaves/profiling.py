@@ -1,0 +1,261 @@
+"""Per-kernel profile of solver steps on a CUDA device (``gridwaves bench --profile``).
+
+Times every launch of a few steps with Warp's CUDA activity timing
+(``wp.timing_begin`` / ``wp.timing_end``, which puts CUDA events around each kernel,
+built-in kernel, copy, memset and graph launch) and aggregates the results per name:
+launches per step, ms per step, median ms per launch.
+
+Bytes are an estimate, not a measurement: while profiling, ``wp.launch`` and
+``wp.capture_launch`` are wrapped by ``LaunchRecorder``, which adds up, for each launch,
+the full size of every array among its arguments (arrays inside struct arguments too),
+each array once. That counts an array a kernel reads and writes once, and one it touches
+only in part (water cells, a band) in full. Achieved GB/s is that estimate over the
+measured time. Launches that do not go through ``wp.launch`` (Warp's own sort, scan and
+reductions) get no estimate.
+
+A graph launch is one timed activity: Warp's timing does not split it into its kernels.
+The recorder keeps what each graph was recorded with (when it was recorded while the
+recorder was installed), so a graph row names the kernels it holds and the launch count
+per step counts a graph as the launches inside it.
+
+Activity timing exists only for CUDA: on the CPU ``require_cuda`` says so.
+"""
+
+from __future__ import annotations
+
+import re
+import statistics
+import weakref
+from collections import Counter, defaultdict
+
+import warp as wp
+
+from .errors import UserError
+
+KERNEL_PREFIX = "forward kernel "
+GRAPH_ACTIVITY = "graph launch"
+HOST_READ = "memcpy DtoH"
+KINDS = {wp.TIMING_KERNEL: "kernel", wp.TIMING_KERNEL_BUILTIN: "builtin", wp.TIMING_MEMCPY: "memcpy",
+         wp.TIMING_MEMSET: "memset", wp.TIMING_GRAPH: "graph"}  # fmt: skip
+
+
+def require_cuda(device):
+    """Raise a UserError unless ``device`` is a CUDA device."""
+    if not device.is_cuda:
+        raise UserError(
+            f"--profile: per-kernel timing uses Warp's CUDA activity timing, which the {device} device does not "
+            "have; run it with --device cuda, or drop --profile for the per-phase times, which work on the CPU"
+        )
+
+
+def array_bytes(value, seen=None):
+    """Bytes of the arrays in one launch argument (a Warp array, or a struct holding arrays),
+    each array counted once per launch (``seen`` holds the pointers already counted)."""
+    seen = set() if seen is None else seen
+    if wp.types.is_array(value):
+        if value.ptr is None or value.ptr in seen:
+            return 0
+        seen.add(value.ptr)
+        return value.size * wp.types.type_size_in_bytes(value.dtype)
+    if hasattr(value, "_ctype"):  # a Warp struct instance: its fields are plain attributes
+        return sum(array_bytes(v, seen) for k, v in vars(value).items() if k != "_ctype")
+    return 0
+
+
+def launch_bytes(args):
+    """Estimated bytes one launch moves: its array arguments' sizes, each array once."""
+    seen = set()
+    return sum(array_bytes(a, seen) for a in args)
+
+
+class LaunchRecorder:
+    """Wraps ``wp.launch``, ``wp.launch_tiled`` and ``wp.capture_launch`` while installed (a context manager):
+    for each kernel launched directly while ``counting``, its launch count and estimated
+    bytes per kernel name; for each CUDA graph recorded meanwhile, the kernels and bytes it holds; and the order
+    of graph launches."""
+
+    def __init__(self):
+        self.direct = defaultdict(lambda: {"launches": 0, "bytes": 0})  # per kernel key
+        self.graph_contents = weakref.WeakKeyDictionary()  # graph -> [(kernel key, bytes), ...]
+        self.graphs_launched = []  # the graphs launched while counting, in order
+        self.counting = False  # direct launches cost a byte count only while timed
+        self._saved = {}
+
+    def _noting(self, launcher):
+        def launch(kernel, dim, inputs=(), outputs=(), *args, device=None, **kwargs):
+            result = launcher(kernel, dim, inputs, outputs, *args, device=device, **kwargs)
+            self._note(kernel, inputs, outputs, device, kwargs.get("stream"))
+            return result
+
+        return launch
+
+    def __enter__(self):
+        self._saved = {name: getattr(wp, name) for name in ("launch", "launch_tiled", "capture_launch")}
+        capture_launch = self._saved["capture_launch"]
+
+        def counted_capture_launch(graph, *args, **kwargs):
+            if self.counting:
+                self.graphs_launched.append(graph)
+            return capture_launch(graph, *args, **kwargs)
+
+        wp.launch = self._noting(self._saved["launch"])
+        wp.launch_tiled = self._noting(self._saved["launch_tiled"])
+        wp.capture_launch = counted_capture_launch
+        return self
+
+    def __exit__(self, *exc):
+        for name, fn in self._saved.items():
+            setattr(wp, name, fn)
+
+    def _note(self, kernel, inputs, outputs, device, stream):
+        dev = wp.get_device(device)
+        # a CUDA graph being recorded on this stream (Warp keeps it in Device.captures)
+        graph = dev.captures.get(stream or dev.stream) if dev.is_cuda and dev.captures else None
+        if graph is not None:
+            self.graph_contents.setdefault(graph, []).append((kernel.key, launch_bytes([*inputs, *outputs])))
+        elif self.counting:
+            entry = self.direct[kernel.key]
+            entry["launches"] += 1
+            entry["bytes"] += launch_bytes([*inputs, *outputs])
+
+
+def kernel_key(activity):
+    """The kernel's name (its ``key``) from Warp's activity name ``forward kernel <key>_<hash>``."""
+    return re.sub(r"_[0-9a-f]{8}$", "", activity.removeprefix(KERNEL_PREFIX))
+
+
+def _graph_label(contents):
+    if not contents:
+        return "graph (contents not recorded)"
+    names = list(dict.fromkeys(name for name, _ in contents))
+    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    return f"graph of {len(contents)} launches: {shown}"
+
+
+def aggregate(results, steps, recorder=None):
+    """The per-name table of ``steps`` steps' timing results.
+
+    Args:
+        results: Warp ``TimingResult``-like objects (``name``, ``filter``, ``elapsed`` in ms), in
+            launch order.
+        steps: how many steps they cover.
+        recorder: the ``LaunchRecorder`` that watched the same steps, for byte estimates and
+            graph contents, or None.
+
+    Returns:
+        dict: ``rows`` (sorted by ms per step, largest first), each with ``name``, ``kind``,
+        ``launches_per_step``, ``ms_per_step``, ``median_ms_per_launch``, ``share`` of the
+        timed total, ``bytes_per_step`` and ``gb_per_s`` (None where no estimate);
+        ``timed_ms_per_step`` (the rows' sum: device time, not wall time);
+        ``launches_per_step`` (kernels and built-ins, a graph counted as the launches it
+        holds), ``graph_launches_per_step``, ``host_reads_per_step`` (device-to-host copies:
+        each one waits for the device, a round trip), ``host_writes_per_step``.
+    """
+    groups = defaultdict(list)
+    kinds = {}
+    launched = list(recorder.graphs_launched) if recorder is not None else []
+    graphs = [r for r in results if r.filter == wp.TIMING_GRAPH]
+    # graph activities and recorded graph launches pair up in order when their counts agree
+    paired = recorder is not None and len(launched) == len(graphs)
+    contents_of = {}
+    g = 0
+    for r in results:
+        name = r.name
+        if r.filter == wp.TIMING_KERNEL:
+            name = kernel_key(name)
+        elif r.filter == wp.TIMING_GRAPH:
+            contents = recorder.graph_contents.get(launched[g]) if paired else None
+            name = _graph_label(contents) if paired else name
+            contents_of[name] = contents
+            g += 1
+        groups[name].append(r.elapsed)
+        kinds[name] = KINDS.get(r.filter, "other")
+
+    rows = []
+    for name, times in groups.items():
+        nbytes = None
+        recorded = recorder.direct.get(name) if recorder is not None and kinds[name] == "kernel" else None
+        # only where every timed launch was recorded (not Warp's own launches of a same-named kernel)
+        if recorded is not None and recorded["launches"] == len(times):
+            nbytes = recorded["bytes"]
+        elif kinds[name] == "graph" and contents_of.get(name):
+            nbytes = len(times) * sum(b for _, b in contents_of[name])
+        total = sum(times)
+        rows.append({
+            "name": name,
+            "kind": kinds[name],
+            "launches_per_step": len(times) / steps,
+            "ms_per_step": total / steps,
+            "median_ms_per_launch": statistics.median(times),
+            "bytes_per_step": None if nbytes is None else nbytes / steps,
+            "gb_per_s": None if nbytes is None or total <= 0 else nbytes / (total * 1e-3) / 1e9,
+        })  # fmt: skip
+    rows.sort(key=lambda row: row["ms_per_step"], reverse=True)
+    timed = sum(row["ms_per_step"] for row in rows)
+    for row in rows:
+        row["share"] = row["ms_per_step"] / timed if timed > 0 else 0.0
+
+    count = Counter(r.filter for r in results)
+    inside = sum(len(contents_of[row["name"]] or ()) * row["launches_per_step"] for row in rows
+                 if row["kind"] == "graph" and contents_of.get(row["name"]))  # fmt: skip
+    return {
+        "steps": steps,
+        "rows": rows,
+        "timed_ms_per_step": timed,
+        "launches_per_step": (count[wp.TIMING_KERNEL] + count[wp.TIMING_KERNEL_BUILTIN]) / steps + inside,
+        "graph_launches_per_step": count[wp.TIMING_GRAPH] / steps,
+        "graph_contents_known": paired or not graphs,
+        "host_reads_per_step": sum(r.name == HOST_READ for r in results) / steps,
+        "host_writes_per_step": sum(r.name == "memcpy HtoD" for r in results) / steps,
+    }
+
+
+def time_steps(step, steps, recorder):
+    """Run ``step()`` ``steps`` times under Warp's activity timing (all CUDA activities),
+    the recorder counting; returns ``aggregate`` of the results."""
+    recorder.direct.clear()
+    recorder.graphs_launched = []
+    recorder.counting = True
+    wp.timing_begin(cuda_filter=wp.TIMING_ALL)
+    try:
+        for _ in range(steps):
+            step()
+    finally:
+        results = wp.timing_end()
+        recorder.counting = False
+    return aggregate(results, steps, recorder)
+
+
+def profile_steps(step, steps, recorder, uncaptured):
+    """The two profiles of ``steps`` steps each: ``as_run`` (steps as the solver runs them,
+    graphs included: the launch, graph and round-trip counts) and ``kernels`` (the same
+    steps inside the ``uncaptured()`` context, where the backend launches its kernels one
+    by one, so that each has its own row)."""
+    as_run = time_steps(step, steps, recorder)
+    with uncaptured():
+        kernels = time_steps(step, steps, recorder)
+    return {"as_run": as_run, "kernels": kernels}
+
+
+def format_profile(profile, title, limit=40):
+    """The profile as a text table, largest ms per step first (``limit`` rows at most)."""
+    lines = [
+        f"  {title}: {profile['timed_ms_per_step']:.3f} ms of device activity per step over {profile['steps']} "
+        f"steps; {profile['launches_per_step']:.1f} launches, {profile['graph_launches_per_step']:.1f} graph "
+        f"launches, {profile['host_reads_per_step']:.1f} host reads (round trips) per step",
+        f"    {'ms/step':>9s} {'share':>6s} {'launches':>9s} {'ms/launch':>10s} {'MB/step':>9s} {'GB/s':>7s}  name",
+    ]
+    for row in profile["rows"][:limit]:
+        mb = "-" if row["bytes_per_step"] is None else f"{row['bytes_per_step'] / 1e6:9.2f}"
+        gbs = "-" if row["gb_per_s"] is None else f"{row['gb_per_s']:7.1f}"
+        lines.append(f"    {row['ms_per_step']:9.4f} {100 * row['share']:5.1f}% {row['launches_per_step']:9.2f} "
+                     f"{row['median_ms_per_launch']:10.5f} {mb:>9s} {gbs:>7s}  {row['name']} ({row['kind']})")  # fmt: skip
+    if len(profile["rows"]) > limit:
+        lines.append(f"    ... {len(profile['rows']) - limit} more rows in the JSON")
+    return "\n".join(lines)
+
+
+def format_report(profile):
+    """Both profiles of ``profile_steps`` as text: the as-run summary, then the kernel table."""
+    return "\n".join([format_profile(profile["as_run"], "as run (a graph is one row)", limit=12),
+                      format_profile(profile["kernels"], "kernel by kernel", limit=40)])  # fmt: skip
