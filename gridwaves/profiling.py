@@ -23,6 +23,8 @@ Activity timing exists only for CUDA: on the CPU ``require_cuda`` says so.
 
 from __future__ import annotations
 
+import contextlib
+import inspect
 import re
 import statistics
 import weakref
@@ -46,6 +48,16 @@ def require_cuda(device):
             f"--profile: per-kernel timing uses Warp's CUDA activity timing, which the {device} device does not "
             "have; run it with --device cuda, or drop --profile for the per-phase times, which work on the CPU"
         )
+
+
+def recorder(profile, device):
+    """What a bench installs before it builds the solver, so that it sees every graph being
+    recorded: a ``LaunchRecorder`` when ``profile`` (a UserError unless ``device`` is a CUDA
+    device), else a context that does nothing (and gives None)."""
+    if not profile:
+        return contextlib.nullcontext()
+    require_cuda(device)
+    return LaunchRecorder()
 
 
 def array_bytes(value, seen=None):
@@ -82,15 +94,16 @@ class LaunchRecorder:
         self._saved = {}
 
     def _noting(self, launcher):
-        def launch(kernel, dim, inputs=(), outputs=(), *args, device=None, **kwargs):
-            result = launcher(kernel, dim, inputs, outputs, *args, device=device, **kwargs)
-            self._note(kernel, inputs, outputs, device, kwargs.get("stream"))
+        def launch(*args, **kwargs):
+            result = launcher(*args, **kwargs)
+            self._note(args, kwargs)
             return result
 
         return launch
 
     def __enter__(self):
         self._saved = {name: getattr(wp, name) for name in ("launch", "launch_tiled", "capture_launch")}
+        self._signature = inspect.signature(self._saved["launch"])  # launch_tiled takes the same
         capture_launch = self._saved["capture_launch"]
 
         def counted_capture_launch(graph, *args, **kwargs):
@@ -107,16 +120,24 @@ class LaunchRecorder:
         for name, fn in self._saved.items():
             setattr(wp, name, fn)
 
-    def _note(self, kernel, inputs, outputs, device, stream):
-        dev = wp.get_device(device)
+    def _note(self, args, kwargs):
+        # the quick way out for the untimed steps: nothing counted, nothing being recorded
+        if not self.counting and not wp.get_device(kwargs.get("device")).captures:
+            return
+        call = self._signature.bind(*args, **kwargs).arguments  # wp.launch's parameters by name
+        dev = wp.get_device(call.get("device"))
         # a CUDA graph being recorded on this stream (Warp keeps it in Device.captures)
-        graph = dev.captures.get(stream or dev.stream) if dev.is_cuda and dev.captures else None
+        graph = dev.captures.get(call.get("stream") or dev.stream) if dev.is_cuda and dev.captures else None
+        if graph is None and not self.counting:
+            return
+        kernel = call["kernel"]
+        nbytes = launch_bytes([*call.get("inputs", ()), *call.get("outputs", ())])
         if graph is not None:
-            self.graph_contents.setdefault(graph, []).append((kernel.key, launch_bytes([*inputs, *outputs])))
-        elif self.counting:
+            self.graph_contents.setdefault(graph, []).append((kernel.key, nbytes))
+        else:
             entry = self.direct[kernel.key]
             entry["launches"] += 1
-            entry["bytes"] += launch_bytes([*inputs, *outputs])
+            entry["bytes"] += nbytes
 
 
 def kernel_key(activity):

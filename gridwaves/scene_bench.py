@@ -11,7 +11,6 @@ does them, but no frame output and no gauges. The steps before the start are the
 
 from __future__ import annotations
 
-import contextlib
 import importlib
 import math
 import statistics
@@ -69,11 +68,8 @@ def bench_scene(case, backend, device, start=None, steps=20, profile=False):
         start, why = default_start(case)
     if not 0.0 <= start < duration:
         raise UserError(f"--from {start:g}: must be at least 0 s and before the case's duration, {duration:g} s")
-    if profile:
-        profiling.require_cuda(device)
     max_dt = case.spec.time.max_dt
-    # installed before the solver exists, so that it sees every graph being recorded
-    with profiling.LaunchRecorder() if profile else contextlib.nullcontext() as recorder:
+    with profiling.recorder(profile, device) as recorder:
         solver = make_solver(case, backend, device)
         t0 = time.perf_counter()
         while solver.time < start - 1e-9 * max(1.0, start):

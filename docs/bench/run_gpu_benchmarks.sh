@@ -1,11 +1,20 @@
 #!/usr/bin/env bash
 # The benchmarks quoted in the README, as run on the GPU machine (one H100 or H200).
-# Usage: docs/bench/run_gpu_benchmarks.sh OUTDIR [grid|sph|all]   (gridwaves importable, a CUDA device)
+# Usage: docs/bench/run_gpu_benchmarks.sh OUTDIR [grid|sph|all|profile|scenes]   (gridwaves importable, a CUDA device)
+# profile: the per-kernel tables of the 3D grid benchmark; scenes: blocks_3d over its breaking phase (docs/bench.md)
 set -uo pipefail
 out=${1:?give an output folder}
 what=${2:-all}
 mkdir -p "$out"
 g="python -m gridwaves"
+if [ "$what" = profile ]; then
+  for n in 128 256; do timeout 400 $g bench --backend grid --size "$n" --steps 20 --profile --json "$out/grid_3d_${n}_profile.json" | tail -60; done
+  exit 0
+fi
+if [ "$what" = scenes ]; then
+  timeout 580 $g bench --backend grid --case cases/blocks_3d.toml --steps 50 --json "$out/grid_blocks_3d_case.json"
+  exit 0
+fi
 if [ "$what" != sph ]; then
   # pressure-solver iterations under refinement (2D), then the 3D grid solver per phase
   for n in 64 128 256; do timeout 120 $g bench --backend grid --dim 2 --size "$n" --steps 10 --json "$out/grid_2d_$n.json" | tail -2; done

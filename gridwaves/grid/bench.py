@@ -30,6 +30,7 @@ from ..surface import Surface
 from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
+OUTPUT_REPEATS = 3  # timed frames of the output phase (after one untimed)
 
 
 def bench_case(size, dim, overrides=()):
@@ -38,9 +39,6 @@ def bench_case(size, dim, overrides=()):
     if dim == 2:
         over += ["domain.dimensions=2", "domain.width=0.0", "wave.0.direction=0.0"]
     return load_case(BENCH_CASE, over + list(overrides))
-
-
-OUTPUT_REPEATS = 3
 
 
 @contextlib.contextmanager
@@ -70,12 +68,9 @@ def time_output(solver, case, device, repeats=OUTPUT_REPEATS):
 
 def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=(), profile=False):
     """Time the solver; returns a JSON-ready dict (milliseconds unless named otherwise)."""
-    if profile:
-        profiling.require_cuda(device)
     extra = [f'grid.pressure_solver="{pressure_solver}"'] if pressure_solver else []
     case = bench_case(size, dim, extra + list(overrides))
-    # installed before the solver exists, so that it sees every graph being recorded
-    with profiling.LaunchRecorder() if profile else contextlib.nullcontext() as recorder:
+    with profiling.recorder(profile, device) as recorder:
         t0 = time.perf_counter()
         solver = FlipSolver(case, device)
         wp.synchronize_device(device)

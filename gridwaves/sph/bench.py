@@ -163,11 +163,7 @@ def bench_sph(particles: int, device, steps: int = 50, profile: bool = False) ->
     """Time the SPH backend (``_bench_sph``); with ``profile`` (CUDA only) add the per-kernel
     profile of ``steps`` more steps, as run and phase by phase (``gridwaves.profiling``)."""
     device = wp.get_device(device)
-    if not profile:
-        return _bench_sph(particles, device, steps)
-    profiling.require_cuda(device)
-    # installed before the solver exists, so that it sees its graph being recorded
-    with profiling.LaunchRecorder() as recorder:
+    with profiling.recorder(profile, device) as recorder:
         return _bench_sph(particles, device, steps, recorder)
 
 
