@@ -79,7 +79,7 @@ def build_parser():
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
 
-    p = sub.add_parser("bench", help="time a backend's phases (or a case's steps) on a device, print them and write JSON")
+    p = sub.add_parser("bench", help="time a backend's phases, or a case's steps, on a device; print them, write JSON")
     p.add_argument("--backend", choices=BACKENDS, default="grid")
     p.add_argument("--size", type=int, default=64, help="grid: cells per side (default 64)")
     p.add_argument("--dim", type=int, choices=(2, 3), default=3, help="grid: 2D or 3D (default 3)")
@@ -87,9 +87,10 @@ def build_parser():
     p.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     p.add_argument("--pressure-solver", choices=("mgpcg", "amg"), default=None, help="grid: force a pressure solver")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a value of the benchmark case (grid) or of --case, e.g. --set grid.narrow_band=off")  # fmt: skip
+                   help="override a value of the benchmark case or of --case, e.g. --set grid.narrow_band=off")  # fmt: skip
     p.add_argument("--case", default=None, metavar="CASE",
-                   help="time this case file's steps from --from instead of the flat-water benchmark (docs/bench.md)")
+                   help="time this case file's steps from --from instead of the flat-water benchmark; --size, --dim "
+                        "and --particles do not apply (docs/bench.md)")  # fmt: skip
     p.add_argument("--from", dest="start", type=float, default=None, metavar="T",
                    help="with --case: simulated time to start timing at, s (default: the first wave's breaking "
                         "time, else half the duration)")  # fmt: skip
@@ -197,11 +198,14 @@ def cmd_bench(args):
         raise UserError(f"--size {args.size}: must be at least 8 cells per side")
     if args.case is None and args.backend == "sph" and args.particles < 1000:
         raise UserError(f"--particles {args.particles}: must be at least 1000")
+    if args.case is None and args.backend == "sph" and args.overrides:
+        raise UserError("--set: the SPH benchmark's dam break takes no overrides; time a case of yours with --case")
     case = None
     if args.case is not None:
         from .case import load_case
 
-        case = load_case(args.case, args.overrides)
+        solver = [f'grid.pressure_solver="{args.pressure_solver}"'] if args.pressure_solver else []
+        case = load_case(args.case, solver + args.overrides)
     label = case.name if case else f"{args.dim}d_{args.size}" if args.backend == "grid" else str(args.particles)
     out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
     device = resolve_device(args.device)

@@ -145,12 +145,13 @@ def kernel_key(activity):
     return re.sub(r"_[0-9a-f]{8}$", "", activity.removeprefix(KERNEL_PREFIX))
 
 
-def _graph_label(contents):
+def _graph_label(number, contents):
+    """A graph's row name: its number in order of first launch, and what it holds."""
     if not contents:
-        return "graph (contents not recorded)"
+        return f"graph {number} (contents not recorded)"
     names = list(dict.fromkeys(name for name, _ in contents))
     shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
-    return f"graph of {len(contents)} launches: {shown}"
+    return f"graph {number}, {len(contents)} launches: {shown}"
 
 
 def aggregate(results, steps, recorder=None):
@@ -170,7 +171,8 @@ def aggregate(results, steps, recorder=None):
         ``timed_ms_per_step`` (the rows' sum: device time, not wall time);
         ``launches_per_step`` (kernels and built-ins, a graph counted as the launches it
         holds), ``graph_launches_per_step``, ``host_reads_per_step`` (device-to-host copies:
-        each one waits for the device, a round trip), ``host_writes_per_step``.
+        each one waits for the device, a round trip), ``host_writes_per_step``; ``graphs``:
+        for each graph row, the kernels recorded into it and how often.
     """
     groups = defaultdict(list)
     kinds = {}
@@ -178,15 +180,21 @@ def aggregate(results, steps, recorder=None):
     graphs = [r for r in results if r.filter == wp.TIMING_GRAPH]
     # graph activities and recorded graph launches pair up in order when their counts agree
     paired = recorder is not None and len(launched) == len(graphs)
-    contents_of = {}
+    contents_of, numbered = {}, []
     g = 0
     for r in results:
         name = r.name
         if r.filter == wp.TIMING_KERNEL:
             name = kernel_key(name)
-        elif r.filter == wp.TIMING_GRAPH:
-            contents = recorder.graph_contents.get(launched[g]) if paired else None
-            name = _graph_label(contents) if paired else name
+        elif r.filter == wp.TIMING_GRAPH and paired:
+            # one row per graph: the pressure and density solves' graphs hold the same kernels
+            graph = launched[g]
+            number = next((i for i, seen in enumerate(numbered) if seen is graph), None)
+            if number is None:
+                number = len(numbered)
+                numbered.append(graph)
+            contents = recorder.graph_contents.get(graph)
+            name = _graph_label(number + 1, contents)
             contents_of[name] = contents
             g += 1
         groups[name].append(r.elapsed)
@@ -228,6 +236,7 @@ def aggregate(results, steps, recorder=None):
         "graph_contents_known": paired or not graphs,
         "host_reads_per_step": sum(r.name == HOST_READ for r in results) / steps,
         "host_writes_per_step": sum(r.name == "memcpy HtoD" for r in results) / steps,
+        "graphs": {name: dict(Counter(k for k, _ in contents)) for name, contents in contents_of.items() if contents},
     }
 
 
@@ -269,8 +278,9 @@ def format_profile(profile, title, limit=40):
     for row in profile["rows"][:limit]:
         mb = "-" if row["bytes_per_step"] is None else f"{row['bytes_per_step'] / 1e6:9.2f}"
         gbs = "-" if row["gb_per_s"] is None else f"{row['gb_per_s']:7.1f}"
-        lines.append(f"    {row['ms_per_step']:9.4f} {100 * row['share']:5.1f}% {row['launches_per_step']:9.2f} "
-                     f"{row['median_ms_per_launch']:10.5f} {mb:>9s} {gbs:>7s}  {row['name']} ({row['kind']})")  # fmt: skip
+        numbers = f"{row['ms_per_step']:9.4f} {100 * row['share']:5.1f}% {row['launches_per_step']:9.2f}"
+        name = f"{row['name']} ({row['kind']})"
+        lines.append(f"    {numbers} {row['median_ms_per_launch']:10.5f} {mb:>9s} {gbs:>7s}  {name}")
     if len(profile["rows"]) > limit:
         lines.append(f"    ... {len(profile['rows']) - limit} more rows in the JSON")
     return "\n".join(lines)

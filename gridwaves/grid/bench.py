@@ -128,7 +128,8 @@ def format_report(r):
     ]
     for k, v in r["phases_ms"].items():
         share = 100 * v / r["phases_sum_ms"] if k != "output" else float("nan")
-        lines.append(f"    {k:<12s} {v:9.3f} ms" + (f"  {share:5.1f}%" if k != "output" else "  (per frame, warmed up)"))
+        note = f"  {share:5.1f}%" if k != "output" else "  (a frame's arrays, warmed up)"
+        lines.append(f"    {k:<12s} {v:9.3f} ms" + note)
     lines.append(f"  pressure: {r['pressure_solver']}, {r['pressure_iterations_median']} iterations (max "
                  f"{r['pressure_iterations_max']}), {r['pressure_cells_per_s'] / 1e6:.1f} M cells/s")  # fmt: skip
     if "profile" in r:

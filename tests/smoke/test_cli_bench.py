@@ -44,6 +44,7 @@ def test_default_start_is_the_first_breaking_time_else_half_the_duration():
         (["--from", "0.5"], "only with --case"),
         (["--case", str(CASES / "plunging_2d.toml"), "--from", "5.0"], "before the case's duration, 3 s"),
         (["--steps", "0"], "--steps 0"),
+        (["--backend", "sph", "--set", "time.cfl=0.5"], "with --case"),
     ],
 )
 def test_bench_input_errors_exit_2_with_a_message(args, message, tmp_path, capsys):

@@ -47,7 +47,7 @@ def test_rows_per_kernel_sorted_by_time_with_bytes_and_bandwidth():
     p = aggregate(two_steps(), 2, recorded(graph))
     names = [r["name"] for r in p["rows"]]
     assert names[0] == "splat"  # 2 ms a step, the largest
-    assert names[1].startswith("graph of 2 launches: apply_stencil, cg_update_p")
+    assert names[1] == "graph 1, 2 launches: apply_stencil, cg_update_p"
     assert names[2:] == ["tiny", "memcpy DtoH"]
     splat, graph_row, tiny, read = p["rows"]
     assert splat["launches_per_step"] == 1 and splat["ms_per_step"] == pytest.approx(2.0)
@@ -67,6 +67,17 @@ def test_counts_a_graph_as_the_launches_it_holds_and_reads_as_round_trips():
     assert p["launches_per_step"] == pytest.approx(4 + 2)  # 4 direct kernels + 2 inside the graph
     assert p["graph_launches_per_step"] == 1 and p["graph_contents_known"]
     assert p["host_reads_per_step"] == 1 and p["host_writes_per_step"] == 0
+    assert p["graphs"] == {"graph 1, 2 launches: apply_stencil, cg_update_p": {"apply_stencil": 1, "cg_update_p": 1}}
+
+
+def test_graphs_holding_the_same_kernels_keep_rows_of_their_own():
+    first, second = FakeGraph(), FakeGraph()
+    rec = recorded(first)
+    rec.graph_contents[second] = rec.graph_contents[first]
+    rec.graphs_launched = [first, second]
+    rows = {r["name"]: r for r in aggregate(two_steps(), 2, rec)["rows"]}
+    assert rows["graph 1, 2 launches: apply_stencil, cg_update_p"]["launches_per_step"] == 0.5
+    assert rows["graph 2, 2 launches: apply_stencil, cg_update_p"]["launches_per_step"] == 0.5
 
 
 def test_without_a_recorder_rows_keep_names_and_have_no_bytes():
