@@ -217,6 +217,7 @@ def cmd_bench(args):
         from .scene_bench import bench_scene, format_report
 
         result = bench_scene(case, args.backend, device, start=args.start, steps=args.steps, profile=args.profile)
+        result["set"] = list(args.overrides)
         print(format_report(result))
     elif args.backend == "grid":
         from .grid.bench import bench_grid, format_report

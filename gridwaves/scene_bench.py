@@ -94,6 +94,8 @@ def bench_scene(case, backend, device, start=None, steps=20, profile=False):
     result = {
         "backend": backend,
         "case": case.name,
+        "dimensions": case.spec.domain.dimensions,
+        "cell_size_m": case.spec.domain.cell_size,
         "device": str(device),
         "device_name": device.name if device.is_cuda else "cpu",
         "start_s": start,

@@ -17,6 +17,7 @@ def test_case_bench_times_steps_from_the_start_it_was_given(tmp_path, capsys):
     assert status == 0
     r = json.loads(out.read_text())
     assert r["backend"] == "grid" and r["case"] == "plunging_2d" and r["steps"] == 3
+    assert r["cell_size_m"] == 0.04 and r["set"] == ["domain.cell_size=0.04"]
     assert r["start_s"] == 0.05 and r["start_from"] == "--from"
     assert r["timed_from_s"] == pytest.approx(0.05)
     assert r["warmup_steps"] >= 3
