@@ -5,8 +5,8 @@ Times every launch of a few steps with Warp's CUDA activity timing
 built-in kernel, copy, memset and graph launch) and aggregates the results per name:
 launches per step, ms per step, median ms per launch.
 
-Bytes are an estimate, not a measurement: while profiling, ``wp.launch`` and
-``wp.capture_launch`` are wrapped by ``LaunchRecorder``, which adds up, for each launch,
+Bytes are an estimate, not a measurement: while profiling, Warp's launch and capture
+functions are wrapped by ``LaunchRecorder``, which adds up, for each launch,
 the full size of every array among its arguments (arrays inside struct arguments too),
 each array once. That counts an array a kernel reads and writes once, and one it touches
 only in part (water cells, a band) in full. Achieved GB/s is that estimate over the
@@ -16,7 +16,7 @@ reductions) get no estimate.
 A graph launch is one timed activity: Warp's timing does not split it into its kernels.
 The recorder keeps what each graph was recorded with (when it was recorded while the
 recorder was installed), so a graph row names the kernels it holds and the launch count
-per step counts a graph as the launches inside it.
+per step counts a graph as the launches inside it (a conditional loop's body once).
 
 Activity timing exists only for CUDA: on the CPU ``require_cuda`` says so.
 """
@@ -81,59 +81,69 @@ def launch_bytes(args):
 
 
 class LaunchRecorder:
-    """Wraps ``wp.launch``, ``wp.launch_tiled`` and ``wp.capture_launch`` while installed (a context manager):
-    for each kernel launched directly while ``counting``, its launch count and estimated
-    bytes per kernel name; for each CUDA graph recorded meanwhile, the kernels and bytes it holds; and the order
-    of graph launches."""
+    """Wraps Warp's launch and capture functions while installed (a context manager).
+
+    It keeps, for each kernel launched directly while ``counting``, its launch count and
+    estimated bytes (per kernel name); for each graph recorded meanwhile (between
+    ``wp.capture_begin`` and ``wp.capture_end``, which ``wp.ScopedCapture`` calls), the
+    kernels and bytes launched into it; and the graphs launched while ``counting``, in order.
+    """
+
+    WRAPPED = ("launch", "launch_tiled", "capture_begin", "capture_end", "capture_launch")
 
     def __init__(self):
         self.direct = defaultdict(lambda: {"launches": 0, "bytes": 0})  # per kernel key
         self.graph_contents = weakref.WeakKeyDictionary()  # graph -> [(kernel key, bytes), ...]
-        self.graphs_launched = []  # the graphs launched while counting, in order
+        self.graphs_launched = []
         self.counting = False  # direct launches cost a byte count only while timed
+        self._recording = []  # the launches of each capture under way, innermost last
         self._saved = {}
 
-    def _noting(self, launcher):
-        def launch(*args, **kwargs):
-            result = launcher(*args, **kwargs)
-            self._note(args, kwargs)
+    def __enter__(self):
+        saved = self._saved = {name: getattr(wp, name) for name in self.WRAPPED}
+        signature = inspect.signature(saved["launch"])  # launch_tiled takes the same arguments
+
+        def noting(launcher):
+            def launch(*args, **kwargs):
+                result = launcher(*args, **kwargs)
+                if self._recording or self.counting:
+                    self._note(signature.bind(*args, **kwargs).arguments)
+                return result
+
+            return launch
+
+        def capture_begin(*args, **kwargs):
+            result = saved["capture_begin"](*args, **kwargs)
+            self._recording.append([])
             return result
 
-        return launch
+        def capture_end(*args, **kwargs):
+            try:
+                graph = saved["capture_end"](*args, **kwargs)
+            finally:
+                launches = self._recording.pop() if self._recording else []
+            self.graph_contents[graph] = launches
+            return graph
 
-    def __enter__(self):
-        self._saved = {name: getattr(wp, name) for name in ("launch", "launch_tiled", "capture_launch")}
-        self._signature = inspect.signature(self._saved["launch"])  # launch_tiled takes the same
-        capture_launch = self._saved["capture_launch"]
-
-        def counted_capture_launch(graph, *args, **kwargs):
+        def capture_launch(graph, *args, **kwargs):
             if self.counting:
                 self.graphs_launched.append(graph)
-            return capture_launch(graph, *args, **kwargs)
+            return saved["capture_launch"](graph, *args, **kwargs)
 
-        wp.launch = self._noting(self._saved["launch"])
-        wp.launch_tiled = self._noting(self._saved["launch_tiled"])
-        wp.capture_launch = counted_capture_launch
+        wp.launch, wp.launch_tiled = noting(saved["launch"]), noting(saved["launch_tiled"])
+        wp.capture_begin, wp.capture_end, wp.capture_launch = capture_begin, capture_end, capture_launch
         return self
 
     def __exit__(self, *exc):
         for name, fn in self._saved.items():
             setattr(wp, name, fn)
 
-    def _note(self, args, kwargs):
-        # the quick way out for the untimed steps: nothing counted, nothing being recorded
-        if not self.counting and not wp.get_device(kwargs.get("device")).captures:
-            return
-        call = self._signature.bind(*args, **kwargs).arguments  # wp.launch's parameters by name
-        dev = wp.get_device(call.get("device"))
-        # a CUDA graph being recorded on this stream (Warp keeps it in Device.captures)
-        graph = dev.captures.get(call.get("stream") or dev.stream) if dev.is_cuda and dev.captures else None
-        if graph is None and not self.counting:
-            return
+    def _note(self, call):
+        """One launch, from ``wp.launch``'s arguments by name."""
         kernel = call["kernel"]
         nbytes = launch_bytes([*call.get("inputs", ()), *call.get("outputs", ())])
-        if graph is not None:
-            self.graph_contents.setdefault(graph, []).append((kernel.key, nbytes))
+        if self._recording:
+            self._recording[-1].append((kernel.key, nbytes))
         else:
             entry = self.direct[kernel.key]
             entry["launches"] += 1

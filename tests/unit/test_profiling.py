@@ -130,6 +130,26 @@ def test_recorder_counts_direct_launches_and_restores_warp(cpu):
     assert x.numpy()[0] == 4.0  # the wrapped launches ran
 
 
+def test_recorder_keeps_what_a_graph_holds_and_counts_its_launches(cpu):
+    x = wp.zeros(16, dtype=float, device=cpu)
+    pair = Pair()
+    pair.left = wp.ones(16, dtype=float, device=cpu)
+    pair.right = wp.zeros(16, dtype=wp.int8, device=cpu)
+    wp.load_module(add_one.module, device=cpu)
+    with LaunchRecorder() as rec:
+        with wp.ScopedCapture(device=cpu) as capture:  # a CPU graph: Warp runs nothing yet
+            for _ in range(2):
+                wp.launch(add_one, dim=16, inputs=[x, pair], device=cpu)
+        rec.counting = True
+        for _ in range(3):
+            wp.capture_launch(capture.graph)
+    assert rec.graph_contents[capture.graph] == [("add_one", 144), ("add_one", 144)]
+    assert rec.graphs_launched == [capture.graph] * 3
+    assert not rec.direct  # launched inside the graph, not directly
+    assert x.numpy()[0] == 6.0
+    assert wp.capture_begin is rec._saved["capture_begin"]
+
+
 def test_profile_needs_cuda(cpu):
     with pytest.raises(UserError, match="--device cuda"):
         require_cuda(cpu)
