@@ -266,12 +266,20 @@ def time_steps(step, steps, recorder):
     return aggregate(results, steps, recorder)
 
 
-def profile_steps(step, steps, recorder, uncaptured):
+def profile_steps(step, steps, recorder, uncaptured, device):
     """The two profiles of ``steps`` steps each: ``as_run`` (steps as the solver runs them,
     graphs included: the launch, graph and round-trip counts) and ``kernels`` (the same
     steps inside the ``uncaptured()`` context, where the backend launches its kernels one
-    by one, so that each has its own row)."""
-    as_run = time_steps(step, steps, recorder)
+    by one, so that each has its own row).
+
+    The as-run steps are also the CUDA profiler's range (``wp.cuda_profiler_start``), so
+    that ``nsys profile --capture-range=cudaProfilerApi --cuda-graph-trace=node`` traces
+    them alone, kernels inside graphs included."""
+    wp.cuda_profiler_start(device)
+    try:
+        as_run = time_steps(step, steps, recorder)
+    finally:
+        wp.cuda_profiler_stop(device)
     with uncaptured():
         kernels = time_steps(step, steps, recorder)
     return {"as_run": as_run, "kernels": kernels}

@@ -89,7 +89,7 @@ def bench_scene(case, backend, device, start=None, steps=20, profile=False):
         if profile:
             uncaptured = importlib.import_module(f"{BACKENDS[backend]}.bench").uncaptured
             kernels = profiling.profile_steps(lambda: _step(solver, max_dt), steps, recorder,
-                                              lambda: uncaptured(solver))  # fmt: skip
+                                              lambda: uncaptured(solver), device)  # fmt: skip
     simulated = sum(dts)
     result = {
         "backend": backend,

@@ -90,7 +90,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         phases["output"] = 1e3 * time_output(solver, case, device)
         kernels = None
         if profile:
-            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver))
+            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver),
+                                             device)  # fmt: skip
     cells = solver.grid.nx * solver.grid.ny * solver.grid.nz
     pressure_s = phases["pressure"] / 1e3
     result = {

@@ -212,7 +212,9 @@ def _bench_sph(particles: int, device, steps: int, recorder=None) -> dict:
 
     substeps = _times_ms(timed_step, steps, device)
     substep = float(np.median(substeps))
-    kernels = None if recorder is None else profiling.profile_steps(step, steps, recorder, lambda: uncaptured(solver))
+    kernels = None
+    if recorder is not None:
+        kernels = profiling.profile_steps(step, steps, recorder, lambda: uncaptured(solver), device)
     warp_example = bench_warp_example(solver.fluid.count, device, steps)
     result = {
         "device": str(device),
