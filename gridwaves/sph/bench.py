@@ -199,11 +199,10 @@ def _bench_sph(particles: int, device, steps: int, recorder=None) -> dict:
 
     for _ in range(WARMUP_STEPS):
         step()
-    solver.timings = {}
-    for _ in range(steps):
-        step()
-    phases = {name: float(np.median(ms)) * (len(ms) // steps) for name, ms in solver.timings.items()}
-    solver.timings = None
+    with uncaptured(solver):
+        for _ in range(steps):
+            step()
+        phases = {name: float(np.median(ms)) * (len(ms) // steps) for name, ms in solver.timings.items()}
 
     stats = []
 
