@@ -2,6 +2,7 @@
 per kernel with byte estimates (fake results: activity timing needs a CUDA device), the
 byte estimate of a launch's arrays, and the recorder's wrapping of ``wp.launch``."""
 
+import contextlib
 import json
 from types import SimpleNamespace
 
@@ -9,7 +10,7 @@ import pytest
 import warp as wp
 
 from gridwaves.errors import UserError
-from gridwaves.profiling import LaunchRecorder, aggregate, format_profile, launch_bytes, require_cuda
+from gridwaves.profiling import LaunchRecorder, aggregate, format_profile, launch_bytes, profile_steps, require_cuda
 
 
 def activity(name, flag, ms):
@@ -148,6 +149,46 @@ def test_recorder_keeps_what_a_graph_holds_and_counts_its_launches(cpu):
     assert not rec.direct  # launched inside the graph, not directly
     assert x.numpy()[0] == 6.0
     assert wp.capture_begin is rec._saved["capture_begin"]
+
+
+def test_profile_steps_pairs_warps_results_with_what_was_launched(cpu, monkeypatch):
+    """Both profiles, with Warp's timing faked (there is none on the CPU): each step launches
+    add_one directly and a graph of two add_one launches."""
+    x = wp.zeros(16, dtype=float, device=cpu)
+    pair = Pair()
+    pair.left = wp.ones(16, dtype=float, device=cpu)
+    pair.right = wp.zeros(16, dtype=wp.int8, device=cpu)
+    wp.load_module(add_one.module, device=cpu)
+    steps = []
+    fake = [activity("forward kernel add_one_12345678", wp.TIMING_KERNEL, 0.001),
+            activity("graph launch", wp.TIMING_GRAPH, 0.002)]  # fmt: skip
+    monkeypatch.setattr(wp, "timing_begin", lambda cuda_filter: steps.clear())
+    monkeypatch.setattr(wp, "timing_end", lambda: fake * len(steps))
+    modes = []
+
+    @contextlib.contextmanager
+    def uncaptured():
+        modes.append("uncaptured")
+        yield
+
+    with LaunchRecorder() as rec:
+        with wp.ScopedCapture(device=cpu) as capture:
+            for _ in range(2):
+                wp.launch(add_one, dim=16, inputs=[x, pair], device=cpu)
+
+        def step():
+            steps.append(1)
+            wp.launch(add_one, dim=16, inputs=[x, pair], device=cpu)
+            wp.capture_launch(capture.graph)
+
+        p = profile_steps(step, 4, rec, uncaptured, cpu)
+    assert modes == ["uncaptured"]
+    for profile in p["as_run"], p["kernels"]:
+        assert profile["steps"] == 4 and profile["launches_per_step"] == 3  # 1 direct + 2 in the graph
+        rows = {r["name"]: r for r in profile["rows"]}
+        assert rows["add_one"]["bytes_per_step"] == 144 and rows["add_one"]["gb_per_s"] == pytest.approx(0.144)
+        assert rows["graph 1, 2 launches: add_one"]["bytes_per_step"] == 288
+    assert x.numpy()[0] == 8 * 3.0  # every step ran its three launches
 
 
 def test_profile_needs_cuda(cpu):
