@@ -10,3 +10,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 __version__ = "0.1.0"
+
+__all__ = ["Simulation", "__version__"]
+
+
+def __getattr__(name):
+    # Simulation imports Warp; ``import gridwaves`` (the CLI's --help, case checks) stays light
+    if name == "Simulation":
+        from .simulation import Simulation
+
+        return Simulation
+    raise AttributeError(f"module 'gridwaves' has no attribute {name!r}")

@@ -21,7 +21,7 @@ from . import __version__
 from .errors import UserError
 from .waves import Wave
 
-FORMAT = 2
+FORMAT = 3
 
 
 def checkpoint_path(out_path):

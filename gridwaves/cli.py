@@ -159,7 +159,7 @@ def cmd_run(args):
         raise UserError("--checkpoint-every and --max-retries must be >= 0")
     if args.resume is not None and not Path(args.out or out).exists():
         raise UserError(f"--resume: output file {out} not found; give the interrupted run's file with --out")
-    from .simulation import Interrupted, run_case
+    from .run import Interrupted, run_case
 
     try:
         run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,

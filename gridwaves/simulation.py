@@ -1,211 +1,41 @@
-"""Runs a case on a backend: the one time loop shared by every solver.
+"""``gridwaves.Simulation``: a case on a backend, advanced by one loop for every solver.
 
-A backend is a package with a ``make_solver(case, device)`` function returning an
-object with this interface (the loop knows nothing else about it):
+A simulation owns a solver (the interface of ``gridwaves.solvers.Solver``), its
+outputs and its callbacks. Everything that happens during a run is a callback with a
+schedule (``gridwaves.schedules``): NetCDF frames, gauges, checkpoints, previews, mesh
+export, live control, progress, a user's function. The loop
 
-    time                      simulated time (s)
-    step_index                steps taken
-    stable_dt() -> float      largest stable step now (CFL and forces), s
-    step(dt) -> dict          advance by dt; returns per-step stats, e.g. {"iterations": 12}
-    health() -> Problem|None  NaN/Inf, speed past the bound, particles lost
-    indicator() -> array      (nx, ny, nz) free-surface indicator at cell centres, < 0 in water
-                              (NumPy, or a Warp array on the solver's ``device``)
-    indicator_columns(xy)     (n, nz) the same along the vertical lines through points xy (n, 2)
-    velocity() -> (u, v, w)   (nx, ny, nz) arrays at cell centres, m/s (NaN in air and solids)
-    pressure() -> array       (nx, ny, nz), Pa: the mean over the steps since start_frame(),
-                              weighted by their lengths
-    start_frame()             begin the next frame's means (after each frame is written)
-    particles() -> dict       "position", "velocity": (N, 3) arrays
-    diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
-    waves                     the resolved Wave objects in use (gridwaves.waves.Wave)
-    set_waves(waves)          replace them from the next step (live control)
-    state() -> dict           everything the next step reads, as host arrays (checkpoints, retries)
-    restore(state)            put a ``state()`` back; on the CPU the run then replays bit for bit
+- shortens steps to land exactly on the times of time schedules (output frames among
+  them) and on the end of the run, in equal steps (``landing_step``);
+- checks the solver's health after every step, and goes back to the last frame with
+  half the step when ``max_retries`` allows it;
+- keeps a frame clock at the case's output.interval: ``every="frame"`` callbacks, the
+  retry point and ``frame_index`` follow it.
 
-The loop shortens steps to land exactly on frame times, samples the gauges after every
-step, checks health after every step and writes frames through ``NetCDFWriter``.
+Example (docs/python_api.md)::
+
+    sim = gridwaves.Simulation("cases/dam_break_2d.toml", backend="grid", device="cpu")
+    sim.add_callback(lambda s: print(s.time, s.diagnostics()["max_speed"]), every=0.1)
+    ds = sim.run(until=0.2)          # an xarray.Dataset of the frames written
 """
 
 from __future__ import annotations
 
-import importlib
+import contextlib
+import dataclasses
 import math
+import tempfile
 import time as _time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import NotAvailable, SimulationUnstable, UserError
-from .surface import Surface
-
-BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
-
-
-@dataclass
-class Problem:
-    """What ``health()`` reports when a step went bad."""
-
-    cause: str
-    location: tuple | None = None
-
-
-def make_solver(case, backend, device):
-    """Build the backend's solver for ``case`` on a Warp ``device``."""
-    from .device import check_memory, init_warp
-
-    if backend not in BACKENDS:
-        raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
-    init_warp()
-    try:
-        module = importlib.import_module(BACKENDS[backend])
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith(BACKENDS[backend]):
-            raise NotAvailable(f"the {backend} backend is not part of this installation yet") from None
-        raise
-    if hasattr(module, "estimate_memory"):
-        check_memory(module.estimate_memory(case), device, f"the {backend} backend for {case.name}")
-    return module.make_solver(case, device)
-
-
-def collect_frame(solver, surface, fields):
-    """The arrays of one output frame, in solver order."""
-    frame = {}
-    if {"eta", "h", "phi"} & set(fields):
-        ind = solver.indicator()
-        eta, h, crossings = surface.fields(ind)
-        frame.update(eta=eta, h=h, surface_crossings=crossings)
-        if "phi" in fields:
-            frame["phi"] = ind.numpy() if hasattr(ind, "numpy") else ind
-    if "velocity" in fields:
-        frame["u"], frame["v"], frame["w"] = solver.velocity()
-    if "pressure" in fields:
-        frame["pressure"] = solver.pressure()
-    return frame
-
-
-class Progress:
-    """A tqdm bar over simulated time: steps per second and an ETA."""
-
-    def __init__(self, duration, enabled=True):
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            import sys
-
-            # redrawn twice a second on a terminal; in a log file, a line every 30 s
-            every = 0.5 if sys.stderr.isatty() else 30.0
-            self.bar = tqdm(total=duration, unit="s sim", mininterval=every, leave=True,
-                            bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s [{elapsed}<{remaining}{postfix}]")  # fmt: skip
-
-    def update(self, t, steps, wall):
-        if self.bar is not None:
-            self.bar.set_postfix_str(f"{steps / max(wall, 1e-9):.1f} steps/s", refresh=False)
-            self.bar.update(min(t, self.bar.total) - self.bar.n)  # redraws at most every mininterval
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
-@dataclass
-class Frame:
-    """One output frame as the loop wrote it, handed to the ``on_frame`` callbacks.
-
-    The arrays the case writes are in ``fields`` (solver order, as ``collect_frame``
-    returns them). The accessors give the rest on demand, reading the solver once per
-    frame however many callbacks ask, so a preview and a mesh export of one frame
-    share their velocity and indicator.
-
-    Attributes:
-        index: frame number in the output file (0 is the initial state).
-        time: simulated time (s).
-        fields: the written arrays by variable name (eta, u, phi, ...).
-        diagnostics: the written diagnostics by name.
-        solver: the solver, in the state of this frame.
-        surface: the loop's ``Surface`` (eta, h and crossings from an indicator).
-        cache: values already read from the solver this frame, by accessor name.
-    """
-
-    index: int
-    time: float
-    fields: dict
-    diagnostics: dict
-    solver: object
-    surface: Surface
-    cache: dict = field(default_factory=dict, repr=False)
-
-    def _get(self, name, read):
-        if name not in self.cache:
-            self.cache[name] = read()
-        return self.cache[name]
-
-    def indicator(self):
-        """The free-surface indicator (nx, ny, nz), < 0 in water: NumPy or a Warp array on the solver's device."""
-        if "phi" in self.fields:
-            return self.fields["phi"]
-        return self._get("phi", self.solver.indicator)
-
-    def velocity(self):
-        """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
-        if "u" in self.fields:
-            return self.fields["u"], self.fields["v"], self.fields["w"]
-        return self._get("velocity", self.solver.velocity)
-
-    def eta(self):
-        """Free-surface elevation above still water (nx, ny), m, NaN where dry."""
-        if "eta" in self.fields:
-            return self.fields["eta"]
-        return self._get("eta", lambda: self.surface.fields(self.indicator())[0])
-
-    def particles(self):
-        """The solver's particles: "position" and "velocity", (N, 3) arrays."""
-        return self._get("particles", self.solver.particles)
-
-
-def _callbacks(hooks):
-    """A callback, a sequence of them or None, as a tuple."""
-    if hooks is None:
-        return ()
-    return (hooks,) if callable(hooks) else tuple(hooks)
-
-
-class Interrupted(Exception):
-    """The run stopped at a frame because the user asked it to (Ctrl-C); ``checkpoint`` resumes it."""
-
-    def __init__(self, time, frame, checkpoint):
-        self.time = time
-        self.frame = frame
-        self.checkpoint = checkpoint
-        super().__init__(f"interrupted at t = {time:.6g} s after frame {frame}")
-
-
-@dataclass
-class Recovery:
-    """How a run survives: checkpoints to disk, retries from memory, and stopping on request.
-
-    Attributes:
-        checkpoint: the checkpoint file, or None for none.
-        every: frames between checkpoints written to disk (0: only when interrupted).
-        on_unstable: "stop" (raise) or "retry" (go back to the last frame, halve the step).
-        max_retries: retries in a row before giving up.
-        stop_requested: a callable; when it returns True the run stops after the next frame.
-        resume: a loaded checkpoint (gridwaves.checkpoint.load_checkpoint) to continue from.
-        backend: the backend name, stored in checkpoints.
-    """
-
-    checkpoint: object = None
-    every: int = 0
-    on_unstable: str = "stop"
-    max_retries: int = 3
-    stop_requested: object = None
-    resume: dict | None = None
-    backend: str = ""
+from .errors import SimulationUnstable, UserError
+from .schedules import Frames, Seconds, as_schedule, tolerance
 
 
 def landing_step(dt, remaining):
-    """The step towards a frame ``remaining`` s away, ``dt`` the largest allowed: what is left
+    """The step towards a time ``remaining`` s away, ``dt`` the largest allowed: what is left
     in equal steps no longer than ``dt``. Cutting the last step to fit would leave slivers
     of any length, and a sliver asks the SPH pressure solve for 1/dt pressures from a
     cold start: the bursts of docs/sph_solver.md, "Still water"."""
@@ -214,271 +44,561 @@ def landing_step(dt, remaining):
     return remaining / math.ceil(remaining / dt * (1.0 - 1e-12))
 
 
-def run(solver, case, writer, progress=True, on_frame=None, before_step=None, recovery=None):
-    """Advance ``solver`` to the case's duration, writing frames and gauges.
-
-    Args:
-        solver: a backend's solver (the interface in this module's docstring).
-        case: the ``Case`` it was built from.
-        writer: a ``NetCDFWriter`` for the output file.
-        progress: draw the progress bar.
-        on_frame: a callable ``f(solver, frame)``, or a sequence of them, called after
-            each frame is written with that ``Frame`` (previews, mesh export).
-        before_step: a callable ``f(solver)``, or a sequence of them, called before
-            every step (live control changes the waves there).
-        recovery: a ``Recovery`` (checkpoints, retries, interruption, resume), or None.
+def as_case(case, overrides=()):
+    """A validated ``Case`` from a path, a dict of case tables, or a ``Case``.
 
     Raises:
-        SimulationUnstable: a step failed its health check or the step size collapsed
-            (after the allowed retries); the file keeps every frame written before.
-        Interrupted: ``recovery.stop_requested`` turned True; the checkpoint is written.
+        UserError: the file or the tables are not a valid case.
     """
-    from .checkpoint import save_checkpoint
+    from .case import Case, apply_override, load_case, parse_override, validate_raw
 
-    recovery = recovery or Recovery()
-    spec = case.spec
-    duration = spec.time.duration
-    interval = spec.output.interval
-    fields = spec.output.fields
-    surface = Surface(case, getattr(solver, "device", "cpu"))
-    bar = Progress(duration, progress)
-    frame_hooks, step_hooks = _callbacks(on_frame), _callbacks(before_step)
-    # the loop's own state, all of it in a checkpoint: frames written, the statistics
-    # since the last frame, wall-clock seconds spent before a resume, retries
-    loop = {"written": 0, "dts": [], "iters": [], "wall_before": 0.0, "retries": 0, "dt_scale": 1.0}
-    if recovery.resume is not None:
-        solver.restore(recovery.resume["state"])
-        solver.set_waves(recovery.resume["waves"])
-        loop.update(recovery.resume["meta"]["driver"])
-    start = _time.perf_counter() - loop["wall_before"]
-    good = None  # the state at the last frame, for retries
-
-    def driver_state():
-        return {**loop, "dts": list(loop["dts"]), "iters": list(loop["iters"]),
-                "wall_before": _time.perf_counter() - start}  # fmt: skip
-
-    def frame_out():
-        diag = dict(solver.diagnostics())
-        dts, iters = loop["dts"], loop["iters"]
-        diag.update(
-            steps=solver.step_index,
-            dt_mean=float(np.mean(dts)) if dts else math.nan,
-            dt_min=float(np.min(dts)) if dts else math.nan,
-            solver_iterations=float(np.mean(iters)) if iters else math.nan,
-            solver_iterations_max=float(np.max(iters)) if iters else math.nan,
-            wall_clock=_time.perf_counter() - start,
-            retries=loop["retries"],
-        )
-        particles = solver.particles() if "particles" in fields else None
-        arrays = collect_frame(solver, surface, fields)
-        writer.write_frame(solver.time, arrays, diag, particles)
-        solver.start_frame()
-        loop["dts"], loop["iters"] = [], []
-        frame = Frame(loop["written"], solver.time, arrays, diag, solver, surface,
-                      cache={} if particles is None else {"particles": particles})  # fmt: skip
-        loop["written"] += 1
-        for hook in frame_hooks:
-            hook(solver, frame)
-
-    def sample_gauges():
-        if len(surface.gauge_xy):
-            writer.sample_gauges(solver.time, surface.gauges(solver.indicator_columns(surface.gauge_xy)))
-
-    def remember():
-        nonlocal good
-        if recovery.checkpoint is not None and recovery.every and loop["written"] % recovery.every == 0:
-            save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, driver_state(), writer.position())
-        if recovery.on_unstable == "retry":
-            good = (solver.state(), tuple(solver.waves), driver_state(), writer.position())
-
-    def one_step():
-        for hook in step_hooks:  # before the step size is chosen: new waves may change it
-            hook(solver)
-        next_frame = min(loop["written"] * interval, duration)
-        # a retry scales the step, not what is left to the frame (which would never close)
-        dt = landing_step(loop["dt_scale"] * min(solver.stable_dt(), spec.time.max_dt), next_frame - solver.time)
-        if dt < spec.time.min_dt and next_frame - solver.time > spec.time.min_dt:
-            raise SimulationUnstable(
-                f"the stable time step fell to {dt:.3g} s, below time.min_dt = {spec.time.min_dt} s",
-                solver.time, solver.step_index,
-            )  # fmt: skip
-        stats = solver.step(dt)
-        loop["dts"].append(dt)
-        if "iterations" in stats:
-            loop["iters"].append(stats["iterations"])
-        problem = solver.health()
-        if problem is not None:
-            raise SimulationUnstable(problem.cause, solver.time, solver.step_index, problem.location)
-        sample_gauges()
-        return solver.time >= next_frame - 1e-9 * max(1.0, next_frame)
-
-    try:
-        if recovery.resume is None:
-            sample_gauges()
-            frame_out()
-        remember()
-        in_a_row = 0
-        while solver.time < duration - 1e-9 * duration:
-            try:
-                at_frame = one_step()
-            except SimulationUnstable as exc:
-                if good is None or in_a_row >= recovery.max_retries:
-                    raise
-                in_a_row += 1
-                state, waves, driver, position = good
-                solver.restore(state)
-                solver.set_waves(waves)
-                loop.update({k: v for k, v in driver.items() if k != "wall_before"})
-                loop["retries"] += 1
-                loop["dt_scale"] = 0.5**in_a_row
-                writer.rewind(position, f"retry {loop['retries']}: back to t = {solver.time:.6g} s with the step "
-                                        f"scaled by {loop['dt_scale']:g} after: {exc}")  # fmt: skip
-                continue
-            if at_frame:
-                frame_out()
-                in_a_row = 0
-                loop["dt_scale"] = 1.0
-                remember()
-                if recovery.stop_requested is not None and recovery.stop_requested():
-                    if recovery.checkpoint is not None:
-                        save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, driver_state(),
-                                        writer.position())  # fmt: skip
-                    raise Interrupted(solver.time, loop["written"] - 1, recovery.checkpoint)
-            bar.update(solver.time, solver.step_index, _time.perf_counter() - start)
-    finally:
-        bar.close()
+    if isinstance(case, Case):
+        if not overrides:
+            return case
+        raw = case.spec.model_dump(mode="json", exclude_none=True)
+        source, path = str(case.path or case.name), case.path
+    elif isinstance(case, dict):
+        raw, source, path = _deep_copy(case), "the case tables", None
+    elif isinstance(case, (str, Path)):
+        return load_case(case, overrides)
+    else:
+        raise UserError(f"case: give a case file path, a dict of case tables or a Case (got {type(case).__name__})")
+    for text in overrides:
+        key_path, value = parse_override(text)
+        apply_override(raw, key_path, value, text)
+    return Case(validate_raw(raw, source), path, raw)
 
 
-def sibling(out_path, suffix):
-    """A path next to the output file: ``<out stem><suffix>``, e.g. ``run_preview`` or ``run_replay.toml``."""
-    out_path = Path(out_path)
-    return out_path.with_name(out_path.stem + suffix)
+def _deep_copy(obj):
+    if isinstance(obj, dict):
+        return {k: _deep_copy(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_deep_copy(v) for v in obj]
+    return obj
 
 
-def run_case(case, backend, device=None, out_path=None, progress=True, previews=False, preview_every=None,
-             export_mesh=False, export_particles=False, control=None, checkpoint_every=0, resume=None,
-             on_unstable="stop", max_retries=3, allow_cpu_fallback=False):  # fmt: skip
-    """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command).
+def wave_table(wave):
+    """A resolved ``Wave`` as a ``[[wave]]`` table of the case format (loads back to the same wave)."""
+    from .waves import NO_BREAK
 
-    Everything but the output file goes next to it, named after its stem.
+    table = {k: v for k, v in dataclasses.asdict(wave).items() if k != "gravity"}
+    table["origin"] = list(wave.origin)
+    if abs(wave.x_break) >= NO_BREAK:
+        del table["x_break"]
+    if math.isinf(wave.crest_width):
+        del table["crest_width"]
+    if wave.crest_profile is None:
+        del table["crest_profile"]
+    table["curves"] = {k: [list(p) for p in v] for k, v in wave.curves.items()}
+    return table
+
+
+# keys of a wave table that exclude one another: setting one drops the others
+_ALTERNATIVES = {"celerity": ("omega", "omega_dt"), "omega": ("celerity",), "x_break": ("break_time",),
+                 "break_time": ("x_break",)}  # fmt: skip
+
+
+def _one_line(message):
+    """A case validation message without its first line (which names the source) on one line."""
+    lines = [line.strip() for line in str(message).splitlines()]
+    return "; ".join(line for line in (lines[1:] or lines) if line)
+
+
+class Callback:
+    """A function attached to a simulation; ``remove()`` detaches it.
+
+    Attributes:
+        fn: the function, called as ``fn(sim)``.
+        schedule: when (``gridwaves.schedules``).
+        before_step: called before the step size is chosen rather than after a step.
+    """
+
+    def __init__(self, sim, fn, schedule, before_step):
+        self._sim = sim
+        self.fn = fn
+        self.schedule = schedule
+        self.before_step = before_step
+
+    def remove(self):
+        """Detach the callback (removing it twice is harmless)."""
+        if self in self._sim._callbacks:
+            self._sim._callbacks.remove(self)
+
+
+class Simulation:
+    """A case on a backend, with outputs and callbacks (see the module docstring).
 
     Args:
-        case: the ``Case``.
+        case: a case file path, a dict of case tables, or a validated ``Case``.
         backend: "grid" or "sph".
-        device: Warp device name, or None for the first GPU, else the CPU.
-        out_path: the NetCDF file.
-        progress: draw the progress bar.
-        previews: draw PNG previews into ``<stem>_preview/`` and an animation ``<stem>.gif``
-            (or ``.mp4``) at the end; ``gridwaves run`` does unless ``--no-preview``, other
-            callers (sweeps) only when they ask.
-        preview_every: frames between previews; default about 40 previews a run.
-        export_mesh: write the free surface of every frame to ``<stem>_mesh/frame_NNNN.ply``.
-        export_particles: write the particles of every frame to ``<stem>_particles/frame_NNNN.ply``.
-        control: a live-control file (``gridwaves.control``); the run then writes the
-            replay case ``<stem>_replay.toml``.
-        checkpoint_every: frames between checkpoints (``<stem>.checkpoint.npz``); 0 writes
-            one only when the run is interrupted.
-        resume: a checkpoint file to continue from; the output file is appended to.
-        on_unstable: "stop" or "retry" (from the last frame with half the step, up to
-            ``max_retries`` times in a row).
-        allow_cpu_fallback: run on the CPU, saying so, when a GPU was asked for and there is none.
+        device: Warp device or its name ("cpu", "cuda", "cuda:N"); None: the first GPU, else the CPU.
+        overrides: ``KEY=VALUE`` strings applied to the case, as ``gridwaves run --set``.
+        solver: an already built solver for ``case`` (device and backend are then not used
+            to build one), e.g. ``gridwaves.output.synthetic.PrescribedSolver``.
 
-    Returns:
-        The solver, in its final state.
+    Attributes:
+        case: the ``Case`` it was built from (wave edits do not change it; ``wave_tables()``
+            gives the waves in use).
+        backend: the backend name.
+        device: the Warp device.
+        solver: the backend's solver.
+        max_retries: when a step goes bad, go back to the last frame and halve the step up
+            to this many times in a row before raising ``SimulationUnstable`` (0: raise at once).
+        retries: retries so far.
+        frame_index: index of the latest frame of the frame clock (0: the initial state).
+        at_frame: whether the current state is a frame of the frame clock.
 
     Raises:
-        Interrupted: Ctrl-C; the run finished its frame and wrote a checkpoint.
+        UserError: an invalid case, backend or device.
     """
-    import signal
 
-    import warp as wp
+    def __init__(self, case, backend="grid", device=None, overrides=(), solver=None):
+        from .device import resolve_device
+        from .surface import Surface
 
-    from .checkpoint import checkpoint_path, load_checkpoint
-    from .device import device_description
-    from .output.netcdf import NetCDFWriter
+        self.case = as_case(case, overrides)
+        self.backend = backend
+        if solver is None:
+            self.device = resolve_device(device) if device is None or isinstance(device, str) else device
+            self.solver = self._build_solver()
+        else:
+            self.solver = solver
+            self.device = getattr(solver, "device", "cpu")
+        self.surface = Surface(self.case, self.device)
+        self._base = self.case.spec.model_dump(mode="json", exclude_none=True)
+        self._tables = list(self._base.get("wave", []))
+        self.frame_interval = self.case.spec.output.interval
+        self.max_retries = 0
+        self._callbacks = []
+        self._outputs = []
+        self._memory = None  # the output run() returns when no file output was added
+        self._scratch = None  # the temporary folder that holds it
+        self._own_solver = solver is None
+        self._reset_counters()
 
-    loaded = None
-    if resume is not None:
-        loaded = load_checkpoint(resume)
-        if loaded["meta"]["case"].strip() != case.to_toml().strip():
-            raise UserError(f"--resume {resume}: the checkpoint is of another case (or other --set values) "
-                            f"than {case.path}; give the case and overrides of the run it came from")  # fmt: skip
-        if loaded["meta"]["backend"] != backend:
-            raise UserError(f"--resume {resume}: the checkpoint is of the {loaded['meta']['backend']} backend; "
-                            f"run with --backend {loaded['meta']['backend']}")  # fmt: skip
-    dev = _pick_device(device, allow_cpu_fallback)
-    with wp.ScopedDevice(dev):
-        solver = make_solver(case, backend, dev)
-        writer = NetCDFWriter(out_path, case, backend, device_description(dev), case.spec.output.fields,
-                              warp_version=wp.config.version,
-                              resume=None if loaded is None else loaded["meta"]["writer"])  # fmt: skip
-        verb = "appending to" if loaded is not None else "writing"
-        print(f"gridwaves: {backend} backend on {device_description(dev)}, {verb} {out_path}")
-        on_frame, before_step, notes = [], [], []
-        preview = live = None
-        if previews:
-            from .output.previews import Previews
+    def _reset_counters(self):
+        self.retries = 0
+        self.frame_index = 0
+        self.at_frame = True
+        self._started = False  # the initial state went to the outputs and callbacks
+        self._wall_spent = 0.0  # wall-clock seconds spent in earlier run() calls
+        self._run_start = None
+        self._cache = {}
+        self._good = None  # the state at the last frame, for retries
+        self._dt_scale = 1.0
+        self._in_a_row = 0
 
-            preview = Previews(case, sibling(out_path, "_preview"), sibling(out_path, ""), preview_every)
-            on_frame.append(preview)
-            notes.append(f"previews every {preview.every} frame(s) in {preview.folder}")
-        if export_mesh:
-            from .output.meshes import MeshExport
+    def _build_solver(self):
+        from .solvers import make_solver
 
-            on_frame.append(MeshExport(case, sibling(out_path, "_mesh")))
-            notes.append(f"surface meshes in {sibling(out_path, '_mesh')}")
-        if export_particles:
-            from .output.meshes import ParticleExport
+        with self._scope(self.device):
+            return make_solver(self.case, self.backend, self.device)
 
-            on_frame.append(ParticleExport(case, sibling(out_path, "_particles")))
-            notes.append(f"particles in {sibling(out_path, '_particles')}")
-        if control is not None:
-            from .control import LiveControl
+    @staticmethod
+    def _scope(device):
+        import warp as wp
 
-            live = LiveControl(control, case, out_path)
-            before_step.append(live)
-            notes.append(f"watching {control} for wave changes")
-        if notes:
-            print("gridwaves: " + "; ".join(notes))
-        stop = {"asked": False}
+        return wp.ScopedDevice(device) if not isinstance(device, str) else contextlib.nullcontext()
 
-        def ask_to_stop(signum, frame):
-            # the first Ctrl-C finishes the frame and checkpoints; a second one stops at once
-            stop["asked"] = True
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            print("\ngridwaves: stopping after this frame (Ctrl-C again to stop at once)", flush=True)
+    # ---- state --------------------------------------------------------------------
 
-        recovery = Recovery(checkpoint=checkpoint_path(out_path), every=checkpoint_every, on_unstable=on_unstable,
-                            max_retries=max_retries, stop_requested=lambda: stop["asked"], resume=loaded,
-                            backend=backend)  # fmt: skip
-        previous = signal.signal(signal.SIGINT, ask_to_stop)
+    @property
+    def time(self):
+        """Simulated time (s)."""
+        return self.solver.time
+
+    @property
+    def step_index(self):
+        """Steps taken."""
+        return self.solver.step_index
+
+    @property
+    def waves(self):
+        """The resolved ``gridwaves.waves.Wave`` objects in use."""
+        return tuple(self.solver.waves)
+
+    def wave_tables(self):
+        """The waves in use as ``[[wave]]`` tables of the case format (dicts)."""
+        return _deep_copy(self._tables)
+
+    def _cached(self, name, read):
+        if name not in self._cache:
+            with self._scope(self.device):
+                self._cache[name] = read()
+        return self._cache[name]
+
+    def indicator(self, on_device=False):
+        """The free-surface indicator (nx, ny, nz) at cell centres, < 0 in water.
+
+        Args:
+            on_device: return it as the solver holds it (a Warp array on a GPU) rather than NumPy.
+        """
+        raw = self._cached("indicator", self.solver.indicator)
+        if on_device:
+            return raw
+        return self._cached("indicator_host", lambda: raw.numpy() if hasattr(raw, "numpy") else np.asarray(raw))
+
+    def surface_fields(self):
+        """(eta, h, crossings), (nx, ny) arrays: see ``gridwaves.surface``."""
+        return self._cached("surface", lambda: self.surface.fields(self.indicator(on_device=True)))
+
+    def eta(self):
+        """Free-surface elevation above still water (nx, ny), m, NaN where dry."""
+        return self.surface_fields()[0]
+
+    def velocity(self):
+        """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
+        return self._cached("velocity", self.solver.velocity)
+
+    def particles(self):
+        """The solver's particles: "position" and "velocity", (N, 3) arrays."""
+        return self._cached("particles", self.solver.particles)
+
+    def diagnostics(self):
+        """water_volume, kinetic_energy, max_speed, particle_count, density_error (a dict)."""
+        return dict(self._cached("diagnostics", self.solver.diagnostics))
+
+    def gauge_eta(self):
+        """eta at the case's gauges now (m), one value per gauge."""
+        xy = self.surface.gauge_xy
+        return self._cached("gauges", lambda: self.surface.gauges(self.solver.indicator_columns(xy)))
+
+    def wall_clock(self):
+        """Wall-clock seconds spent running so far."""
+        running = 0.0 if self._run_start is None else _time.perf_counter() - self._run_start
+        return self._wall_spent + running
+
+    # ---- waves ----------------------------------------------------------------------
+
+    def set_waves(self, waves):
+        """Replace every wave from the next step.
+
+        Args:
+            waves: a sequence of ``[[wave]]`` tables (dicts), ``WaveSpec`` or resolved
+                ``Wave`` objects, validated as the case file's waves are.
+
+        Raises:
+            UserError: a wave is invalid (the message names the key); nothing is changed.
+        """
+        from .case import Case, WaveSpec, validate_raw
+        from .waves import Wave, load_waves
+
+        tables = []
+        for w in waves:
+            if isinstance(w, Wave):
+                tables.append(wave_table(w))
+            elif isinstance(w, WaveSpec):
+                tables.append(w.model_dump(mode="json", exclude_none=True))
+            elif isinstance(w, dict):
+                tables.append(_deep_copy(w))
+            else:
+                raise UserError(f"waves: give dicts of [[wave]] keys or Wave objects (got {type(w).__name__})")
+        raw = {**self._base, "wave": tables}
         try:
-            run(solver, case, writer, progress=progress, on_frame=on_frame, before_step=before_step, recovery=recovery)
-        except SimulationUnstable as exc:
-            raise SimulationUnstable(
-                exc.cause + f"; {out_path} keeps the frames written before", exc.time, exc.step, exc.location
-            ) from None
+            spec = validate_raw(raw, "the waves")
+            resolved = load_waves(Case(spec, self.case.path, raw))
+        except UserError as exc:
+            raise UserError(f"waves not changed: {_one_line(exc)}") from None
+        self.solver.set_waves(resolved)
+        self._tables = tables
+
+    def edit_wave(self, index, **params):
+        """Change some keys of one wave (``[[wave]]`` keys, e.g. height=0.3) from the next step.
+
+        A key given as None is removed (its default applies). Setting one of celerity and
+        omega drops the other, and likewise x_break and break_time.
+
+        Raises:
+            UserError: no wave ``index``, or the new values are invalid; nothing is changed.
+        """
+        tables = self.wave_tables()
+        table = tables[self._wave_index(index)]
+        for key, value in params.items():
+            for other in _ALTERNATIVES.get(key, ()):
+                table.pop(other, None)
+            if value is None:
+                table.pop(key, None)
+            else:
+                table[key] = value
+        self.set_waves(tables)
+
+    def add_wave(self, table=None, **params):
+        """Add a wave (a ``[[wave]]`` table, and/or its keys) from the next step; returns its index."""
+        self.set_waves([*self.wave_tables(), {**(table or {}), **params}])
+        return len(self._tables) - 1
+
+    def remove_wave(self, index):
+        """Remove wave ``index`` from the next step."""
+        tables = self.wave_tables()
+        del tables[self._wave_index(index)]
+        self.set_waves(tables)
+
+    def _wave_index(self, index):
+        n = len(self._tables)
+        if not isinstance(index, int) or not -n <= index < n:
+            raise UserError(f"wave index {index!r}: the simulation has {n} wave(s)"
+                            + (f", 0 to {n - 1}" if n else ""))  # fmt: skip
+        return index % n
+
+    # ---- outputs and callbacks --------------------------------------------------------
+
+    def add_output(self, path=None, fields=None, interval=None, resume=None, command=None):
+        """Write frames to a NetCDF file (docs/output_format.md) as they are produced.
+
+        Args:
+            path: the file (replaced if it exists); None: a temporary file, read into
+                memory by ``run()`` and deleted with the simulation.
+            fields: names from output.fields; default the case's.
+            interval: simulated seconds between frames; default the case's output.interval.
+            resume: a writer ``position()`` from a checkpoint: continue that file.
+            command: the command line for the file's ``history``.
+
+        Returns:
+            The ``gridwaves.output.frames.FileOutput``.
+        """
+        from .output.frames import FileOutput
+
+        spec = self.case.spec.output
+        output = FileOutput(self, path, tuple(fields or spec.fields), interval or spec.interval, resume, command)
+        self._outputs.append(output)
+        return output
+
+    def add_callback(self, fn, every="frame", before_step=False):
+        """Call ``fn(sim)`` on a schedule.
+
+        Args:
+            fn: any callable taking the simulation.
+            every: "step", "frame", an int (every N steps), a float (every T s of simulated
+                time; steps land on those times), or a ``gridwaves.schedules`` schedule.
+            before_step: call it before every step, before the step size is chosen (a
+                change of the waves there applies to that step); ``every`` is then ignored.
+
+        Returns:
+            A ``Callback``; its ``remove()`` detaches it.
+        """
+        callback = Callback(self, fn, as_schedule("step" if before_step else every), before_step)
+        self._callbacks.append(callback)
+        return callback
+
+    def _time_schedules(self):
+        yield Seconds(self.frame_interval)
+        for output in self._outputs:
+            yield output.schedule
+        if self._memory is not None:
+            yield self._memory.schedule
+        for callback in self._callbacks:
+            yield callback.schedule
+
+    def _all_outputs(self):
+        return self._outputs + ([self._memory] if self._memory is not None else [])
+
+    # ---- running ----------------------------------------------------------------------
+
+    def step(self, dt=None):
+        """Take one step: the largest stable one (and no longer than time.max_dt), or ``dt`` s.
+
+        Outputs and callbacks due after it run; steps taken this way do not land on
+        their times.
+        """
+        with self._running():
+            self._start()
+            self._before_step()
+            self._advance(self._largest_step() if dt is None else float(dt))
+
+    def run(self, until=None, load=True):
+        """Run to ``until`` s (default the case's time.duration).
+
+        Every output writes a frame of the final state. Without a file output, frames go
+        to a temporary file that the returned Dataset is read from.
+
+        Args:
+            until: simulated time to stop at (s).
+            load: return the output as an in-memory ``xarray.Dataset``; False returns None
+                (a run whose file is too large to hold).
+
+        Returns:
+            The first output's frames from its start, or None.
+
+        Raises:
+            SimulationUnstable: a step went bad (after the allowed retries); the outputs keep
+                every frame written before.
+        """
+        until = self.case.spec.time.duration if until is None else float(until)
+        if until < self.time - tolerance(self.time):
+            raise UserError(f"until {until} s: the simulation is already at t = {self.time:.6g} s (reset() goes "
+                            "back to t = 0)")  # fmt: skip
+        if not self._outputs and self._memory is None:
+            from .output.frames import FileOutput
+
+            self._scratch = tempfile.TemporaryDirectory(prefix="gridwaves_")
+            spec = self.case.spec.output
+            self._memory = FileOutput(self, Path(self._scratch.name) / "run.nc", spec.fields, spec.interval)
+        with self._running():
+            self._start()
+            while self.time < until - tolerance(until):
+                self._before_step()
+                target = min([until] + [s.next_time(self.time) for s in self._time_schedules()])
+                try:
+                    self._advance(self._step_towards(target))
+                except SimulationUnstable as exc:
+                    if self._good is None or self._in_a_row >= self.max_retries:
+                        raise
+                    self._retry(exc)
+            self._final_frame()
+        return self.dataset() if load else None
+
+    def dataset(self):
+        """The first output's frames so far, as an in-memory ``xarray.Dataset`` (None before any)."""
+        import xarray as xr
+
+        outputs = self._all_outputs()
+        if not outputs:
+            return None
+        return xr.load_dataset(outputs[0].path)
+
+    @contextlib.contextmanager
+    def _running(self):
+        self._run_start = _time.perf_counter()
+        try:
+            with self._scope(self.device):
+                yield
         finally:
-            # what a run leaves is worth keeping when it stops early: the animation of the
-            # frames so far, and the changes made to it
-            if preview is not None and (movie := preview.close()) is not None:
-                print(f"gridwaves: wrote {movie}")
-            if live is not None:
-                print(f"gridwaves: wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
-                      f"({len(live.changes)} change(s))")  # fmt: skip
-            signal.signal(signal.SIGINT, previous)
-    print(f"gridwaves: done, {solver.step_index} steps, wrote {out_path}")
-    return solver
+            self._wall_spent += _time.perf_counter() - self._run_start
+            self._run_start = None
 
+    def _largest_step(self):
+        return self._dt_scale * min(self.solver.stable_dt(), self.case.spec.time.max_dt)
 
-def _pick_device(name, allow_cpu_fallback):
-    """The Warp device, falling back to the CPU only when allowed (and saying so)."""
-    from .device import resolve_device
+    def _step_towards(self, target):
+        # a retry scales the step, not what is left to the target (which would never close)
+        dt = landing_step(self._largest_step(), target - self.time)
+        min_dt = self.case.spec.time.min_dt
+        if dt < min_dt and target - self.time > min_dt:
+            raise SimulationUnstable(f"the stable time step fell to {dt:.3g} s, below time.min_dt = {min_dt} s",
+                                     self.time, self.step_index)  # fmt: skip
+        return dt
 
-    try:
-        return resolve_device(name)
-    except UserError:
-        if not (allow_cpu_fallback and name is not None and name.startswith("cuda")):
-            raise
-        print(f"gridwaves: no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
-        return resolve_device("cpu")
+    def _start(self):
+        """Hand the initial state to the outputs and callbacks once; outputs added later start where they are added."""
+        if not self._started:
+            self._started = True
+            self.at_frame = True
+            self._after(math.nan, initial=True)
+        else:
+            for output in self._all_outputs():
+                if output.frames_written == 0:
+                    output.write(self)
+
+    def _before_step(self):
+        for callback in list(self._callbacks):
+            if callback.before_step:
+                callback.fn(self)
+
+    def _advance(self, dt):
+        previous = self.time
+        self._cache.clear()
+        stats = self.solver.step(dt)
+        self._cache.clear()
+        problem = self.solver.health()
+        if problem is not None:
+            raise SimulationUnstable(problem.cause, self.time, self.step_index, problem.location)
+        for output in self._all_outputs():
+            output.after_step(self, dt, stats)
+        self.at_frame = Seconds(self.frame_interval).due(self, previous)
+        if self.at_frame:
+            self.frame_index += 1
+        self._after(previous)
+
+    def _after(self, previous, initial=False):
+        """Outputs, then callbacks, due at the current state; the retry point at frames."""
+        wrote = False
+        for output in self._all_outputs():
+            if initial:
+                output.sample_gauges(self)
+            if initial or output.schedule.due(self, previous):
+                output.write(self)
+                wrote = True
+        if wrote:
+            self.solver.start_frame()
+        for callback in list(self._callbacks):
+            if not callback.before_step and (initial or callback.schedule.due(self, previous)):
+                callback.fn(self)
+        if self.at_frame:
+            self._in_a_row = 0
+            self._dt_scale = 1.0
+            if self.max_retries > 0:
+                self._good = self._snapshot()
+
+    def _final_frame(self):
+        """The end of a run is a frame of every output, and of the frame clock, if it was not one already."""
+        for output in self._all_outputs():
+            if output.frames_written == 0 or abs(output.last_time - self.time) > tolerance(self.time):
+                output.write(self)
+                self.solver.start_frame()
+        if self.at_frame:
+            return
+        self.at_frame = True
+        self.frame_index += 1
+        for callback in list(self._callbacks):
+            if not callback.before_step and isinstance(callback.schedule, Frames) and callback.schedule.due(self, 0):
+                callback.fn(self)
+
+    # ---- retries, checkpoints, reset ----------------------------------------------------
+
+    def _snapshot(self):
+        return (self.solver.state(), tuple(self.solver.waves), self.wave_tables(), self.frame_index,
+                [o.state() for o in self._all_outputs()])  # fmt: skip
+
+    def _retry(self, exc):
+        state, waves, tables, frame_index, outputs = self._good
+        self._in_a_row += 1
+        self.retries += 1
+        self._dt_scale = 0.5**self._in_a_row
+        self.solver.restore(state)
+        self.solver.set_waves(waves)
+        self._tables = tables
+        self.frame_index = frame_index
+        self.at_frame = True
+        self._cache.clear()
+        note = (f"retry {self.retries}: back to t = {self.time:.6g} s with the step scaled by {self._dt_scale:g} "
+                f"after: {exc}")  # fmt: skip
+        for output, position in zip(self._all_outputs(), outputs):
+            output.restore(position, note)
+
+    def driver_state(self):
+        """The loop's own counters, JSON-ready (what a checkpoint keeps besides the solver's state)."""
+        return {"frame_index": self.frame_index, "retries": self.retries, "wall_before": self.wall_clock(),
+                "outputs": [o.state() for o in self._all_outputs()]}  # fmt: skip
+
+    def resume(self, checkpoint):
+        """Continue from a loaded checkpoint (``gridwaves.checkpoint.load_checkpoint``).
+
+        The outputs must have been added with the checkpoint's writer position (``resume=``).
+        """
+        with self._scope(self.device):
+            self.solver.restore(checkpoint["state"])
+            self.solver.set_waves(checkpoint["waves"])
+        self._tables = [wave_table(w) for w in checkpoint["waves"]]
+        driver = checkpoint["meta"]["driver"]
+        self.frame_index = driver["frame_index"]
+        self.retries = driver["retries"]
+        self._wall_spent = driver["wall_before"]
+        for output, state in zip(self._all_outputs(), driver["outputs"]):
+            output.load_stats(state)
+        self._cache.clear()
+        self._started = True
+        self.at_frame = True
+        if self.max_retries > 0:
+            self._good = self._snapshot()
+
+    def reset(self):
+        """Back to t = 0 with the current waves: a new solver, file outputs started again
+        (their files are replaced), the in-memory output emptied. Callbacks stay attached."""
+        if not self._own_solver:
+            raise UserError("reset(): this simulation was given its solver; build a new Simulation instead")
+        tables = self.wave_tables()
+        self.solver = self._build_solver()
+        self.set_waves(tables)
+        self._reset_counters()
+        self._memory = None
+        self._outputs = [o.restart(self) for o in self._outputs]

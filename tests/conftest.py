@@ -64,16 +64,15 @@ def set_sph_clock(solver, dt):
 
 
 def run_to_file(case, backend, path, device):
-    """Run a whole case through the shared loop and writer; returns the open xarray Dataset."""
+    """Run a whole case through the shared loop and writer; returns the open xarray Dataset and the solver."""
     import xarray as xr
 
-    from gridwaves.output.netcdf import NetCDFWriter
-    from gridwaves.simulation import make_solver, run
+    from gridwaves import Simulation
 
-    solver = make_solver(case, backend, device)
-    writer = NetCDFWriter(path, case, backend, "cpu", case.spec.output.fields, "test")
-    run(solver, case, writer, progress=False)
-    return xr.open_dataset(path), solver
+    sim = Simulation(case, backend, device)
+    sim.add_output(path)
+    sim.run(load=False)
+    return xr.open_dataset(path), sim.solver
 
 
 def highest_crest(ds):

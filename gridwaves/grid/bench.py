@@ -17,8 +17,8 @@ import numpy as np
 import warp as wp
 
 from ..case import load_case
-from ..simulation import collect_frame
-from ..surface import Surface
+from ..output.frames import collect_frame
+from ..simulation import Simulation
 from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
@@ -54,10 +54,10 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         solver.step(dt)
     wp.synchronize_device(device)
     per_step = (time.perf_counter() - t0) / steps
-    surface = Surface(case, device)
+    sim = Simulation(case, "grid", solver=solver)
     solver.velocity()  # first call builds cached masks; time a later frame
     t0 = time.perf_counter()
-    collect_frame(solver, surface, case.spec.output.fields)
+    collect_frame(sim, case.spec.output.fields)
     output = time.perf_counter() - t0
     phases = {k: 1e3 * statistics.median(v) for k, v in solver.phase_seconds.items() if v}
     phases["output"] = 1e3 * output

@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 from .. import reduce
-from ..simulation import Problem
+from ..solvers import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from . import amg

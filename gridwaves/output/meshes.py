@@ -211,7 +211,7 @@ def _folder(path):
 
 
 class MeshExport:
-    """``on_frame`` callback writing the free surface of every frame as ``frame_NNNN.ply``.
+    """Callback (every frame) writing the free surface of every frame as ``frame_NNNN.ply``.
 
     Args:
         case: the ``Case`` being run.
@@ -226,21 +226,21 @@ class MeshExport:
         self.solid = solid_cells(case)
         self.vmax = speed_scale(case)
 
-    def __call__(self, solver, frame):
+    def __call__(self, sim):
         dom = self.case.spec.domain
-        verts, tris = surface_mesh(frame.indicator(), self.solid, dom.cell_size, dom.dimensions,
-                                   getattr(solver, "device", None))  # fmt: skip
-        u, v, w = frame.velocity()
+        verts, tris = surface_mesh(sim.indicator(on_device=True), self.solid, dom.cell_size, dom.dimensions,
+                                   sim.device)  # fmt: skip
+        u, v, w = sim.velocity()
         flat = verts.copy()
         if dom.dimensions == 2:
             flat[:, 1] = 0.0  # every slab vertex samples the one slice
         speed = vertex_speed(flat, np.sqrt(u * u + v * v + w * w), dom.cell_size)
         vertex = {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}
-        write_ply(self.folder / f"frame_{frame.index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
+        write_ply(self.folder / f"frame_{sim.frame_index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
 
 
 class ParticleExport:
-    """``on_frame`` callback writing the solver's particles of every frame as ``frame_NNNN.ply``.
+    """Callback (every frame) writing the solver's particles of every frame as ``frame_NNNN.ply``.
 
     Args:
         case: the ``Case`` being run.
@@ -253,10 +253,10 @@ class ParticleExport:
         self.folder = _folder(folder)
         self.vmax = speed_scale(case)
 
-    def __call__(self, solver, frame):
-        p = frame.particles()
+    def __call__(self, sim):
+        p = sim.particles()
         pos = np.asarray(p["position"], dtype=np.float32).reshape(-1, 3)
         vel = np.asarray(p["velocity"], dtype=np.float32).reshape(-1, 3)
         vertex = {"x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "vx": vel[:, 0], "vy": vel[:, 1], "vz": vel[:, 2]}
         speed = np.linalg.norm(vel, axis=1)
-        write_ply(self.folder / f"frame_{frame.index:04d}.ply", _with_speed(vertex, speed, self.vmax))
+        write_ply(self.folder / f"frame_{sim.frame_index:04d}.ply", _with_speed(vertex, speed, self.vmax))

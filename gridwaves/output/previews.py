@@ -8,9 +8,8 @@ solids (bed and blocks) grey, nothing (air, or the bare tank floor from above)
 pale. The still-water level is a dashed line in the side view; the top view is
 shaded by the slope of the free surface so that crests read as ridges.
 
-The views are built from the frame the time loop has just written (velocity at cell
-centres, NaN in air and solids, and eta), through the ``on_frame`` callback of
-``gridwaves.simulation.run``. The animation plays the previews at real-time speed: an
+The views are built from the simulation's state at each frame (velocity at cell
+centres, NaN in air and solids, and eta), as a callback of ``gridwaves.Simulation``. The animation plays the previews at real-time speed: an
 MP4 (matplotlib's FFMpegWriter) where ffmpeg is installed, else a GIF (Pillow).
 """
 
@@ -112,7 +111,7 @@ def slope_shade(eta, cell):
 
 
 class Previews:
-    """The ``on_frame`` callback that draws previews and collects the animation.
+    """The callback (every frame) that draws previews and collects the animation.
 
     Args:
         case: the ``Case`` being run.
@@ -188,30 +187,30 @@ class Previews:
             self._movie = manimation.FFMpegWriter(fps=self.fps)
             self._movie.setup(fig, str(self.animation), dpi=self.dpi)
 
-    def images(self, frame):
-        """The RGB images of one frame: the side view and, in 3D, the top view."""
-        u, v, w = frame.velocity()
+    def images(self, sim):
+        """The RGB images of the simulation's current state: the side view and, in 3D, the top view."""
+        u, v, w = sim.velocity()
         speed = np.sqrt(u * u + v * v + w * w)
         wet = np.isfinite(speed)
         kind, s = view(speed, wet, self.solid, axis=1)
         out = [colour_image(kind, s, self.vmax, EMPTY_RGB["side"])]
         if self.case.spec.domain.dimensions == 3:
             kind, s = view(speed, wet, self.solid, axis=2, reverse=True)
-            shade = slope_shade(frame.eta(), self.case.spec.domain.cell_size)
+            shade = slope_shade(sim.eta(), self.case.spec.domain.cell_size)
             out.append(colour_image(kind, s, self.vmax, EMPTY_RGB["top"], shade))
         return out
 
-    def __call__(self, solver, frame):
+    def __call__(self, sim):
         from PIL import Image
 
-        if frame.index % self.every:
+        if sim.frame_index % self.every:
             return
         if self._figure is None:
             self._build_figure()
-        for image, rgb in zip(self._images, self.images(frame)):
+        for image, rgb in zip(self._images, self.images(sim)):
             image.set_data(rgb)
-        self._title.set_text(f"{self.case.spec.title or self.case.name}   t = {frame.time:.3f} s")
-        path = self.folder / f"frame_{frame.index:04d}.png"
+        self._title.set_text(f"{self.case.spec.title or self.case.name}   t = {sim.time:.3f} s")
+        path = self.folder / f"frame_{sim.frame_index:04d}.png"
         canvas = self._figure.canvas
         canvas.draw()
         picture = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])

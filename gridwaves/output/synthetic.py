@@ -1,6 +1,6 @@
 """Output files from a prescribed free surface: the real writer and time loop, no solver.
 
-``PrescribedSolver`` implements the solver interface of ``gridwaves.simulation`` from
+``PrescribedSolver`` implements the solver interface (``gridwaves.solvers.Solver``) from
 a function of time and position that gives the free-surface indicator (negative in
 water), so ``write_run`` produces a file exactly as ``gridwaves run`` would, with a
 surface whose crest speed, breaking point or front position is known. The tests of
@@ -15,8 +15,7 @@ import time as _time
 
 import numpy as np
 
-from ..simulation import run
-from .netcdf import NetCDFWriter
+from ..simulation import Simulation
 
 
 def cell_centres(case):
@@ -93,15 +92,20 @@ class PrescribedSolver:
         return dict(water_volume=wet * self._cell_volume, kinetic_energy=0.0, max_speed=0.0, particle_count=wet)
 
 
-def write_run(path, case, indicator, backend="grid", dt=None, on_frame=None, step_delay=0.0):
-    """Run ``PrescribedSolver`` through ``gridwaves.simulation.run`` into ``path``.
+def write_run(path, case, indicator, backend="grid", dt=None, on_frame=(), step_delay=0.0):
+    """Run ``PrescribedSolver`` through ``gridwaves.Simulation`` into ``path``.
+
+    Args:
+        on_frame: callables ``f(sim)`` (or one) called every frame, as ``add_callback`` does.
 
     Returns:
         The path written.
     """
-    writer = NetCDFWriter(path, case, backend, "cpu (prescribed surface)", case.spec.output.fields,
-                          warp_version="none", command="gridwaves.output.synthetic.write_run")  # fmt: skip
-    run(PrescribedSolver(case, indicator, dt, step_delay), case, writer, progress=False, on_frame=on_frame)
+    sim = Simulation(case, backend, solver=PrescribedSolver(case, indicator, dt, step_delay))
+    sim.add_output(path, command="gridwaves.output.synthetic.write_run")
+    for fn in (on_frame,) if callable(on_frame) else on_frame:
+        sim.add_callback(fn, every="frame")
+    sim.run(load=False)
     return path
 
 

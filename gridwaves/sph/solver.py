@@ -28,7 +28,7 @@ import warp as wp
 from .. import reduce
 from ..errors import UserError
 from ..geometry import solid_distance
-from ..simulation import Problem
+from ..solvers import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids

@@ -3,7 +3,7 @@
 The dask task starts this process with the worker's ``WARP_CACHE_PATH`` (and, on a local
 GPU cluster, its ``CUDA_VISIBLE_DEVICES``) in the environment, so Warp is imported and
 initialised here, fresh, and nowhere else. It runs the case exactly as ``gridwaves run``
-does (``gridwaves.simulation.run_case``), then writes the status record (see
+does (``gridwaves.run.run_case``), then writes the status record (see
 ``gridwaves.sweep.status``) that the sweep reads: the outcome, and for an unstable run
 the cause, time, step and place that ``SimulationUnstable`` reported.
 
@@ -69,7 +69,7 @@ def run_member(case_path, backend, device, out, status_path):
     try:
         from ..case import load_case
         from ..device import device_description, resolve_device
-        from ..simulation import run_case
+        from ..run import run_case
 
         case = load_case(case_path)
         duration = case.spec.time.duration

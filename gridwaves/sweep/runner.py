@@ -1,7 +1,7 @@
 """Running a sweep on dask.distributed: ``gridwaves sweep SWEEP.toml``.
 
 Each member is one dask task. The task starts the member in a fresh process,
-``python -m gridwaves.sweep.member`` (which runs ``gridwaves.simulation.run_case``), and
+``python -m gridwaves.sweep.member`` (which runs ``gridwaves.run.run_case``), and
 waits for it. Why a process per member and not ``run_case`` in the worker itself:
 
 - Warp is imported and initialised only in that process, with the environment the task

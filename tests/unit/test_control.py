@@ -9,8 +9,7 @@ import xarray as xr
 from gridwaves.analysis import seconds
 from gridwaves.case import load_case
 from gridwaves.control import LiveControl, gated_curve
-from gridwaves.output.netcdf import NetCDFWriter
-from gridwaves.simulation import make_solver, run
+from gridwaves.simulation import Simulation
 from gridwaves.waves import polyline_value
 from tests.conftest import CASES
 
@@ -108,9 +107,11 @@ def test_gated_curve_follows_the_curve_inside_the_gate_and_is_zero_outside():
 
 
 def run_file(case, path, cpu, before_step=()):
-    solver = make_solver(case, "grid", cpu)
-    run(solver, case, NetCDFWriter(path, case, "grid", "cpu", case.spec.output.fields, "test"), progress=False,
-        before_step=before_step)  # fmt: skip
+    sim = Simulation(case, "grid", cpu)
+    sim.add_output(path)
+    for fn in before_step:
+        sim.add_callback(fn, before_step=True)
+    sim.run(load=False)
     return xr.open_dataset(path)
 
 

@@ -1,6 +1,6 @@
 """A run killed with SIGKILL keeps every frame written before it died.
 
-A child process runs the writer through gridwaves.simulation.run with a slow
+A child process runs the writer through gridwaves.Simulation with a slow
 stand-in solver and reports each frame once the writer has returned; after the
 fourth the test kills it with SIGKILL, which no handler can soften, and reads the
 file it left.
@@ -28,7 +28,7 @@ CHILD = textwrap.dedent("""
 
     case = load_case(sys.argv[1], ["time.duration=30.0", "time.max_dt=0.01", "output.interval=0.02"])
     write_run(sys.argv[2], case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), step_delay=0.2,
-              on_frame=lambda solver, diag: print("frame", solver.time, flush=True))
+              on_frame=lambda sim: print("frame", sim.time, flush=True))
 """)
 FRAMES_BEFORE_KILL = 4
 

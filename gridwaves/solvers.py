@@ -1,0 +1,101 @@
+"""The solver interface both backends implement, and how a backend is found by name.
+
+A backend is a package with a ``make_solver(case, device)`` function returning an
+object with the interface of ``Solver``; ``gridwaves.simulation`` knows nothing else
+about it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Protocol
+
+from .errors import NotAvailable, UserError
+
+# backend name: the package that implements it
+BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
+
+
+@dataclass
+class Problem:
+    """What ``health()`` reports when a step went bad."""
+
+    cause: str
+    location: tuple | None = None
+
+
+class Solver(Protocol):
+    """What the simulation loop calls on a backend's solver.
+
+    Attributes:
+        time: simulated time (s).
+        step_index: steps taken.
+        waves: the resolved ``gridwaves.waves.Wave`` objects in use.
+    """
+
+    time: float
+    step_index: int
+    waves: tuple
+
+    def stable_dt(self) -> float:
+        """Largest stable step now (CFL and forces), s."""
+
+    def step(self, dt) -> dict:
+        """Advance by dt; returns per-step stats, e.g. {"iterations": 12}."""
+
+    def health(self) -> Problem | None:
+        """NaN/Inf, speed past the bound, particles lost; None when the state is good."""
+
+    def indicator(self):
+        """(nx, ny, nz) free-surface indicator at cell centres, < 0 in water (NumPy, or a
+        Warp array on the solver's ``device``)."""
+
+    def indicator_columns(self, xy):
+        """(n, nz) the indicator along the vertical lines through points xy (n, 2)."""
+
+    def velocity(self):
+        """(u, v, w), (nx, ny, nz) arrays at cell centres, m/s, NaN in air and solids."""
+
+    def pressure(self):
+        """(nx, ny, nz), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
+
+    def start_frame(self):
+        """Begin the next frame's means (after each frame is written)."""
+
+    def particles(self) -> dict:
+        """"position" and "velocity": (N, 3) arrays."""
+
+    def diagnostics(self) -> dict:
+        """water_volume, kinetic_energy, max_speed, particle_count, density_error."""
+
+    def set_waves(self, waves):
+        """Use these resolved waves from the next step."""
+
+    def state(self) -> dict:
+        """Everything the next step reads, as host arrays (checkpoints, retries)."""
+
+    def restore(self, state):
+        """Put a ``state()`` back; on the CPU the run then replays bit for bit."""
+
+
+def make_solver(case, backend, device):
+    """Build the backend's solver for ``case`` on a Warp ``device``.
+
+    Raises:
+        UserError: an unknown backend name, or the case does not fit the device.
+    """
+    from .device import check_memory, init_warp
+
+    if backend not in BACKENDS:
+        raise UserError(f"backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    init_warp()
+    try:
+        module = importlib.import_module(BACKENDS[backend])
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith(BACKENDS[backend]):
+            raise NotAvailable(f"the {backend} backend is not part of this installation yet") from None
+        raise
+    if hasattr(module, "estimate_memory"):
+        check_memory(module.estimate_memory(case), device, f"the {backend} backend for {case.name}")
+    return module.make_solver(case, device)
