@@ -30,8 +30,6 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Point2 = tuple[FiniteFloat, FiniteFloat]
 Polyline = tuple[Point2, ...]
 
-CURVE_PARAMETERS = ("height", "depth", "celerity", "lambda_x", "lambda_z")
-
 
 class _Table(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
@@ -166,6 +164,10 @@ class Curves(_Table):
         if info.field_name in ("height", "depth") and any(p[1] < 0 for p in v):
             raise ValueError(f"curve '{info.field_name}': factors must be >= 0")
         return v
+
+
+# the wave parameters a time curve can scale, as the device record of a wave names its curves
+CURVE_PARAMETERS = tuple(Curves.model_fields)
 
 
 class WaveSpec(_Table):
@@ -451,6 +453,16 @@ class Case:
     @property
     def name(self):
         return self.path.stem if self.path else "case"
+
+    @property
+    def sph_spacing(self):
+        """The SPH particle spacing (m): ``sph.spacing``, by default half the cell size."""
+        return self.spec.sph.spacing or self.spec.domain.cell_size / 2
+
+    @property
+    def particles_per_cell(self):
+        """FLIP particles per grid cell: ``grid.particles_per_cell``, by default 2^dimensions."""
+        return self.spec.grid.particles_per_cell or 2**self.spec.domain.dimensions
 
     def to_toml(self):
         """The fully resolved case (defaults filled in) as TOML text; loads back to the same case."""

@@ -13,7 +13,8 @@ from pathlib import Path
 from . import __version__
 from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
 
-BACKENDS = ("grid", "sph")
+from .charts import CHARTS
+from .solvers import BACKENDS
 
 
 def _writable_output(path, what="--out"):
@@ -109,7 +110,7 @@ def build_parser():
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
     p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
-    p.add_argument("chart", choices=("speed-accuracy", "stability"), help="which chart")
+    p.add_argument("chart", choices=CHARTS, help="which chart")
     p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
 
     sub.add_parser("schema", help="print the case file format (markdown)")
@@ -226,9 +227,11 @@ def cmd_sweep(args):
 
 
 def cmd_chart(args):
-    from .sweep.commands import main_chart
+    from .charts import draw_chart
 
-    return main_chart(args)
+    png = draw_chart(args.chart, args.sweep_dir)
+    print(f"wrote {png} and its data {png.with_suffix('.csv')}")
+    return EXIT_OK
 
 
 COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}

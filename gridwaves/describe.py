@@ -43,10 +43,10 @@ def describe_case(case) -> str:
     lines.append(f"  domain      {dom.dimensions}D, {size}, cells {grid} = {cells:,} of {dom.cell_size} m")
     volume = water_volume_estimate(case)
     unit = "m^2" if dom.dimensions == 2 else "m^3"
-    ppc = spec.grid.particles_per_cell or 2**dom.dimensions
+    ppc = case.particles_per_cell
     fluid_cells = volume / dom.cell_size**dom.dimensions
     lines.append(f"  water       level {spec.water.level} m, volume {volume:.4g} {unit} ({fluid_cells:,.0f} cells)")
-    spacing = spec.sph.spacing or dom.cell_size / 2
+    spacing = case.sph_spacing
     lines.append(
         f"  particles   grid: about {fluid_cells * ppc:,.0f} FLIP particles ({ppc} per cell); "
         f"sph: about {volume / spacing**dom.dimensions:,.0f} at spacing {spacing} m"

@@ -6,10 +6,8 @@ float64 registers, reduces across its threads with a tile sum and adds one value
 per block to the result. The same code runs on the CPU, where a block is one thread.
 
 Chunks: at least MIN_CHUNK values (4 a thread), at most MAX_BLOCKS blocks. Short arrays
-get many blocks, since a thread's serial loads are what a sum of 250k values waits on
-(fixed chunks of 4096, 61 blocks, took 8.3 us a sum on an H200; these chunks, 244 blocks,
-5.8 us on an H100: not compared on one machine); long ones get few atomics on the one
-result.
+get many blocks, since a thread's serial loads are what a sum of 250k values waits on;
+long ones get few atomics on the one result.
 """
 
 from __future__ import annotations

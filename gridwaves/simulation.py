@@ -38,7 +38,8 @@ def landing_step(dt, remaining):
     """The step towards a time ``remaining`` s away, ``dt`` the largest allowed: what is left
     in equal steps no longer than ``dt``. Cutting the last step to fit would leave slivers
     of any length, and a sliver asks the SPH pressure solve for 1/dt pressures from a
-    cold start: the bursts of docs/sph_solver.md, "Still water"."""
+    cold start (docs/notes/2026-12-21-sph-gpu-studies.md, "the steps that landed on frame
+    times")."""
     if remaining <= dt:
         return remaining
     return remaining / math.ceil(remaining / dt * (1.0 - 1e-12))
@@ -134,7 +135,7 @@ class Simulation:
         device: Warp device or its name ("cpu", "cuda", "cuda:N"); None: the first GPU, else the CPU.
         overrides: ``KEY=VALUE`` strings applied to the case, as ``gridwaves run --set``.
         solver: an already built solver for ``case`` (device and backend are then not used
-            to build one), e.g. ``gridwaves.output.synthetic.PrescribedSolver``.
+            to build one), e.g. ``gridwaves.synthetic.PrescribedSolver``.
 
     Attributes:
         case: the ``Case`` it was built from (wave edits do not change it; ``wave_tables()``

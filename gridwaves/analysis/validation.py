@@ -11,8 +11,8 @@ need nothing outside it.
 Z = x_front / a, x measured from the column's back wall (Z = 1 at release), against
 T = n t sqrt(g / a). The numbers scale to any column size a, so a simulation with a
 larger column compares in (T, Z). The gate of the experiment takes a little time to
-open, so simulations often run slightly ahead at small T (some studies shift T by
-about 0.175).
+open, so an instantaneous release runs ahead of it: ``martin_moyce_errors`` reads the
+simulation at T - GATE_SHIFT, as studies that validate against the table do.
 """
 
 from __future__ import annotations
@@ -34,6 +34,37 @@ MARTIN_MOYCE_1952 = {
     "T": (0.41, 0.84, 1.19, 1.43, 1.63, 1.83, 1.98, 2.20, 2.32, 2.51, 2.65, 2.83, 2.98, 3.11, 3.33),
     "Z": (1.11, 1.22, 1.44, 1.67, 1.89, 2.11, 2.33, 2.56, 2.78, 3.00, 3.22, 3.44, 3.67, 3.89, 4.11),
 }
+
+
+# the experiment's clock starts early, as its gate took time to open (in T)
+GATE_SHIFT = 0.175
+# the part of Table 2 a run is held to: after the release, before the surge nears a far wall
+VALIDATED_T = (0.5, 3.0)
+
+
+def martin_moyce_errors(T, Z, t_range=VALIDATED_T):
+    """A simulated front against Martin & Moyce's Table 2, read at T - GATE_SHIFT.
+
+    Args:
+        T, Z: the simulated front in Martin & Moyce's variables (``nondimensional_front``),
+            T increasing.
+        t_range: the (first, last) T of the table to compare at.
+
+    Returns:
+        (T_exp, error): the table's T in ``t_range`` and Z_sim / Z_exp - 1 there (a
+        fraction), NaN where the run does not reach T_exp - GATE_SHIFT.
+    """
+    T, Z = np.asarray(T, dtype=float), np.asarray(Z, dtype=float)
+    ok = np.isfinite(T) & np.isfinite(Z)
+    T, Z = T[ok], Z[ok]
+    T_exp, Z_exp = np.array(MARTIN_MOYCE_1952["T"]), np.array(MARTIN_MOYCE_1952["Z"])
+    sel = (T_exp >= t_range[0]) & (T_exp <= t_range[1])
+    need = T_exp[sel] - GATE_SHIFT
+    error = np.full(need.shape, np.nan)
+    if T.size >= 2:
+        covered = (need >= T[0]) & (need <= T[-1])
+        error[covered] = np.interp(need[covered], T, Z) / Z_exp[sel][covered] - 1.0
+    return T_exp[sel], error
 
 
 def column_scales(case):

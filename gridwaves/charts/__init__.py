@@ -6,9 +6,17 @@
   parameters, per backend, with the seed paper's limits (``stability.py``).
 
 Each writes a PNG and its data as CSV into the sweep folder and returns the PNG's path.
+``draw_chart(name, sweep_dir)`` draws one by its name in ``CHARTS``; the modules are
+imported only then, so the command line can list the names without them.
 """
 
-from .speed_accuracy import chart_speed_accuracy
-from .stability import chart_stability
+import importlib
 
-__all__ = ["chart_speed_accuracy", "chart_stability"]
+# chart name (``gridwaves chart NAME``): the module of this package and its function
+CHARTS = {"speed-accuracy": ("speed_accuracy", "chart_speed_accuracy"), "stability": ("stability", "chart_stability")}
+
+
+def draw_chart(name, sweep_dir):
+    """Draw chart ``name`` (a key of ``CHARTS``) of a sweep folder; returns the PNG's path."""
+    module, function = CHARTS[name]
+    return getattr(importlib.import_module(f"{__name__}.{module}"), function)(sweep_dir)

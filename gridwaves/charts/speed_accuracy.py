@@ -5,9 +5,8 @@ simulated second (``wall_per_simulated_second``: from the second frame on, so ke
 compilation is left out) and the error depends on the case:
 
 - a dam break (the base case has a ``[[column]]`` and no wave): the largest
-  ``|Z_sim / Z_exp - 1|`` against Martin & Moyce (1952) for 0.5 <= T <= 3, the simulated
-  front read at ``T_exp - 0.175`` (the experiment's gate shift), as
-  tests/physics/test_grid_dam_break.py measures it;
+  ``|Z_sim / Z_exp - 1|`` against Martin & Moyce (1952), as
+  ``gridwaves.analysis.validation.martin_moyce_errors`` gives it;
 - a wave case: the RMS of the eta difference to the finest run of the same backend
   (smallest cell, or smallest particle spacing for SPH), on common times, the finer
   file regridded to the coarser grid (``gridwaves.analysis.differences``); and, when
@@ -32,9 +31,6 @@ from ..errors import UserError
 from ..sweep.summary import open_summary
 from . import common as C
 
-# the experiment's clock starts early (its gate took time to open); see the dam-break test
-GATE_SHIFT = 0.175
-T_RANGE = (0.5, 3.0)
 RESOLUTION_KEYS = ("domain.cell_size", "sph.spacing")
 PNG, CSV = "speed_accuracy.png", "speed_accuracy.csv"
 
@@ -59,31 +55,21 @@ def pareto_front(cost, error):
 
 
 def dam_break_error(T, Z):
-    """Largest ``|Z_sim / Z_exp - 1|`` against Martin & Moyce (1952) for 0.5 <= T <= 3.
-
-    Args:
-        T, Z: the simulated front in Martin & Moyce's variables (``nondimensional_front``).
+    """Largest ``|Z_sim / Z_exp - 1|`` against Martin & Moyce (1952) (``martin_moyce_errors``).
 
     Returns:
         The error (a fraction); NaN when the run does not reach the last T needed.
     """
-    from ..analysis.validation import MARTIN_MOYCE_1952
+    from ..analysis.validation import martin_moyce_errors
 
-    T, Z = np.asarray(T, dtype=float), np.asarray(Z, dtype=float)
-    ok = np.isfinite(T) & np.isfinite(Z)
-    T, Z = T[ok], Z[ok]
-    T_exp, Z_exp = np.array(MARTIN_MOYCE_1952["T"]), np.array(MARTIN_MOYCE_1952["Z"])
-    sel = (T_exp >= T_RANGE[0]) & (T_exp <= T_RANGE[1])
-    need = T_exp[sel] - GATE_SHIFT
-    if T.size < 2 or T[0] > need[0] or T[-1] < need[-1]:
-        return math.nan
-    return float(np.max(np.abs(np.interp(need, T, Z) / Z_exp[sel] - 1.0)))
+    _, error = martin_moyce_errors(T, Z)
+    return float(np.max(np.abs(error))) if np.all(np.isfinite(error)) else math.nan
 
 
 def resolution(case, backend):
     """The resolution a run was made at (m): the cell for the grid, the particle spacing for SPH."""
     if backend == "sph":
-        return case.spec.sph.spacing or case.spec.domain.cell_size / 2
+        return case.sph_spacing
     return case.spec.domain.cell_size
 
 

@@ -17,7 +17,7 @@ def estimate_memory(case):
     nx, ny, nz = dom.shape
     cells = nx * ny * nz
     water_cells = water_volume_estimate(case, samples_per_cell=1) / dom.cell_size**dom.dimensions
-    particles = water_cells * (case.spec.grid.particles_per_cell or 2**dom.dimensions)
+    particles = water_cells * case.particles_per_cell
     per_particle = BYTES_PER_APIC_PARTICLE if case.spec.grid.transfer == "apic" else BYTES_PER_PARTICLE
     return int(cells * BYTES_PER_CELL + particles * per_particle)
 

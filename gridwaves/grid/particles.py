@@ -21,19 +21,18 @@ from .layout import Grid, cell_key, cell_of
 wp.set_module_options({"enable_backward": False})
 
 
-def seed_particles(case, grid: Grid, per_cell=None, band=None):
+def seed_particles(case, grid: Grid, per_cell, band=None):
     """Jittered particle positions (N, 3), velocities (N, 3) and rest heights (N,).
 
     Args:
         case: the Case.
         grid: the MAC grid.
-        per_cell: particles per cell, default 2^dim; rounded to a whole number per axis.
+        per_cell: particles per cell (``case.particles_per_cell``); rounded to a whole number per axis.
         band: if given, keep only particles within this height (m) below the initial
             surface (narrow-band mode).
     """
     rng = np.random.default_rng(case.spec.seed)
     dim = grid.dim
-    per_cell = per_cell or 2**dim
     per_axis = max(1, round(per_cell ** (1.0 / dim)))
     dx = grid.dx
     sub = (np.arange(per_axis) + 0.5) / per_axis

@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from .. import reduce
+from ..body_force import clock_values, gravity_vector, peak_wave_acceleration, sponge_table
 from ..solvers import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
@@ -34,7 +35,7 @@ from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
 from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
 from .extrapolation import extrapolate, valid_where_mass
-from .forces import add_body_forces, pack_sponges
+from .forces import add_body_forces
 from .layout import make_grid
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
@@ -101,9 +102,9 @@ class FlipSolver:
 
         with wp.ScopedDevice(device):
             self.nodes, self.weights = upload_solids(case, g, device)
-            x, v, z0 = seed_particles(case, g, gs.particles_per_cell)
+            x, v, z0 = seed_particles(case, g, case.particles_per_cell)
             self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
-            ppc = gs.particles_per_cell or 2**self.dim
+            ppc = case.particles_per_cell
             self.particle_volume = g.dx**self.dim / ppc
             self.radius = PARTICLE_RADIUS[self.dim] * g.dx * (2**self.dim / ppc) ** (1.0 / self.dim)
             face_shapes = [(g.nx + 1, g.ny, g.nz), (g.nx, g.ny + 1, g.nz), (g.nx, g.ny, g.nz + 1)]
@@ -124,8 +125,7 @@ class FlipSolver:
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
             self.waves = load_waves(case)
             self.wave_table = upload_waves(self.waves, device)
-            sponges, self.sponge_count = pack_sponges(case)
-            self.sponges = wp.array(sponges, dtype=wp.vec3, device=device)
+            self.sponges = sponge_table(case, device)
             self.flags = zeros(3, wp.int32)
             self.offender = zeros(3, wp.int32)
             self.speed = zeros(1)
@@ -133,10 +133,10 @@ class FlipSolver:
             L = (g.nx * g.dx, g.ny * g.dx, g.nz * g.dx)
             self.box_lo = wp.vec3(margin, 0.5 * g.dx if self.dim == 2 else margin, margin)
             self.box_hi = wp.vec3(L[0] - margin, 0.5 * g.dx if self.dim == 2 else L[1] - margin, L[2] - margin)
-            self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
+            self.peak_wave_acceleration = peak_wave_acceleration(self.waves)
             self.last_iterations = 0
             self.last_residual = 0.0
-            self.clock = zeros(2)  # [time, dt] for the recorded phases
+            self.clock = zeros(2)  # the body force's clock, [dt, time], for the recorded phases
             self._graphs = {}
             self._waves_generation = 0
             self._out = None
@@ -207,11 +207,10 @@ class FlipSolver:
         self._launch(merge_level_sets, phi.shape, [self.grid, self.band.deep - self.dx, self.band.phi, FAR, phi])
 
     def _add_body_forces(self):
-        dom = self.case.spec.domain
         for c in self._components():
             self._launch(add_body_forces, self.vel[c].shape,
-                         [self.grid, c, self.clock, self.gravity, self.wave_table, self.sponges, self.sponge_count,
-                          dom.length, dom.width, self.mass[c], self.rest[c], self.vel[c]])  # fmt: skip
+                         [self.grid, c, self.clock, gravity_vector(self.case), self.wave_table, self.sponges,
+                          self.mass[c], self.rest[c], self.vel[c]])  # fmt: skip
 
     def _build_pressure_system(self):
         g = self.grid
@@ -361,7 +360,7 @@ class FlipSolver:
             else:
                 with self._phase("sort"):
                     self.flip_particles.sort_by_cell()
-            self.clock.assign(np.array([self.time, dt], dtype=np.float32))
+            self.clock.assign(clock_values(dt, self.time))
             self._run_recorded("before", self._before_pressure)
             with self._phase("pressure"):
                 self._solve_pressure()
@@ -442,7 +441,7 @@ class FlipSolver:
         self.waves = tuple(waves)
         self.wave_table = upload_waves(self.waves, self.device)
         self._waves_generation += 1
-        self.peak_wave_acceleration = max([w.peak_az + w.peak_ax for w in self.waves], default=0.0)
+        self.peak_wave_acceleration = peak_wave_acceleration(self.waves)
 
     def stable_dt(self):
         u_max = float(self.speed.numpy()[0])

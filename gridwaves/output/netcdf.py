@@ -40,6 +40,10 @@ CALENDAR = "proleptic_gregorian"
 # simulated time has no leap seconds; CF 1.11 recommends saying so
 TIME_UNITS_METADATA = "leap_seconds: none"
 
+# the seed paper, by what its text gives (it names no title or authors), and the model's reading of it
+REFERENCES = ("Wave force model: the seed paper that presents 'a new method for controlling swells and breaking "
+              "waves using fluid solvers' (a wave model describing wave forces, mapped to the fluid; ACM CCS "
+              "I.3.7, I.3.8, J.2), as docs/wave_model.md reads it")
 IN_WATER_ONLY = "missing in air and solids"
 # name: (dimensions, dtype, attributes); units that depend on the backend are set in _define
 SURFACE_VARIABLES = {
@@ -254,7 +258,7 @@ class NetCDFWriter:
         ds.institution = "gridwaves"
         ds.source = f"gridwaves {__version__}, backend {backend}, warp-lang {warp_version}, device {device}"
         ds.history = history
-        ds.references = "seed paper: controllable swells and breaking waves as a body force; see docs/wave_model.md"
+        ds.references = REFERENCES
         ds.comment = (
             "2D cases have y of length 1 (at y = 0). z is height above the tank floor; still water at "
             "still_water_level. See docs/output_format.md."

@@ -32,7 +32,7 @@ import warp as wp
 
 from .boundary import BoundarySamples
 from .gather import list_entry, load_vec4, load_xyz
-from .integration import CLOCK_DT
+from ..body_force import CLOCK_DT
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
@@ -104,8 +104,8 @@ def compute_density(
     grad_sum = wp.vec3(0.0)
     grad_sq = float(0.0)
     div_fluid = float(0.0)
-    # Warp's own indexing here: with gather.list_entry and gather.load_vec3 this kernel
-    # spilled 104 bytes against 36 and took 74 against 64 us (one H200, 250k particles)
+    # Warp's own indexing here: gather.list_entry and gather.load_vec3 made this kernel
+    # spill registers and run slower
     for k in range(lists.fluid_count[i]):
         j = lists.fluid[k, i]
         r = xi - load_xyz(xp, j)

@@ -20,9 +20,8 @@ that addressing is a good part of the instructions. These functions read dense a
   (pressure.PressureSolver.trial). No kernel writes an array that it reads this way.
 
 The CPU runs the same C++ (but for the 16-byte load, which reads the same four floats),
-so results do not change. Measured with ncu on one H200, 250k particles: the pressure
-solve's velocity pass executes 19.6 million warp instructions where it executed 23.6
-million with Warp's indexing (docs/sph_solver.md, "Dense gathers").
+so results do not change. On the GPU the passes execute fewer instructions than with
+Warp's indexing (docs/sph_solver.md, "Dense gathers").
 """
 
 from __future__ import annotations

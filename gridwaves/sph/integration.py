@@ -1,22 +1,23 @@
 """Time integration (symplectic Euler, as DFSPH and IISPH prescribe) and the per-step
 state check that ``health()`` and ``stable_dt()`` read.
 
-The step length dt lives on the device, ``clock[CLOCK_DT]``, with the time at
-``clock[CLOCK_TIME]`` and the step's two solver weights (solver.py), so that a captured
-graph replays with each step's own values.
+The step length dt lives on the device, in the body force's clock (gridwaves.body_force),
+with the time and the step's two solver weights (solver.py), so that a captured graph
+replays with each step's own values.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
+from ..body_force import CLOCK_DT, CLOCK_SHARED
+
 wp.set_module_options({"enable_backward": False})
 
-CLOCK_DT = 0
-CLOCK_TIME = 1
-CLOCK_CORRECTION = 2  # share of the existing compression this step removes
-CLOCK_WARM = 3  # factor on the previous step's pressures for the warm start
-CLOCK_SIZE = 4
+# the SPH step's own slots of the body force's clock
+CLOCK_CORRECTION = CLOCK_SHARED  # share of the existing compression this step removes
+CLOCK_WARM = CLOCK_SHARED + 1  # factor on the previous step's pressures for the warm start
+CLOCK_SIZE = CLOCK_SHARED + 2
 
 # slots of the int32 ``counters`` array written by measure_state
 NONFINITE = 0  # particles with a NaN or Inf position or velocity

@@ -29,14 +29,10 @@ from .gather import load_xyz, store_list_entry
 wp.set_module_options({"enable_backward": False})
 
 # Launch options of the kernels that loop over the lists. A loop's gathers keep a thread
-# waiting (ncu on one H100, 250k particles: half the pressure pass's stall cycles wait on
-# L1 loads), so what counts is how many threads an SM holds: at most 32 registers let
-# 8 blocks of 256 threads share one, and 250k particles run in one wave where 48 or 64
-# registers made 1.5 or 1.9 (a few bytes spill). No grid-stride loop: one particle a
-# thread, fewer registers. One H100: a copy of the pressure pass 0.051 against 0.067 ms
-# at 250k particles, 0.142 against 0.196 ms at 1M. One H200: the benchmark's substep
-# 1.15 against 1.38 ms at 250k, 2.50 against 3.00 ms at 1M (docs/sph_solver.md). The CPU
-# ignores both.
+# waiting on L1 loads, so what counts is how many threads an SM holds: at most 32
+# registers let 8 blocks of 256 threads share one, so that 250k particles run in one wave
+# (a few bytes spill). No grid-stride loop: one particle a thread, fewer registers
+# (docs/sph_solver.md, "Threads an SM holds"). The CPU ignores both.
 NEIGHBOUR_LOOP = {"grid_stride": False, "launch_bounds": (256, 8)}
 
 # List capacities per particle (fluid, boundary). A disordered fluid has on average

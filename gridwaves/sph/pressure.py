@@ -45,10 +45,9 @@ all of them, a shorter step asked for more iterations, which shortened the step 
   velocity pass (the trial velocities are v): with at least one iteration, as in
   SPlisHSPlasH, a step makes two passes for it where the warm start made three, with the
   same density iterations on the 3D slab at the 1M benchmark's spacing (docs/sph_solver.md,
-  "The divergence-free solve starts cold"). Skipping the solve where its source was within
-  its tolerance instead (every step of the slab and of the 2D dam break) let a deep
-  column's compression build up: 15 density iterations a step against 3 to 5.5 in the
-  1M benchmark on one H100.
+  "The divergence-free solve starts cold"). Skipping the solve where its source is within
+  its tolerance instead lets a deep column's compression build up, which the density
+  solve then pays for in iterations.
 - IISPH (Ihmsen et al. 2014, "Implicit incompressible SPH", IEEE TVCG 20(3), in the form
   of Koschier et al. 2019, "Smoothed particle hydrodynamics techniques for the physics
   based simulation of fluids and solids", Sec. 3.2) solves at constant density only.
@@ -56,17 +55,15 @@ all of them, a shorter step asked for more iterations, which shortened the step 
 Short steps: c = ``clock[CLOCK_CORRECTION]`` is dt / dt_full for a step the driver
 shortened to land on an output time: removing the existing compression within a step of
 a few microseconds would take velocities of metres per second. dt_full is the stable
-step within ``time.max_dt``: measured against the stable step alone, every step capped by
-max_dt removed only max_dt / dt_stable of the compression (as little as a sixth in the
-3D benchmark), and a deep column's compression built up over the steps (0.18 % at 255k
-particles).
+step within ``time.max_dt``: against the stable step alone, every step capped by max_dt
+would remove only max_dt / dt_stable of the compression, and a deep column's
+compression would build up over the steps.
 
 Warm start: the constant-density solve starts from WARM_START = 0.5 times the previous
 step's kappa (Ihmsen et al. 2014; SPlisHSPlasH), times min(1, (dt_previous / dt)^2) so
 that the large pressures of a short step (which scale like 1/dt^2) do not carry into a
 full one. With compression-only updates this decay is what lets DFSPH pressures fall
-again: measured on the dam break (before 1239657 counted capped steps as full ones; not
-re-measured), 0.8 lets the column burst (+65 % on the front) and 1.0 diverges.
+again: on the dam break, 0.8 lets the column burst and 1.0 diverges.
 SPlisHSPlasH warm-starts only particles whose source is a compression; on a lattice at
 rest the source of interior particles is rounding noise around zero, so that rule
 warm-starts a random half of them and the checkerboard pressure blows the still tank up
@@ -87,7 +84,8 @@ from .. import reduce
 from .boundary import BoundarySamples
 from .density import divergence_at
 from .gather import list_entry, load_float, load_vec4, load_xyz, padded, store_vector
-from .integration import CLOCK_CORRECTION, CLOCK_DT, CLOCK_WARM
+from ..body_force import CLOCK_DT
+from .integration import CLOCK_CORRECTION, CLOCK_WARM
 from .kernels import SphKernel, kernel_grad, kernel_w
 from .neighbours import NEIGHBOUR_LOOP, NeighbourLists
 
@@ -96,9 +94,8 @@ wp.set_module_options({"enable_backward": False})
 WARM_START = 0.5  # share of the previous step's pressure a solve starts from (SPlisHSPlasH)
 IISPH_OMEGA = 0.5  # Jacobi relaxation (Ihmsen et al. 2014)
 # One, not SPlisHSPlasH's two: a step whose warm start already meets the tolerance takes
-# its one update and stops. One H100, the benchmark at 250k particles: 0.77 against 1.00
-# ms a substep, 3.0 against 6.0 iterations a step on average, the worst state density
-# error 0.050 % both (docs/sph_solver.md, "One density iteration at least")
+# its one update and stops, with the same density error (docs/sph_solver.md, "One
+# density iteration at least")
 MIN_DENSITY_ITERATIONS = 1
 MIN_DIVERGENCE_ITERATIONS = 1
 # The divergence solve's tolerance, relative to the density tolerance: SPlisHSPlasH's
@@ -138,7 +135,7 @@ def pressure_acceleration_at(
     fluid = wp.vec3(0.0)
     n = lists.fluid_count[i]
     k = int(0)
-    while k + 1 < n:  # two neighbours a turn, two gathers in flight (steps 4 % faster on an H100), same sum order
+    while k + 1 < n:  # two neighbours a turn: two gathers in flight, the sums in the same order
         j0 = list_entry(lists.fluid, k, i)
         j1 = list_entry(lists.fluid, k + 1, i)
         fluid += (ki + load_float(kappa, j0)) * kernel_grad(xi - load_xyz(xp, j0), kern)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .integration import CLOCK_DT
+from ..body_force import CLOCK_DT
 from .kernels import SphKernel, kernel_w
 from .neighbours import CellGrid, cell_of, row_range, search_rows
 

@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from .. import reduce
+from ..body_force import clock_values, gravity_vector, peak_wave_acceleration, sponge_table
 from ..errors import UserError
 from ..geometry import solid_distance
 from ..solvers import Problem
@@ -33,7 +34,7 @@ from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
-from .forces import morris_coefficient, nonpressure_acceleration, sponge_table
+from .forces import morris_coefficient, nonpressure_acceleration
 from .integration import (
     BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
     REPORT_OVERFLOW, REPORT_SPEED, WALL_CONTACTS, kick, measure_state, write_report,
@@ -79,7 +80,7 @@ class SphSolver:
         self.case = case
         self.device = wp.get_device(device)
         self.dimensions = dom.dimensions
-        self.spacing = float(spec.sph.spacing or dom.cell_size / 2.0)
+        self.spacing = float(case.sph_spacing)
         self.rest_density = float(spec.water.density)
         self.gravity = float(dom.gravity)
         self.time = 0.0
@@ -128,7 +129,7 @@ class SphSolver:
 
         self.pressure_solver = PressureSolver(
             spec.sph.solver, self.fluid, self.neighbours.lists, self.boundary, self.kernel, self.fluid_volume,
-            self.clock, spec.sph, spec.time.max_dt, MIN_NEIGHBOURS[self.dimensions], wp.vec3(0.0, 0.0, -self.gravity),
+            self.clock, spec.sph, spec.time.max_dt, MIN_NEIGHBOURS[self.dimensions], gravity_vector(self.case),
             self.device,
         )  # fmt: skip
         self.factor_floor = FACTOR_EPSILON / self.spacing**2
@@ -216,7 +217,7 @@ class SphSolver:
         full = min(self._dt_proposed, self.case.spec.time.max_dt)
         correction = min(1.0, dt / full)
         warm = min(1.0, (self._dt_previous / dt) ** 2)
-        self._clock_host.numpy()[:] = (dt, self.time, correction, warm)
+        self._clock_host.numpy()[:] = clock_values(dt, self.time, correction, warm)
         self._dt_previous = dt
 
     def _advance(self):
@@ -250,7 +251,7 @@ class SphSolver:
             nonpressure_acceleration,
             dim=f.count,
             inputs=[f.xp, f.v, f.z0, self.neighbours.lists, self.fluid_volume, self.kernel, self.wave_table,
-                    self.clock, wp.vec3(0.0, 0.0, -self.gravity), self.plane, float(self.case.spec.sph.viscosity),
+                    self.clock, gravity_vector(self.case), self.plane, float(self.case.spec.sph.viscosity),
                     float(morris_coefficient(self.case)), self.sponges, f.accel],  # fmt: skip
             device=self.device,
         )
@@ -326,7 +327,7 @@ class SphSolver:
         (ITERATIONS_MANY above)."""
         spec = self.case.spec
         advance = spec.time.cfl * self.spacing
-        accel = self.gravity + sum(w.peak_ax + w.peak_az for w in self.waves)
+        accel = self.gravity + peak_wave_acceleration(self.waves)
         v = self.max_speed if math.isfinite(self.max_speed) else 0.0
         dt = 2.0 * advance / (v + math.sqrt(v * v + 2.0 * accel * advance))
         dt = min(dt, FORCE_FACTOR * math.sqrt(0.5 * self.radius / accel))

@@ -25,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .integration import CLOCK_DT, WALL_CONTACTS
+from ..body_force import CLOCK_DT
+from .integration import WALL_CONTACTS
 
 wp.set_module_options({"enable_backward": False})
 

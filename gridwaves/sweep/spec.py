@@ -24,10 +24,7 @@ from pathlib import Path
 
 from ..case import Case, apply_override, parse_override, validate_raw
 from ..errors import UserError
-
-# the keys of gridwaves.simulation.BACKENDS; importing that module would import Warp into
-# the sweep's client and workers, which never run a solver themselves
-BACKENDS = ("grid", "sph")
+from ..solvers import BACKENDS
 BACKEND_KEY = "backend"
 DEVICES = ("auto", "cpu", "cuda")
 TOP_KEYS = ("case", "name", "description", "backend", "device", "timeout", "workers_per_gpu", "set", "axis")

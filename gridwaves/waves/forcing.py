@@ -1,50 +1,52 @@
 """The wave force model as one Warp function, ``wave_acceleration``, for every backend.
 
-The grid solver calls it on cell faces, the SPH solver on particles; both pass a
+Both backends reach it through their shared body force (gridwaves.body_force), with a
 ``WaveTable`` built by ``upload_waves`` from the same resolved ``Wave`` objects that
 the NumPy twin (``reference.py``) reads. The equations are written out there.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import warp as wp
 
+from ..case import CURVE_PARAMETERS
 from .model import Wave
 
 wp.set_module_options({"enable_backward": False})
 
-# Columns of WaveTable.params
-P_HEIGHT = wp.constant(0)
-P_DEPTH = wp.constant(1)
-P_CELERITY = wp.constant(2)
-P_LAMBDA_X = wp.constant(3)
-P_LAMBDA_Z = wp.constant(4)
-P_X_SHOAL = wp.constant(5)
-P_X_BREAK = wp.constant(6)
-P_START = wp.constant(7)
-P_COS = wp.constant(8)
-P_SIN = wp.constant(9)
-P_X0 = wp.constant(10)
-P_Y0 = wp.constant(11)
-P_HALF_WIDTH = wp.constant(12)
-P_EDGE = wp.constant(13)
-P_GRAVITY = wp.constant(14)
-N_PARAMS = 15
-
-# Columns of WaveTable.curve_first / curve_count: the time curves, then the crest profile
-CURVE_NAMES = ("height", "depth", "celerity", "lambda_x", "lambda_z")
-C_HEIGHT = wp.constant(0)
-C_DEPTH = wp.constant(1)
-C_CELERITY = wp.constant(2)
-C_LAMBDA_X = wp.constant(3)
-C_LAMBDA_Z = wp.constant(4)
-C_PROFILE = wp.constant(5)
-N_CURVES = 6
-
 UNLIMITED = 1.0e30
+
+# The device record of one wave is generated from the ``Wave`` dataclass, so that a new
+# parameter is a field there (and in the schema) and nothing else: every field of Wave
+# becomes a float of the record, except those below, which reach the device in the
+# forms of DERIVED or as polylines.
+HOST_ONLY = ("direction", "origin", "crest_width", "crest_profile", "curves", "name")
+DERIVED = {
+    "cos_direction": lambda w: math.cos(math.radians(w.direction)),
+    "sin_direction": lambda w: math.sin(math.radians(w.direction)),
+    "x0": lambda w: w.origin[0],
+    "y0": lambda w: w.origin[1],
+    "half_width": lambda w: 0.5 * w.crest_width if math.isfinite(w.crest_width) else UNLIMITED,
+}
+PLAIN = tuple(f.name for f in dataclasses.fields(Wave) if f.name not in HOST_ONLY)
+# each polyline is a run of WaveTable.points: <name>_first and <name>_count in the record
+POLYLINES = (*CURVE_PARAMETERS, "crest_profile")
+
+
+def _record_type():
+    fields = {name: float for name in (*PLAIN, *DERIVED)}
+    for name in POLYLINES:
+        fields[f"{name}_first"] = int
+        fields[f"{name}_count"] = int
+    doc = "One wave on the device: " + ", ".join(fields) + "."
+    return wp.struct(type("WaveRecord", (), {"__annotations__": fields, "__doc__": doc, "__module__": __name__}))
+
+
+WaveRecord = _record_type()
 
 
 @wp.struct
@@ -52,9 +54,7 @@ class WaveTable:
     """Every wave of a case, packed for the device."""
 
     count: int
-    params: wp.array2d(dtype=wp.float32)
-    curve_first: wp.array2d(dtype=wp.int32)
-    curve_count: wp.array2d(dtype=wp.int32)
+    waves: wp.array(dtype=WaveRecord)
     points: wp.array(dtype=wp.vec2)
 
 
@@ -102,31 +102,26 @@ def sech(u: float):
 
 
 @wp.func
-def curve_factor(waves: WaveTable, j: int, c: int, x: float):
-    return polyline_at(waves.points, waves.curve_first[j, c], waves.curve_count[j, c], x, 1.0)
-
-
-@wp.func
-def one_wave(waves: WaveTable, j: int, x: float, y: float, z: float, z0: float, t: float):
-    """Acceleration of wave j alone (m s-2)."""
-    tau = t - waves.params[j, P_START]
+def one_wave(w: WaveRecord, points: wp.array(dtype=wp.vec2), x: float, y: float, z: float, z0: float, t: float):
+    """Acceleration of one wave alone (m s-2)."""
+    tau = t - w.start_time
     if tau < 0.0:
         return wp.vec3(0.0)
-    ct = waves.params[j, P_COS]
-    st = waves.params[j, P_SIN]
-    rx = x - waves.params[j, P_X0]
-    ry = y - waves.params[j, P_Y0]
+    ct = w.cos_direction
+    st = w.sin_direction
+    rx = x - w.x0
+    ry = y - w.y0
     xp = rx * ct + ry * st
     s = -rx * st + ry * ct
 
-    height = waves.params[j, P_HEIGHT] * curve_factor(waves, j, C_HEIGHT, tau)
-    height *= polyline_at(waves.points, waves.curve_first[j, C_PROFILE], waves.curve_count[j, C_PROFILE], s, 1.0)
-    depth = waves.params[j, P_DEPTH] * curve_factor(waves, j, C_DEPTH, tau)
+    height = w.height * polyline_at(points, w.height_first, w.height_count, tau, 1.0)
+    height *= polyline_at(points, w.crest_profile_first, w.crest_profile_count, s, 1.0)
+    depth = w.depth * polyline_at(points, w.depth_first, w.depth_count, tau, 1.0)
     if height <= 0.0 or depth <= 0.0:
         return wp.vec3(0.0)
 
-    half = waves.params[j, P_HALF_WIDTH]
-    edge = waves.params[j, P_EDGE]
+    half = w.half_width
+    edge = w.crest_edge
     window = float(1.0)
     if half < UNLIMITED:
         if edge > 0.0:
@@ -138,21 +133,20 @@ def one_wave(waves: WaveTable, j: int, x: float, y: float, z: float, z0: float, 
 
     a = wp.sqrt(3.0 * height / (4.0 * depth * depth * depth))
     dz = z - z0
-    along = wp.sqrt(waves.params[j, P_GRAVITY] * depth) * sech(a * dz) * wp.tanh(a * dz)
-    along *= waves.params[j, P_LAMBDA_X] * curve_factor(waves, j, C_LAMBDA_X, tau) * window
+    along = wp.sqrt(w.gravity * depth) * sech(a * dz) * wp.tanh(a * dz)
+    along *= w.lambda_x * polyline_at(points, w.lambda_x_first, w.lambda_x_count, tau, 1.0) * window
 
-    c = waves.params[j, P_CELERITY]
-    travelled = polyline_integral(
-        waves.points, waves.curve_first[j, C_CELERITY], waves.curve_count[j, C_CELERITY], tau
-    )
-    crest = waves.params[j, P_X_SHOAL] + c * travelled
+    c = w.celerity
+    travelled = polyline_integral(points, w.celerity_first, w.celerity_count, tau)
+    crest = w.x_shoal + c * travelled
     heading = float(1.0)
     if c < 0.0:
         heading = -1.0
     az = float(0.0)
-    if (xp - waves.params[j, P_X_BREAK]) * heading < 0.0:
+    if (xp - w.x_break) * heading < 0.0:
         sc = sech(a * (xp - crest))
-        az = height * sc * sc * waves.params[j, P_LAMBDA_Z] * curve_factor(waves, j, C_LAMBDA_Z, tau) * window
+        az = height * sc * sc * w.lambda_z * polyline_at(points, w.lambda_z_first, w.lambda_z_count, tau, 1.0)
+        az *= window
     return wp.vec3(along * ct, along * st, az)
 
 
@@ -169,7 +163,7 @@ def wave_acceleration(waves: WaveTable, x: float, y: float, z: float, z0: float,
     every wave of the table, combined per component by largest magnitude."""
     acc = wp.vec3(0.0)
     for j in range(waves.count):
-        a = one_wave(waves, j, x, y, z, z0, t)
+        a = one_wave(waves.waves[j], waves.points, x, y, z, z0, t)
         acc = wp.vec3(pick_larger(acc[0], a[0]), pick_larger(acc[1], a[1]), pick_larger(acc[2], a[2]))
     return acc
 
@@ -188,39 +182,30 @@ def wave_acceleration_at_points(
 
 
 def pack_waves(waves: list[Wave] | tuple[Wave, ...]):
-    """NumPy arrays (params, curve_first, curve_count, points) for a WaveTable."""
-    n = max(1, len(waves))
-    params = np.zeros((n, N_PARAMS), dtype=np.float32)
-    first = np.zeros((n, N_CURVES), dtype=np.int32)
-    count = np.zeros((n, N_CURVES), dtype=np.int32)
-    points = []
-    for j, w in enumerate(waves):
-        theta = math.radians(w.direction)
-        half = 0.5 * w.crest_width if math.isfinite(w.crest_width) else UNLIMITED
-        params[j] = [
-            w.height, w.depth, w.celerity, w.lambda_x, w.lambda_z, w.x_shoal,
-            np.clip(w.x_break, -UNLIMITED, UNLIMITED), w.start_time, math.cos(theta), math.sin(theta),
-            w.origin[0], w.origin[1], half, w.crest_edge, w.gravity,
-        ]  # fmt: skip
-        lines = [w.curves.get(name) for name in CURVE_NAMES] + [w.crest_profile]
-        for c, line in enumerate(lines):
-            if line:
-                first[j, c] = len(points)
-                count[j, c] = len(line)
-                points.extend(line)
-    if not points:
-        points = [(0.0, 0.0)]
-    return params, first, count, np.asarray(points, dtype=np.float32)
+    """(records, points): a WaveRecord per wave (one blank one when there are none) and
+    the (x, y) points of their polylines."""
+    records, points = [], []
+    for w in waves:
+        record = WaveRecord()
+        for name in PLAIN:
+            setattr(record, name, float(getattr(w, name)))
+        for name, value in DERIVED.items():
+            setattr(record, name, float(value(w)))
+        for name in POLYLINES:
+            line = w.crest_profile if name == "crest_profile" else w.curves.get(name)
+            setattr(record, f"{name}_first", len(points))
+            setattr(record, f"{name}_count", len(line) if line else 0)
+            points.extend(line or ())
+        records.append(record)
+    return records or [WaveRecord()], np.asarray(points or [(0.0, 0.0)], dtype=np.float32)
 
 
 def upload_waves(waves, device=None) -> WaveTable:
     """A WaveTable on ``device`` holding ``waves`` (an empty sequence gives no force)."""
-    params, first, count, points = pack_waves(waves)
+    records, points = pack_waves(waves)
     table = WaveTable()
     table.count = len(waves)
-    table.params = wp.array(params, dtype=wp.float32, device=device)
-    table.curve_first = wp.array(first, dtype=wp.int32, device=device)
-    table.curve_count = wp.array(count, dtype=wp.int32, device=device)
+    table.waves = wp.array(records, dtype=WaveRecord, device=device)
     table.points = wp.array(points, dtype=wp.vec2, device=device)
     return table
 

@@ -3,23 +3,15 @@
 import numpy as np
 
 from gridwaves.analysis.events import dam_break_front
-from gridwaves.analysis.validation import MARTIN_MOYCE_1952, nondimensional_front
+from gridwaves.analysis.validation import martin_moyce_errors, nondimensional_front
 from tests.conftest import case_with, run_to_file
-
-# The experiment's gate took time to open, so its clock starts early; studies that
-# validate against it shift T by about 0.175 (see the validation note).
-GATE_SHIFT = 0.175
 
 
 def test_front_follows_martin_and_moyce(cpu, tmp_path):
     case = case_with("dam_break_2d.toml")
     ds, _ = run_to_file(case, "grid", tmp_path / "dam.nc", cpu)
-    T, Z = nondimensional_front(dam_break_front(ds), case)
-    T_exp, Z_exp = np.array(MARTIN_MOYCE_1952["T"]), np.array(MARTIN_MOYCE_1952["Z"])
-    sel = (T_exp >= 0.5) & (T_exp <= 3.0)
-    Z_sim = np.interp(T_exp[sel] - GATE_SHIFT, T, Z)
-    err = Z_sim / Z_exp[sel] - 1.0
-    assert np.all(np.abs(err) < 0.10), dict(zip(T_exp[sel], np.round(100 * err, 1)))
+    T_exp, err = martin_moyce_errors(*nondimensional_front(dam_break_front(ds), case))
+    assert np.all(np.abs(err) < 0.10), dict(zip(T_exp, np.round(100 * err, 1)))
     volume = ds.water_volume.values
     assert abs(volume[-1] / volume[0] - 1.0) < 0.01
 

@@ -8,7 +8,7 @@ tests: the front reaches the right wall (Z = 6) at about T = 4.5, t = 0.32 s.
 import numpy as np
 import pytest
 
-from gridwaves.analysis.validation import MARTIN_MOYCE_1952
+from gridwaves.analysis.validation import MARTIN_MOYCE_1952, martin_moyce_errors
 from gridwaves.sph.boundary import fluid_region_distance
 from gridwaves.sph.solver import SphSolver
 from tests.conftest import case_with, run_to_file
@@ -16,11 +16,8 @@ from tests.conftest import case_with, run_to_file
 A = 0.1  # column width (m)
 G = 9.81
 T_PER_S = np.sqrt(2 * G / A)
-# Martin and Moyce (1952), Table 2, n^2 = 2 (shared/validation/martin_moyce_1952.md)
+# Martin and Moyce (1952), Table 2, n^2 = 2
 TABLE = np.column_stack([MARTIN_MOYCE_1952["T"], MARTIN_MOYCE_1952["Z"]])
-# The experiment's gate took time to open, so it lags an instantaneous release at small T;
-# the shared validation note gives the shift studies use.
-GATE_DELAY_T = 0.175
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +42,8 @@ def run(cpu):
 
 
 def test_front_follows_martin_and_moyce(run):
-    T, Z = run["T"], run["Z"]
-    for t_exp, z_exp in TABLE[(TABLE[:, 0] >= 0.5) & (TABLE[:, 0] <= 3.0)]:
-        z = np.interp(t_exp - GATE_DELAY_T, T, Z)
-        assert abs(z / z_exp - 1.0) < 0.10, f"T = {t_exp}: Z = {z:.3f}, Table 2 {z_exp}"
+    T_exp, err = martin_moyce_errors(run["T"], run["Z"])
+    assert np.all(np.abs(err) < 0.10), dict(zip(T_exp, np.round(100 * err, 1)))
 
 
 def test_front_speed_needs_no_gate_delay(run):

@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from gridwaves.charts import chart_stability
-from gridwaves.output.synthetic import write_run
+from gridwaves.charts.stability import chart_stability
+from gridwaves.synthetic import write_run
 from gridwaves.sweep import run_sweep
 from tests.conftest import CASES, case_with
 

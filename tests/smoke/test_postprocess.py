@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gridwaves.case import load_case
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = ROOT / "cases"

@@ -14,7 +14,7 @@ import xarray as xr
 from gridwaves.analysis import at_times, common_times, compare_files
 from gridwaves.case import load_case
 from gridwaves.errors import UserError
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 CASES = Path(__file__).resolve().parents[2] / "cases"
 BASE = ["time.duration=1.0", "time.max_dt=0.01", 'output.fields=["eta", "h"]']

@@ -15,7 +15,7 @@ import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
 from gridwaves.analysis import celerity, crest_height, crest_path
 from gridwaves.case import case_from_toml, load_case
 from gridwaves.errors import UserError
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 CASES = Path(__file__).resolve().parents[2] / "cases"
 CELL = 0.01

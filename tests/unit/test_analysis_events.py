@@ -12,7 +12,7 @@ from gridwaves.analysis import breaking_onset, dam_break_front
 from gridwaves.analysis.validation import MARTIN_MOYCE_1952, column_scales, nondimensional_front
 from gridwaves.case import load_case
 from gridwaves.errors import UserError
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = ROOT / "cases"
@@ -110,11 +110,11 @@ def test_a_front_on_the_martin_moyce_curve_reads_back_as_their_table(tmp_path):
     np.testing.assert_allclose(z_nd[inside], np.interp(t_nd[inside], T, Z), atol=case.spec.domain.cell_size / a)
 
 
-def test_martin_moyce_table_matches_the_shared_transcription():
-    shared = ROOT.parent / "shared" / "validation" / "martin_moyce_1952.md"
-    if not shared.is_file():
-        pytest.skip("the shared validation notes are not beside this checkout")
-    rows = re.findall(r"^\|\s*([\d.]+)\s*\|\s*([\d.]+)\s*\|$", shared.read_text(), flags=re.M)
+def test_martin_moyce_table_matches_the_transcription_of_the_paper():
+    # tests/data holds the table as transcribed from the paper, apart from the package's copy
+    transcription = ROOT / "tests" / "data" / "martin_moyce_1952.md"
+    rows = re.findall(r"^\|\s*([\d.]+)\s*\|\s*([\d.]+)\s*\|$", transcription.read_text(), flags=re.M)
+    assert len(rows) == 15
     assert [float(r[0]) for r in rows] == list(MARTIN_MOYCE_1952["T"])
     assert [float(r[1]) for r in rows] == list(MARTIN_MOYCE_1952["Z"])
 

@@ -8,11 +8,11 @@ import pandas as pd
 import pytest
 
 from gridwaves.analysis.validation import MARTIN_MOYCE_1952
-from gridwaves.charts import chart_speed_accuracy, chart_stability
-from gridwaves.charts.speed_accuracy import GATE_SHIFT, dam_break_error, pareto_front
-from gridwaves.charts.stability import agreement, limit_position, map_axes
+from gridwaves.analysis.validation import GATE_SHIFT
+from gridwaves.charts.speed_accuracy import chart_speed_accuracy, dam_break_error, pareto_front
+from gridwaves.charts.stability import agreement, chart_stability, limit_position, map_axes
 from gridwaves.errors import UserError
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 from gridwaves.sweep import status as S
 from gridwaves.sweep.spec import load_sweep
 from gridwaves.sweep.summary import build_summary, member_paths, open_summary, write_summary

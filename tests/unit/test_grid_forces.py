@@ -9,6 +9,7 @@ from tests.conftest import case_with
 def test_face_force_matches_the_force_on_particles(cpu):
     import warp as wp
 
+    from gridwaves.body_force import clock_values, sponge_table
     from gridwaves.grid import make_solver
     from gridwaves.grid.forces import add_body_forces
     from gridwaves.grid.layout import sample_velocity
@@ -24,12 +25,13 @@ def test_face_force_matches_the_force_on_particles(cpu):
     s.flip_particles.sort_by_cell()
     s._particles_to_faces()
     t = 0.6
-    # the face accelerations alone: zero velocity, no gravity, dt = 1
-    clock = wp.array([t, 1.0], dtype=float, device=cpu)
+    # the face accelerations alone: zero velocity, no gravity, no sponges, dt = 1
+    clock = wp.array(clock_values(1.0, t), dtype=float, device=cpu)
+    no_sponges = sponge_table(case_with("plunging_2d.toml", "sponge=[]"), cpu)
     for c in (0, 2):
         s.vel[c].zero_()
         wp.launch(add_body_forces, dim=s.vel[c].shape,
-                  inputs=[s.grid, c, clock, 0.0, s.wave_table, s.sponges, 0, 3.0, 0.0, s.mass[c], s.rest[c], s.vel[c]],
+                  inputs=[s.grid, c, clock, wp.vec3(0.0), s.wave_table, no_sponges, s.mass[c], s.rest[c], s.vel[c]],
                   device=cpu)  # fmt: skip
     pos = s.flip_particles.x.numpy()[:n]
     z0 = s.flip_particles.z0.numpy()[:n]

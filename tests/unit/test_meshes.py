@@ -7,7 +7,7 @@ import pytest
 from gridwaves.case import load_case
 from gridwaves.output.meshes import (EXTRUDED_CELLS, MeshExport, ParticleExport, read_ply, surface_mesh,
                                      vertex_speed, write_ply)  # fmt: skip
-from gridwaves.output.synthetic import PrescribedSolver, solitary_surface, write_run
+from gridwaves.synthetic import PrescribedSolver, solitary_surface, write_run
 from tests.conftest import CASES
 
 CELL = 0.05

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gridwaves.case import case_from_toml, load_case
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 checker = pytest.importorskip("compliance_checker.suite", reason="the CF check needs compliance-checker")
 from compliance_checker.cf.cf_1_11 import CF1_11Check  # noqa: E402  (only once the skip has passed)

@@ -24,7 +24,7 @@ CASE = Path(__file__).resolve().parents[2] / "cases" / "plunging_2d.toml"
 CHILD = textwrap.dedent("""
     import sys
     from gridwaves.case import load_case
-    from gridwaves.output.synthetic import solitary_surface, write_run
+    from gridwaves.synthetic import solitary_surface, write_run
 
     case = load_case(sys.argv[1], ["time.duration=30.0", "time.max_dt=0.01", "output.interval=0.02"])
     write_run(sys.argv[2], case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), step_delay=0.2,

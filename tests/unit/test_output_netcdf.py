@@ -1,7 +1,7 @@
 """The NetCDF writer, read back through xarray: layout, values, missing data, units.
 
 Files are written through the real writer and time loop by a prescribed-surface
-stand-in for a solver (gridwaves.output.synthetic), so their contents are known.
+stand-in for a solver (gridwaves.synthetic), so their contents are known.
 """
 
 import math
@@ -18,7 +18,7 @@ from gridwaves.case import case_from_toml, load_case
 from gridwaves.errors import UserError
 from gridwaves.output import names as N
 from gridwaves.output.netcdf import NetCDFWriter
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 
 CASES = Path(__file__).resolve().parents[2] / "cases"
 LEVEL = 0.2

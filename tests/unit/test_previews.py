@@ -7,7 +7,7 @@ from PIL import Image
 
 from gridwaves.case import load_case
 from gridwaves.output.previews import AIR, SOLID, WATER, Previews, solid_cells, view
-from gridwaves.output.synthetic import cell_centres, solitary_surface, write_run
+from gridwaves.synthetic import cell_centres, solitary_surface, write_run
 from tests.conftest import CASES
 
 LEVEL, HEIGHT = 0.2, 0.08

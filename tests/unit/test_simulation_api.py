@@ -7,7 +7,7 @@ import pytest
 import gridwaves
 from gridwaves.case import load_case
 from gridwaves.errors import UserError
-from gridwaves.output.synthetic import PrescribedSolver, solitary_surface
+from gridwaves.synthetic import PrescribedSolver, solitary_surface
 from gridwaves.schedules import Frames
 from tests.conftest import CASES
 
@@ -29,6 +29,7 @@ def test_run_returns_the_frames_in_memory_and_leaves_no_file(tmp_path, monkeypat
     np.testing.assert_allclose(t, [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-9)
     assert ds.eta.dims == ("time", "y", "x") and float(ds.eta.max()) == pytest.approx(0.08, abs=0.02)
     assert sim.time == pytest.approx(0.2) and list(tmp_path.iterdir()) == []
+    assert "controlling swells and breaking waves" in ds.attrs["references"]  # the seed paper
     # running on appends: the Dataset holds every frame since t = 0
     ds = sim.run(until=0.3)
     assert ds.sizes["time"] == 7

@@ -113,11 +113,12 @@ def test_worker_cache_dirs_are_per_worker(monkeypatch, tmp_path):
 def test_command_functions_pass_their_arguments_on(sweep, tmp_path):
     from argparse import Namespace
 
-    from gridwaves.sweep.commands import main_chart, main_sweep
+    from gridwaves.charts import draw_chart
+    from gridwaves.sweep.commands import main_sweep
 
     with pytest.raises(UserError, match="--workers 0: must be at least 1"):
         main_sweep(Namespace(sweep=str(sweep), scheduler=None, workers=0, out=str(tmp_path / "out"), overrides=[]))
     with pytest.raises(UserError, match="sweep folder .*nowhere not found"):
-        main_chart(Namespace(chart="stability", sweep_dir=str(tmp_path / "nowhere")))
+        draw_chart("stability", str(tmp_path / "nowhere"))
     with pytest.raises(UserError, match="has no summary.nc"):
-        main_chart(Namespace(chart="speed-accuracy", sweep_dir=str(tmp_path)))
+        draw_chart("speed-accuracy", str(tmp_path))

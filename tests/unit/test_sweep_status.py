@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gridwaves.output.synthetic import solitary_surface, write_run
+from gridwaves.synthetic import solitary_surface, write_run
 from gridwaves.sweep import status as S
 from tests.conftest import case_with
 

@@ -15,7 +15,7 @@ import time as _time
 
 import numpy as np
 
-from ..simulation import Simulation
+from .simulation import Simulation
 
 
 def cell_centres(case):
@@ -102,7 +102,7 @@ def write_run(path, case, indicator, backend="grid", dt=None, on_frame=(), step_
         The path written.
     """
     sim = Simulation(case, backend, solver=PrescribedSolver(case, indicator, dt, step_delay))
-    sim.add_output(path, command="gridwaves.output.synthetic.write_run")
+    sim.add_output(path, command="gridwaves.synthetic.write_run")
     for fn in (on_frame,) if callable(on_frame) else on_frame:
         sim.add_callback(fn, every="frame")
     sim.run(load=False)
