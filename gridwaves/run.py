@@ -53,10 +53,12 @@ class Checkpoints:
         self.output = output
 
     def __call__(self, sim):
+        if sim.step_index > 0:  # the initial state is the case itself
+            self.save(sim)
+
+    def save(self, sim):
         from .checkpoint import save_checkpoint
 
-        if sim.step_index == 0:
-            return  # the initial state is the case itself
         save_checkpoint(self.path, sim.case, sim.backend, sim.solver, sim.driver_state(), self.output.writer.position())
 
 
@@ -83,7 +85,7 @@ class StopOnRequest:
 
     def __call__(self, sim):
         if self.asked:
-            self.checkpoints(sim)
+            self.checkpoints.save(sim)
             raise Interrupted(sim.time, sim.frame_index, self.checkpoints.path)
 
 

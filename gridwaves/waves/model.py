@@ -8,6 +8,7 @@ bed, the celerity from the paper's omega, the breaking point from a breaking tim
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, replace
 
@@ -119,6 +120,13 @@ def polyline_integral(points, x):
     return out.reshape(x.shape) if x.shape else float(out[0])
 
 
+# Wave fields that resolve_waves derives; every other field of Wave is copied from the
+# [[wave]] table key of the same name, so a new parameter is a field here and in the schema
+DERIVED = ("depth", "celerity", "x_break", "origin", "crest_width", "crest_edge", "crest_profile", "curves",
+           "gravity", "name")  # fmt: skip
+COPIED = tuple(f.name for f in dataclasses.fields(Wave) if f.name not in DERIVED)
+
+
 def resolve_waves(case) -> tuple[Wave, ...]:
     """The case's ``[[wave]]`` tables as resolved ``Wave`` objects.
 
@@ -142,15 +150,10 @@ def resolve_waves(case) -> tuple[Wave, ...]:
         curves = {k: v for k, v in w.curves.model_dump().items() if v is not None}
         curves = {k: tuple(tuple(p) for p in v) for k, v in curves.items()}
         wave = Wave(
-            height=w.height,
+            **{name: getattr(w, name) for name in COPIED},
             depth=depth,
             celerity=w.speed,
-            lambda_x=w.lambda_x,
-            lambda_z=w.lambda_z,
-            x_shoal=w.x_shoal,
             x_break=(NO_BREAK if w.speed >= 0 else -NO_BREAK) if w.x_break is None else w.x_break,
-            start_time=w.start_time,
-            direction=w.direction,
             origin=tuple(w.origin),
             crest_width=math.inf if w.crest_width is None else w.crest_width,
             crest_edge=(min(depth, (w.crest_width or math.inf) / 2) if w.crest_edge is None else w.crest_edge),

@@ -203,3 +203,21 @@ def test_warp_function_matches_numpy_twin(name):
 def test_warp_function_with_no_waves_gives_zero():
     dev = evaluate_on_device([], np.ones(5), np.zeros(5), np.ones(5), np.zeros(5), 1.0, device="cpu")
     assert all(np.all(c == 0) for c in dev)
+
+
+def test_the_device_record_of_a_wave_carries_every_parameter_by_its_name():
+    from gridwaves.case import load_case
+    from gridwaves.waves import load_waves
+    from gridwaves.waves.forcing import PLAIN, pack_waves
+    from tests.conftest import CASES
+
+    (wave,) = load_waves(load_case(CASES / "oblique_3d.toml"))
+    (record,), points = pack_waves([wave])
+    assert {"height", "depth", "celerity", "lambda_x", "lambda_z", "x_shoal", "x_break", "start_time"} <= set(PLAIN)
+    for name in PLAIN:
+        assert getattr(record, name) == pytest.approx(getattr(wave, name), rel=1e-6), name
+    first, count = record.crest_profile_first, record.crest_profile_count
+    np.testing.assert_allclose(points[first : first + count], wave.crest_profile)
+    first, count = record.height_first, record.height_count
+    np.testing.assert_allclose(points[first : first + count], wave.curves["height"])
+    assert record.depth_count == 0  # no curve: the factor is 1
