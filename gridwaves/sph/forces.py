@@ -18,7 +18,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import warp as wp
 
 from ..body_force import CLOCK_DT, CLOCK_TIME, body_acceleration, relaxed, sponge_rate

@@ -63,12 +63,12 @@ def sph_acceleration(case, cpu, points, velocity, rest):
     lists.overflow = wp.zeros(1, dtype=int, device=cpu)
     xp = np.concatenate([points, np.zeros((n, 1))], axis=1).astype(np.float32)
     out = wp.zeros(n, dtype=wp.vec3, device=cpu)
+    clock = wp.array(clock_values(DT, T, 1.0, 1.0), dtype=float, device=cpu)
     wp.launch(nonpressure_acceleration, dim=n, device=cpu,
               inputs=[wp.array(xp, dtype=wp.vec4, device=cpu), wp.array(velocity, dtype=wp.vec3, device=cpu),
                       wp.array(rest, dtype=float, device=cpu), lists, 1.0, make_kernel(0.025, 3),
-                      upload_waves(load_waves(case), cpu), wp.array(clock_values(DT, T, 1.0, 1.0), dtype=float,
-                                                                    device=cpu),
-                      gravity_vector(case), wp.vec3(1.0, 1.0, 1.0), 0.0, 0.0, sponge_table(case, cpu), out])  # fmt: skip
+                      upload_waves(load_waves(case), cpu), clock, gravity_vector(case), wp.vec3(1.0, 1.0, 1.0),
+                      0.0, 0.0, sponge_table(case, cpu), out])  # fmt: skip
     return out.numpy()
 
 
