@@ -9,6 +9,7 @@ docs/python_api.md walks through the same steps.
 """
 
 import argparse
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +19,7 @@ import matplotlib.pyplot as plt
 
 import gridwaves
 import gridwaves.analysis as ga
+from gridwaves.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
 EDIT_AT = 0.8  # s
@@ -52,4 +54,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except UserError as exc:  # a bad --set or --device: its message, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_status)
