@@ -20,20 +20,27 @@ def tolerance(t):
 
 
 @dataclass(frozen=True)
-class Steps:
-    """Due after every ``n``-th step (step_index a multiple of n)."""
+class _Every:
+    """Due at every ``n``-th of something counted (steps, frames); lands no steps."""
 
     n: int = 1
+    unit = ""
 
     def __post_init__(self):
-        if not (isinstance(self.n, int) and self.n >= 1):
-            raise UserError(f"every {self.n!r} steps: give a whole number of steps >= 1")
-
-    def due(self, sim, previous_time):
-        return sim.step_index % self.n == 0
+        if isinstance(self.n, bool) or not (isinstance(self.n, int) and self.n >= 1):
+            raise UserError(f"every {self.n!r} {self.unit}: give a whole number of {self.unit} >= 1")
 
     def next_time(self, t):
         return math.inf
+
+
+class Steps(_Every):
+    """Due after every ``n``-th step (step_index a multiple of n)."""
+
+    unit = "steps"
+
+    def due(self, sim, previous_time):
+        return sim.step_index % self.n == 0
 
 
 @dataclass(frozen=True)
@@ -58,21 +65,14 @@ class Seconds:
         return k * self.interval
 
 
-@dataclass(frozen=True)
-class Frames:
-    """Due at every ``n``-th frame of the simulation's frame clock (the case's output.interval)."""
+class Frames(_Every):
+    """Due at every ``n``-th frame of the simulation's frame clock (the case's output.interval),
+    whose own times land the steps."""
 
-    n: int = 1
-
-    def __post_init__(self):
-        if not (isinstance(self.n, int) and self.n >= 1):
-            raise UserError(f"every {self.n!r} frames: give a whole number of frames >= 1")
+    unit = "frames"
 
     def due(self, sim, previous_time):
         return sim.at_frame and sim.frame_index % self.n == 0
-
-    def next_time(self, t):
-        return math.inf  # the frame clock itself lands the steps
 
 
 def as_schedule(every):
