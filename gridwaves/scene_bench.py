@@ -20,7 +20,8 @@ import warp as wp
 
 from . import profiling
 from .errors import SimulationUnstable, UserError
-from .simulation import BACKENDS, landing_step, make_solver
+from .simulation import landing_step
+from .solvers import BACKENDS, make_solver
 from .waves import load_waves
 
 WARMUP_STEPS = 3  # at least this many steps before timing, even from t = 0

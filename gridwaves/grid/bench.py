@@ -25,8 +25,8 @@ import warp as wp
 
 from .. import profiling
 from ..case import load_case
-from ..simulation import collect_frame
-from ..surface import Surface
+from ..output.frames import collect_frame
+from ..simulation import Simulation
 from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
@@ -55,13 +55,13 @@ def uncaptured(solver):
 def time_output(solver, case, device, repeats=OUTPUT_REPEATS):
     """Median s of ``collect_frame`` on the solver's state, after one untimed call that
     loads the modules and builds the caches a frame uses."""
-    surface = Surface(case, device)
-    collect_frame(solver, surface, case.spec.output.fields)
+    sim = Simulation(case, "grid", solver=solver)
+    collect_frame(sim, case.spec.output.fields)
     times = []
     for _ in range(repeats):
         wp.synchronize_device(device)
         t0 = time.perf_counter()
-        collect_frame(solver, surface, case.spec.output.fields)
+        collect_frame(sim, case.spec.output.fields)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
