@@ -249,7 +249,7 @@ class GridSettings(_Table):
     pressure_solver: Literal["auto", "mgpcg", "amg"] = Field(
         "auto", description="auto: Warp MGPCG on any device; amg: scipy CG with a pyamg preconditioner (CPU)"
     )
-    narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface; auto: off (measured: not faster in 2D, loses volume in 3D)")
+    narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface; auto: on in 3D where the still water is at least 10 band depths deep (gridwaves check says what it chose)")
     band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")
 
 

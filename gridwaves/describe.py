@@ -55,6 +55,9 @@ def describe_case(case) -> str:
                  f"{len(spec.sponge)} sponge(s)")  # fmt: skip
     lines.append(f"  time        {spec.time.duration} s, CFL {spec.time.cfl}, max dt {spec.time.max_dt} s; "
                  f"frames every {spec.output.interval} s, {len(spec.output.gauges)} gauge(s)")  # fmt: skip
+    from .grid import check_notes
+
+    lines += [f"  {note}" for note in check_notes(case)]
     for w in load_waves(case):
         tb = w.breaking_time()
         lines.append(f"  wave {w.name}")

@@ -5,12 +5,24 @@ simulations". Deep water moves smoothly, so it needs no particles: below the ban
 the face velocities, the level set and the vertical displacement dz (which the wave
 force needs) are advected on the grid by semi-Lagrangian steps. Each step
 
-1. particles that sank below the band are removed and band cells that ran short of
-   particles get new ones, with the grid's velocity and displacement (z0 = z - dz);
+1. particles that sank below the band are removed, and band cells that the flow
+   emptied get new particles, with the grid's velocity and displacement (z0 = z - dz);
 2. faces that gathered no particle take the advected grid velocity and dz;
-3. the level set is the particles' near the surface and the advected one below;
-4. after the projection, dz on the grid advances by D(dz)/Dt = w, taking the
+3. the level set is the union of the particles' one and the advected one, shrunk by
+   a cell;
+4. after the projection, dz on the grid advects by D(dz)/Dt = w, taking the
    particles' own dz where they are.
+
+Two rules keep the water's volume (docs/grid_solver.md, "Narrow band"):
+- The union in 3. The particles' level set alone has a second surface at the band's
+  floor, where the particles end; wherever upwelling thins the floor faster than
+  refilling, that surface reads as air inside the water, and redistancing from it
+  eats the deep water below (a scene with blocks lost 60 % of its water in 3 s). The
+  grid's level set covers the floor; shrinking it by a cell lets water the grid alone
+  carries at the surface, where the particles say air, fade within steps.
+- New particles go only into empty cells. Topping up cells that merely ran low adds
+  particles where the flow has its usual unevenness, and the density correction then
+  spreads that surplus upwards as new water (+9 % in 2 s).
 
 Removal and insertion keep the particle arrays dense (a prefix sum gives each kept or
 new particle its slot), so the rest of the solver does not know which mode it runs in.
@@ -71,13 +83,10 @@ def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), 
 
 
 @wp.kernel
-def merge_level_sets(g: Grid, deep: float, advected: wp.array3d(dtype=float), far: float,
-                     phi: wp.array3d(dtype=float)):  # fmt: skip
-    """Particles' level set near the surface, the advected one in the deep water and where no particle is."""
+def merge_level_sets(g: Grid, advected: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
+    """Water where the particles or the grid (shrunk by a cell) say water."""
     i, j, k = wp.tid()
-    a = advected[i, j, k]
-    if a < -deep or phi[i, j, k] >= far:
-        phi[i, j, k] = a
+    phi[i, j, k] = wp.min(phi[i, j, k], advected[i, j, k] + g.dx)
 
 
 @wp.kernel
@@ -129,7 +138,7 @@ def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=w
 @wp.kernel
 def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
                      per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
-    """How many particles a band cell needs to get back to per_cell (when it has fewer than half)."""
+    """per_cell for each empty water cell of the band, else 0."""
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     need = int(0)
@@ -138,9 +147,8 @@ def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: 
     if g.dim == 2:
         xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
     if ph < -0.5 * g.dx and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
-        have = counts[key]
-        if 2 * have < per_cell:
-            need = per_cell - have
+        if counts[key] == 0:
+            need = per_cell
     missing[key] = need
 
 
@@ -201,7 +209,7 @@ class NarrowBand:
                       particles.cell_end, self.displacement])  # fmt: skip
 
     def resample(self, particles, phi, nodes, vel, step_index):
-        """Remove particles below the band, fill band cells that ran short (arrays stay dense)."""
+        """Remove particles below the band, fill band cells that the flow emptied (arrays stay dense)."""
         g = self.grid
         n = particles.count
         keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots

@@ -140,21 +140,28 @@ class ParticleSet:
 
     def reserve(self, n):
         """Grow the arrays (by half again) so that at least n particles fit."""
-        if n <= self.capacity:
-            return
-        cap = int(1.5 * n)
+        if n > self.capacity:
+            self._reallocate(int(1.5 * n))
+
+    def fit(self):
+        """Give back capacity the particles no longer need (the narrow band's first resample
+        leaves a fraction of the seeded particles): keep half again their count."""
+        if self.capacity > 2 * self.count:
+            self._reallocate(max(int(1.5 * self.count), 1))
+
+    def _reallocate(self, cap):
         dev = self.device
 
-        def grown(arr, dtype, size):
-            new = wp.zeros(size, dtype=dtype, device=dev)
-            wp.copy(new, arr, count=min(arr.shape[0], size))
+        def moved(arr, dtype):
+            new = wp.zeros(cap, dtype=dtype, device=dev)
+            wp.copy(new, arr, count=min(self.count, cap))
             return new
 
-        self.x = grown(self.x, wp.vec3, cap)
-        self.v = grown(self.v, wp.vec3, cap)
-        self.z0 = grown(self.z0, float, cap)
+        self.x = moved(self.x, wp.vec3)
+        self.v = moved(self.v, wp.vec3)
+        self.z0 = moved(self.z0, float)
         if self.apic:
-            self.c = [grown(a, wp.vec3, cap) for a in self.c]
+            self.c = [moved(a, wp.vec3) for a in self.c]
         self.keys = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
         self.order = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=dev)

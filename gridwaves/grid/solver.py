@@ -26,6 +26,7 @@ import numpy as np
 import warp as wp
 
 from .. import reduce
+from . import narrow_band_choice
 from ..simulation import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
@@ -88,10 +89,7 @@ class FlipSolver:
             # scipy + pyamg at every size tried (pyamg's setup dominates each step).
             solver = "mgpcg"
         self.pressure_solver = solver
-        # auto is full FLIP everywhere: in 2D the band is not faster; in 3D it is (11.6 against
-        # 13.2 ms per step at 128^3 on an H100) but it does not keep the water: the full-size 3D
-        # scenes gained 9 to 18 % of their volume in 2 s and one blew up (docs/grid_solver.md)
-        self.narrow_band = gs.narrow_band == "on"
+        self.narrow_band, self.narrow_band_reason = narrow_band_choice(case)
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
@@ -154,6 +152,7 @@ class FlipSolver:
                 for c in self._components():
                     wp.copy(self._advected[c], self.vel[c])
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
+                self.flip_particles.fit()
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
             self._measure_speed()
@@ -202,9 +201,7 @@ class FlipSolver:
         band.finish_displacement(dt, self.vel, self.flip_particles)
 
     def _merge_deep_level_set(self, phi):
-        from .levelset import FAR
-
-        self._launch(merge_level_sets, phi.shape, [self.grid, self.band.deep - self.dx, self.band.phi, FAR, phi])
+        self._launch(merge_level_sets, phi.shape, [self.grid, self.band.phi, phi])
 
     def _add_body_forces(self):
         dom = self.case.spec.domain

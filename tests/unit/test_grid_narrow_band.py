@@ -1,0 +1,72 @@
+"""The narrow band's level set and resampling (grid backend): the water below the band's
+particles stays water, and emptied band cells are refilled."""
+
+import numpy as np
+
+from tests.conftest import case_with
+
+
+def band_pool(cpu, cells=32, band=4):
+    from gridwaves.grid.solver import FlipSolver
+
+    # bench_3d: a still pool 0.35 m deep in a 1 m box, its wave not yet started
+    case = case_with("bench_3d.toml", f"domain.cell_size={1.0 / cells}", 'grid.narrow_band="on"',
+                     f"grid.band_cells={band}", "wave.0.start_time=10.0")  # fmt: skip
+    return FlipSolver(case, cpu)
+
+
+def keep_particles(solver, keep):
+    state = solver.state()
+    for name in ("particle_x", "particle_v", "particle_z0"):
+        state[name] = state[name][keep]
+    solver.restore(state)
+    solver.flip_particles.sort_by_cell()
+
+
+def rebuild_level_set(solver):
+    solver.levelset.build(solver.flip_particles, solver.radius, solver.per_cell, solver.nodes,
+                          solver._merge_deep_level_set)  # fmt: skip
+    return solver.levelset.phi.numpy()
+
+
+def test_water_below_a_thinned_band_floor_stays_water(cpu):
+    # Upwelling lifts the band's particles faster than emptied cells are refilled: here
+    # only the top two of four band cells keep theirs. The deep water and the thinned
+    # floor are still water (the particles' level set alone would put a second surface
+    # under the remaining particles, and the deep water would be eaten from it).
+    solver = band_pool(cpu)
+    level, dx = 0.35, solver.dx
+    x = solver.state()["particle_x"]
+    keep_particles(solver, x[:, 2] > level - 2.0 * dx)
+    phi = rebuild_level_set(solver)
+    zc = (np.arange(solver.grid.nz) + 0.5) * dx
+    below = zc < level - dx
+    assert (phi[:, :, below] < 0.0).all(), f"{int((phi[:, :, below] >= 0).sum())} cells below the surface read as air"
+    above = zc > level + dx
+    assert (phi[:, :, above] > 0.0).all()
+
+
+def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
+    # New particles add water wherever they go: an emptied band cell holds water the grid
+    # carries and gets its share, a cell the flow merely thinned keeps what it has (the
+    # density correction evens it out without adding any)
+    solver = band_pool(cpu)
+    dx, level, band = solver.dx, 0.35, solver.band
+    x = solver.state()["particle_x"]
+    cell = np.floor(x / dx).astype(int)
+    emptied = (cell[:, 0] == 5) & (cell[:, 1] == 5)
+    thinned = (cell[:, 0] == 9) & (cell[:, 1] == 9)
+    key = cell[:, 2]
+    rank = np.zeros(len(x), int)
+    for k in np.unique(key[thinned]):  # keep 3 of the 8 particles of each thinned cell
+        where = np.flatnonzero(thinned & (key == k))
+        rank[where] = np.arange(len(where))
+    keep_particles(solver, ~emptied & ~(thinned & (rank >= 3)))
+    before = solver.flip_particles.count
+    band.resample(solver.flip_particles, solver.levelset.phi, solver.nodes, solver.vel, 1)
+    after = solver.flip_particles.count
+    zc = (np.arange(solver.grid.nz) + 0.5) * dx
+    water_band_cells = int(((zc < level - 0.5 * dx) & (zc >= level - band.deep)).sum())
+    assert after - before == 8 * water_band_cells, (after - before, water_band_cells)
+    new = np.floor(solver.flip_particles.x.numpy()[before:after] / dx).astype(int)
+    assert (new[:, 0] == 5).all() and (new[:, 1] == 5).all()
