@@ -99,3 +99,13 @@ def make_solver(case, backend, device):
     if hasattr(module, "estimate_memory"):
         check_memory(module.estimate_memory(case), device, f"the {backend} backend for {case.name}")
     return module.make_solver(case, device)
+
+
+def backend_notes(case):
+    """What each backend says about how it would run ``case``, for ``gridwaves check``."""
+    notes = []
+    for path in BACKENDS.values():
+        check_notes = getattr(importlib.import_module(path), "check_notes", None)
+        if check_notes is not None:
+            notes += check_notes(case)
+    return notes

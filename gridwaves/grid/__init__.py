@@ -9,8 +9,18 @@ BYTES_PER_PARTICLE = 64
 BYTES_PER_APIC_PARTICLE = 100
 
 
+def check_notes(case):
+    """Lines for ``gridwaves check`` about how this backend would run the case."""
+    from .narrow_band import narrow_band_choice
+
+    on, why = narrow_band_choice(case)
+    return [f"grid: narrow band {'on' if on else 'off'} ({why})"]
+
+
 def estimate_memory(case):
-    """Device memory (bytes) the grid solver will allocate for ``case``, before allocating it."""
+    """Device memory (bytes) the grid solver will allocate for ``case``, before allocating it:
+    its peak, at the start, when the particles are seeded through the whole water also in
+    narrow-band mode (the first resampling then keeps the band's and frees the rest)."""
     from ..geometry import water_volume_estimate
 
     dom = case.spec.domain

@@ -5,12 +5,24 @@ simulations". Deep water moves smoothly, so it needs no particles: below the ban
 the face velocities, the level set and the vertical displacement dz (which the wave
 force needs) are advected on the grid by semi-Lagrangian steps. Each step
 
-1. particles that sank below the band are removed and band cells that ran short of
-   particles get new ones, with the grid's velocity and displacement (z0 = z - dz);
+1. particles that sank below the band are removed, and band cells that the flow
+   emptied get new particles, with the grid's velocity and displacement (z0 = z - dz);
 2. faces that gathered no particle take the advected grid velocity and dz;
-3. the level set is the particles' near the surface and the advected one below;
-4. after the projection, dz on the grid advances by D(dz)/Dt = w, taking the
+3. the level set is the union of the particles' one and the advected one, shrunk by
+   a cell;
+4. after the projection, dz on the grid advects by D(dz)/Dt = w, taking the
    particles' own dz where they are.
+
+Two rules keep the water's volume (docs/grid_solver.md, "Narrow band"):
+- The union in 3. The particles' level set alone has a second surface at the band's
+  floor, where the particles end; wherever upwelling thins the floor faster than
+  refilling, that surface reads as air inside the water, and redistancing from it
+  eats the deep water below (a scene with blocks lost 60 % of its water in 3 s). The
+  grid's level set covers the floor; shrinking it by a cell lets water the grid alone
+  carries at the surface, where the particles say air, fade within steps.
+- New particles go only into empty cells. Topping up cells that merely ran low adds
+  particles where the flow has its usual unevenness, and the density correction then
+  spreads that surplus upwards as new water (+9 % in 2 s).
 
 Removal and insertion keep the particle arrays dense (a prefix sum gives each kept or
 new particle its slot), so the rest of the solver does not know which mode it runs in.
@@ -18,6 +30,7 @@ new particle its slot), so the rest of the solver does not know which mode it ru
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from .layout import Grid, axis_offset, cell_key, cell_of, sample, sample_velocity
@@ -71,13 +84,10 @@ def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), 
 
 
 @wp.kernel
-def merge_level_sets(g: Grid, deep: float, advected: wp.array3d(dtype=float), far: float,
-                     phi: wp.array3d(dtype=float)):  # fmt: skip
-    """Particles' level set near the surface, the advected one in the deep water and where no particle is."""
+def merge_level_sets(g: Grid, advected: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
+    """Water where the particles or the grid (shrunk by a cell) say water."""
     i, j, k = wp.tid()
-    a = advected[i, j, k]
-    if a < -deep or phi[i, j, k] >= far:
-        phi[i, j, k] = a
+    phi[i, j, k] = wp.min(phi[i, j, k], advected[i, j, k] + g.dx)
 
 
 @wp.kernel
@@ -129,7 +139,7 @@ def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=w
 @wp.kernel
 def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
                      per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
-    """How many particles a band cell needs to get back to per_cell (when it has fewer than half)."""
+    """per_cell for each empty water cell of the band, else 0."""
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     need = int(0)
@@ -138,9 +148,8 @@ def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: 
     if g.dim == 2:
         xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
     if ph < -0.5 * g.dx and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
-        have = counts[key]
-        if 2 * have < per_cell:
-            need = per_cell - have
+        if counts[key] == 0:
+            need = per_cell
     missing[key] = need
 
 
@@ -162,6 +171,33 @@ def spawn_particles(g: Grid, seed: int, start: int, missing: wp.array(dtype=wp.i
         x[slot] = p
         vel[slot] = sample_velocity(u, v, w, g, p)
         z0[slot] = p[2] - sample(displacement, g, 3, p)
+
+
+# ``grid.narrow_band = "auto"`` turns the band on in 3D where the still water is at least
+# this many band depths deep. Measured on one GPU (docs/grid_solver.md, "Narrow band"): the
+# 3D scenes, 16 cells deep with a 4-cell band, ran no faster with it; the 128^3 and 256^3
+# benchmark tanks, 45 and 90 cells deep, did.
+AUTO_DEPTH_IN_BANDS = 10
+
+
+def narrow_band_choice(case):
+    """(on, why): whether the grid solver runs with the narrow band, and the reason in words."""
+    spec = case.spec
+    gs = spec.grid
+    if gs.narrow_band != "auto":
+        return gs.narrow_band == "on", f'grid.narrow_band = "{gs.narrow_band}"'
+    dom = spec.domain
+    if dom.dimensions == 2:
+        return False, "auto: off in 2D, where particles over the whole depth cost little"
+    x = np.linspace(0.0, dom.length, 65)
+    depth = spec.water.level - float(np.min(spec.bed.elevation(x)))
+    cells = depth / dom.cell_size
+    need = AUTO_DEPTH_IN_BANDS * gs.band_cells
+    if cells < need:
+        return False, (f"auto: off, the still water is {cells:.0f} cells deep, under {AUTO_DEPTH_IN_BANDS} band "
+                       f"depths ({need} cells of grid.band_cells = {gs.band_cells}): the band would not pay")
+    return True, (f"auto: on, the still water is {cells:.0f} cells deep, at least {AUTO_DEPTH_IN_BANDS} band depths "
+                  f"({need} cells): particles only in the top {gs.band_cells} cells")
 
 
 class NarrowBand:
@@ -201,7 +237,7 @@ class NarrowBand:
                       particles.cell_end, self.displacement])  # fmt: skip
 
     def resample(self, particles, phi, nodes, vel, step_index):
-        """Remove particles below the band, fill band cells that ran short (arrays stay dense)."""
+        """Remove particles below the band, fill band cells that the flow emptied (arrays stay dense)."""
         g = self.grid
         n = particles.count
         keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots

@@ -39,7 +39,7 @@ from .forces import add_body_forces
 from .layout import make_grid
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
-from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets
+from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
 from .particles import ParticleSet, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
@@ -89,10 +89,7 @@ class FlipSolver:
             # scipy + pyamg at every size tried (pyamg's setup dominates each step).
             solver = "mgpcg"
         self.pressure_solver = solver
-        # auto is full FLIP everywhere: in 2D the band is not faster; in 3D it is (11.6 against
-        # 13.2 ms per step at 128^3 on an H100) but it does not keep the water: the full-size 3D
-        # scenes gained 9 to 18 % of their volume in 2 s and one blew up (docs/grid_solver.md)
-        self.narrow_band = gs.narrow_band == "on"
+        self.narrow_band, self.narrow_band_reason = narrow_band_choice(case)
         self.time = 0.0
         self.step_index = 0
         self.last_dt = 0.0
@@ -154,6 +151,7 @@ class FlipSolver:
                 for c in self._components():
                     wp.copy(self._advected[c], self.vel[c])
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
+                self.flip_particles.fit()
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
             self._measure_speed()
@@ -202,9 +200,7 @@ class FlipSolver:
         band.finish_displacement(dt, self.vel, self.flip_particles)
 
     def _merge_deep_level_set(self, phi):
-        from .levelset import FAR
-
-        self._launch(merge_level_sets, phi.shape, [self.grid, self.band.deep - self.dx, self.band.phi, FAR, phi])
+        self._launch(merge_level_sets, phi.shape, [self.grid, self.band.phi, phi])
 
     def _add_body_forces(self):
         for c in self._components():
