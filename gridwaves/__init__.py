@@ -8,5 +8,10 @@ import os
 # pyamg solves on 2 cores). A value the user set is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# HDF5 reads this once, when it starts: set here, before netCDF4 loads, it keeps a reader
+# of an output file (xarray in a notebook, which holds the file open and locked) from
+# making the writer's next append fail. The writer never depends on a lock: it alone
+# writes the file (gridwaves.output.guard) and opens it only for the moment of a frame.
+os.environ.setdefault("HDF5_USE_FILE_LOCKING", "FALSE")
 
 __version__ = "0.1.0"

@@ -11,7 +11,8 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .errors import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, OutputError,
+                     SimulationUnstable, UserError)
 
 BACKENDS = ("grid", "sph")
 
@@ -70,6 +71,8 @@ def build_parser():
     p.add_argument("--max-retries", type=int, default=3, metavar="N", help="retries in a row before stopping")
     p.add_argument("--allow-cpu-fallback", action="store_true",
                    help="run on the CPU, saying so, when --device asks for a GPU and there is none")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace --out even when it is not an output of this case (default: refuse)")
 
     p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
@@ -159,21 +162,37 @@ def cmd_run(args):
         raise UserError("--checkpoint-every and --max-retries must be >= 0")
     if args.resume is not None and not Path(args.out or out).exists():
         raise UserError(f"--resume: output file {out} not found; give the interrupted run's file with --out")
+    from .output.guard import OutputLock, check_target
     from .simulation import Interrupted, run_case
 
     try:
-        run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
-                 preview_every=args.preview_every, export_mesh=args.export_mesh,
-                 export_particles=args.export_particles, control=args.control,
-                 checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
-                 max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
+        with OutputLock(out):
+            check_target(out, case, overwrite=args.overwrite or args.resume is not None)  # a resume appends
+            run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
+                     preview_every=args.preview_every, export_mesh=args.export_mesh,
+                     export_particles=args.export_particles, control=args.control,
+                     checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
+                     max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
     except Interrupted as exc:
-        sets = "".join(f" --set {o}" for o in args.overrides)
-        print(f"gridwaves: {exc}; {out} holds every frame so far. Resume with:\n"
-              f"  gridwaves run {args.case} --backend {args.backend} --out {out} --resume {exc.checkpoint}{sets}",
+        print(f"gridwaves: {exc}; {out} holds every frame so far. {_resume_command(args, out, exc.checkpoint)}",
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
+    except OutputError as exc:
+        if exc.checkpoint is None:
+            raise
+        print(f"gridwaves: error: {exc}\ngridwaves: the state at that frame is saved. Once the cause is fixed, "
+              f"{_resume_command(args, out, exc.checkpoint)}", file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
     return EXIT_OK
+
+
+def _resume_command(args, out, checkpoint):
+    from shlex import quote
+
+    sets = "".join(f" --set {quote(o)}" for o in args.overrides)
+    device = "" if args.device is None else f" --device {quote(args.device)}"
+    return (f"Resume with:\n  gridwaves run {quote(args.case)} --backend {args.backend}{device} "
+            f"--out {quote(str(out))} --resume {quote(str(checkpoint))}{sets}")  # fmt: skip
 
 
 def cmd_bench(args):

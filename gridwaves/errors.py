@@ -18,6 +18,15 @@ class UserError(Exception):
     exit_status = EXIT_BAD_INPUT
 
 
+class OutputError(UserError):
+    """Writing the output file failed; the run stops with the frames it wrote (exit status 2).
+
+    ``checkpoint`` is the checkpoint the time loop saved to resume from, or None.
+    """
+
+    checkpoint = None
+
+
 class NotAvailable(Exception):
     """A feature that this installation cannot run (exit status 1)."""
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import NotAvailable, SimulationUnstable, UserError
+from .errors import NotAvailable, OutputError, SimulationUnstable, UserError
 from .surface import Surface
 
 BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
@@ -271,7 +271,11 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
         )
         particles = solver.particles() if "particles" in fields else None
         arrays = collect_frame(solver, surface, fields)
-        writer.write_frame(solver.time, arrays, diag, particles)
+        try:
+            writer.write_frame(solver.time, arrays, diag, particles)
+        except OutputError as exc:
+            _checkpoint_unwritten_frame(exc, recovery, case, solver, driver_state(), writer.position())
+            raise
         solver.start_frame()
         loop["dts"], loop["iters"] = [], []
         frame = Frame(loop["written"], solver.time, arrays, diag, solver, surface,
@@ -315,6 +319,7 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
     try:
         if recovery.resume is None:
             sample_gauges()
+        if recovery.resume is None or loop.pop("frame_unwritten", False):
             frame_out()
         remember()
         in_a_row = 0
@@ -347,6 +352,21 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
             bar.update(solver.time, solver.step_index, _time.perf_counter() - start)
     finally:
         bar.close()
+
+
+def _checkpoint_unwritten_frame(exc, recovery, case, solver, driver, position):
+    """Save what a failed frame write would lose: the state at that frame, whose resume
+    writes the frame first. The error then names the checkpoint."""
+    from .checkpoint import save_checkpoint
+
+    if recovery.checkpoint is None:
+        return
+    try:
+        save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, {**driver, "frame_unwritten": True},
+                        position)  # fmt: skip
+    except UserError:
+        return  # the disk that refused the frame may refuse the checkpoint too; the write error is the one to tell
+    exc.checkpoint = recovery.checkpoint
 
 
 def sibling(out_path, suffix):

@@ -115,10 +115,20 @@ def along_wave(da, wave):
 
 
 def particle_frame(ds, frame):
-    """The particles of frame ``frame`` (an index along time) as a Dataset along obs."""
-    if N.FRAME_START not in ds:
+    """The particles of frame ``frame`` (an index along time) as a Dataset along obs.
+
+    They are in a file of their own beside the output file (its ``particle_frames``
+    attribute names it), so ``ds`` must have been opened from a file.
+    """
+    if "particle_frames" not in ds.attrs:
         raise UserError("this file has no particles (add 'particles' to output.fields)")
-    start = int(ds[N.FRAME_START][frame])
-    count = int(ds[N.FRAME_COUNT][frame])
-    names = [*N.PARTICLE_POSITION, *N.PARTICLE_VELOCITY]
-    return ds[names].isel({N.OBS: slice(start, start + count)}).assign_coords({N.TIME: ds[N.TIME][frame]})
+    source = ds.encoding.get("source")
+    if source is None:
+        raise UserError("this dataset was not opened from a file: its particles are in files beside that file")
+    n = range(ds.sizes[N.TIME])[frame]
+    path = Path(source).parent / ds.attrs["particle_frames"].format(frame=n)
+    if not path.is_file():
+        raise UserError(f"the particles of frame {n} are missing: {path} not found")
+    with xr.open_dataset(path) as p:
+        particles = p.load()
+    return particles.drop_vars(N.TIME).assign_coords({N.TIME: ds[N.TIME][n]})

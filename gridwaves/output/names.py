@@ -35,9 +35,8 @@ STATION_Y = "station_y"
 GAUGE_TIME = "gauge_time"
 GAUGE_ETA = "gauge_eta"
 
-# particles: one contiguous block of obs per frame
+# particles: a file per frame beside the output, along obs; the output file counts them
 OBS = "obs"
-FRAME_START = "frame_start"
 FRAME_COUNT = "frame_count"
 PARTICLE_POSITION = ("particle_x", "particle_y", "particle_z")
 PARTICLE_VELOCITY = ("particle_u", "particle_v", "particle_w")

@@ -2,10 +2,20 @@
 
 Each frame is appended as it is produced: the file is opened, the frame written, synced
 and the file closed again, so a run that dies (even by SIGKILL) between two frames
-leaves a file that xarray opens with every frame written before. Only a kill inside
-the few milliseconds of a frame write can damage the file (HDF5 has no journal). Gauge
-samples, taken every step, are buffered and written with each frame; those since the
-last frame are lost with the run.
+leaves a file that xarray opens with every frame written before, and a reader that
+holds the file open (xarray in a notebook) never stands in the way of the next frame:
+HDF5 file locking is off in gridwaves processes (see ``gridwaves/__init__.py``) and an
+open that fails anyway is retried for a few seconds. One run writes a file at a time
+(``gridwaves.output.guard`` holds a lock file beside it). Gauge samples, taken every
+step, are buffered and written with each frame.
+
+Particles go to a file of their own per frame, ``<stem>_particle_frames/frame_NNNNNN.nc``,
+written under a temporary name and renamed into place before the frame enters the main
+file. A frame's grid fields are a few chunks of one frame each, but particles, appended
+to one long ragged array, rewrote chunks holding earlier frames and grew its chunk index
+on every frame, and HDF5 has no journal: a kill inside that write altered frames already
+closed. A rename is atomic, so a kill at any instant leaves every earlier particle frame
+as it was and the last one complete or absent.
 
 Layout (2D cases have y of length 1, at y = 0, so both dimensionalities read the same):
 
@@ -13,8 +23,8 @@ Layout (2D cases have y of length 1, at y = 0, so both dimensionalities read the
     coordinates time, x, y, z (cell centres, with *_bnds), gauge_time, station_x, station_y
     static      bed_elevation(y, x), solid_mask(z, y, x)
     per frame   eta, h, surface_crossings (time, y, x); u, v, w, phi, pressure (time, z, y, x);
-                diagnostics (time); particles as a contiguous ragged array along obs,
-                one block per frame (frame_start, frame_count)
+                diagnostics (time); frame_count (time), the particles in each frame's
+                own file (dimension obs; particle_x ... particle_w)
     gauges      gauge_eta(gauge_time, station), a CF timeSeries (orthogonal multidimensional)
 
 Missing values (dry columns in eta, air and solid cells in u, v, w, diagnostics a
@@ -25,14 +35,16 @@ docs/output_format.md describes every variable.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import sys
+import time as _time
 from pathlib import Path
 
 import netCDF4
 import numpy as np
 
 from .. import __version__
-from ..errors import UserError
+from ..errors import OutputError, UserError
 from . import names as N
 
 TIME_UNITS = "seconds since 2000-01-01 00:00:00"
@@ -92,17 +104,30 @@ FIELD_GROUPS = {"eta": (N.ETA, N.CROSSINGS), "h": (N.H,), "velocity": (N.U, N.V,
 HORIZONTAL_STANDARD_NAMES = {N.X: "projection_x_coordinate", N.Y: "projection_y_coordinate"}
 
 
+# an open that fails is tried again this many times, the waits doubling from the first
+# (about 6 s in all): a reader opening the file, a network file system catching up
+OPEN_TRIES = 8
+OPEN_FIRST_WAIT = 0.05
+PARTICLE_FRAMES = "_particle_frames"
+
+
 def _why(path, exc):
-    """A write error in words: HDF5 reports a full disk or a file-size limit as a bare 'HDF error'."""
+    """A write error in words: HDF5 reports a full disk, a file-size limit or a folder
+    made read-only as a bare 'HDF error'."""
     import resource
     import shutil
 
     reasons = []
+    folder = Path(path).resolve().parent
     try:
-        if shutil.disk_usage(Path(path).resolve().parent).free < 16 * 2**20:
+        if shutil.disk_usage(folder).free < 16 * 2**20:
             reasons.append("the disk is full")
     except OSError:
         pass
+    if not os.access(folder, os.W_OK):
+        reasons.append(f"the folder {folder} is not writable")
+    elif Path(path).exists() and not os.access(path, os.W_OK):
+        reasons.append(f"{path} is not writable")
     soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
     if soft != resource.RLIM_INFINITY:
         reasons.append(f"files are limited to {soft} bytes here (ulimit -f)")
@@ -121,7 +146,89 @@ def _close(ds, path):
     try:
         ds.close()
     except (OSError, RuntimeError) as exc:
-        raise UserError(f"closing {path} failed: {_why(path, exc)}") from None
+        raise OutputError(f"closing {path} failed: {_why(path, exc)}") from None
+
+
+def open_for_append(path, what="append to"):
+    """``netCDF4.Dataset(path, "a")``, tried again while it fails (a reader may be opening it)."""
+    wait = OPEN_FIRST_WAIT
+    for attempt in range(OPEN_TRIES):
+        try:
+            return netCDF4.Dataset(path, "a")
+        except OSError as exc:
+            if attempt == OPEN_TRIES - 1 or isinstance(exc, FileNotFoundError):
+                hint = ""
+                if "HDF error" in str(exc):
+                    hint = ("; another program may hold it open with HDF5 file locking on (set "
+                            "HDF5_USE_FILE_LOCKING=FALSE before it loads netCDF4 or h5py)")  # fmt: skip
+                raise OutputError(f"cannot {what} output file {path}: {_why(path, exc)}{hint}") from None
+            _time.sleep(wait)
+            wait *= 2
+
+
+def particle_frame_path(path, frame):
+    """The file of frame ``frame``'s particles: ``<stem>_particle_frames/frame_NNNNNN.nc`` beside ``path``."""
+    path = Path(path)
+    return path.with_name(path.stem + PARTICLE_FRAMES) / f"frame_{frame:06d}.nc"
+
+
+def _fsync(path):
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_particle_frame(path, frame, time, particles):
+    """Write one frame's particles to their own file, atomically (temporary name, fsync, rename).
+
+    Args:
+        path: the run's output file; the particle file goes beside it (``particle_frame_path``).
+        frame: the frame index.
+        time: simulated time of the frame (s).
+        particles: dict with "position" and "velocity", (N, 3) arrays, or None (no particles).
+
+    Returns:
+        The number of particles written.
+    """
+    final = particle_frame_path(path, frame)
+    final.parent.mkdir(exist_ok=True)
+    tmp = final.with_name(final.name + ".tmp")
+    count = 0 if particles is None else int(particles["position"].shape[0])
+    ds = netCDF4.Dataset(tmp, "w", format="NETCDF4")
+    try:
+        ds.Conventions = "CF-1.12"
+        ds.title = f"particles of frame {frame} of {Path(path).name}"
+        ds.frame = frame
+        ds.createDimension(N.OBS, count)
+        t = ds.createVariable(N.TIME, "f8", ())
+        t.standard_name = "time"
+        t.units = TIME_UNITS
+        t.units_metadata = TIME_UNITS_METADATA
+        t.calendar = CALENDAR
+        t[...] = time
+        columns = [*zip(N.PARTICLE_POSITION, "xyz", (None,) * 3, ("m",) * 3, ("position",) * 3),
+                   *zip(N.PARTICLE_VELOCITY, "uvw", ("sea_water_x_velocity", "sea_water_y_velocity",
+                                                     "upward_sea_water_velocity"), ("m s-1",) * 3, ("velocity",) * 3)]
+        for k, (name, axis, std, units, what) in enumerate(columns):
+            v = ds.createVariable(name, "f4", (N.OBS,), compression="zlib", complevel=1, shuffle=True,
+                                  chunksizes=(max(1, min(count, 2**20)),))  # fmt: skip
+            v.units = units
+            v.long_name = f"particle {axis} {what}"
+            if std:
+                v.standard_name = std
+            if count:
+                v[:] = particles[what][:, k % 3]
+        ds.close()
+        _fsync(tmp)
+        os.replace(tmp, final)
+        _fsync(final.parent)  # the rename itself reaches the disk
+    except (OSError, RuntimeError):
+        _close_quietly(ds)
+        tmp.unlink(missing_ok=True)
+        raise
+    return count
 
 
 def _to_file_order(a):
@@ -165,7 +272,7 @@ class NetCDFWriter:
         self.nx, self.ny, self.nz = dom.shape
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-        self._next = {"frame": 0, "gauge": 0, "obs": 0}
+        self._next = {"frame": 0, "gauge": 0}
         if resume is not None:
             self._reopen(resume, f"{now} {command} (resumed)")
             return
@@ -173,6 +280,9 @@ class NetCDFWriter:
             ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
         except OSError as exc:
             raise UserError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
+        # particle frames of a run this file replaces would read as this run's
+        for old in particle_frame_path(self.path, 0).parent.glob("frame_*.nc*"):
+            old.unlink()
         try:
             self._define(ds, backend, device, warp_version, f"{now} {command}")
             ds.close()
@@ -184,10 +294,7 @@ class NetCDFWriter:
 
     def _reopen(self, position, history):
         """Continue a file from a checkpoint's ``position()``: later frames are written over."""
-        try:
-            ds = netCDF4.Dataset(self.path, "a")
-        except OSError as exc:
-            raise UserError(f"cannot reopen output file {self.path} to resume: {exc.strerror or exc}") from None
+        ds = open_for_append(self.path, "reopen, to resume,")
         try:
             stored = getattr(ds, "case", None)
             if stored is None or stored.strip() != self.case.to_toml().strip():
@@ -197,7 +304,14 @@ class NetCDFWriter:
             ds.history = f"{ds.history}\n{history}"
         finally:
             ds.close()
-        self._next = dict(position)
+        self._restore(position)
+
+    def _restore(self, position):
+        position = dict(position)
+        pending = position.pop("pending_gauges", ())
+        self._gauge_t[:] = [t for t, _ in pending]
+        self._gauge_eta[:] = [np.asarray(e, dtype=np.float32) for _, e in pending]
+        self._next = {"frame": position["frame"], "gauge": position["gauge"]}
 
     def _check_room(self, frame, particles):
         """Stop before a frame that might not fit: HDF5 leaves a file it failed to extend
@@ -220,19 +334,14 @@ class NetCDFWriter:
             why = f"files are limited to {soft} bytes here (ulimit -f); the file has {size} and a frame may add {need}"
         else:
             return
-        raise UserError(f"stopping before frame {n} of {self.path}: {why}; the file keeps the {n} frame(s) "
-                        "written so far (free some space, or write fewer fields with output.fields)")
+        raise OutputError(f"stopping before frame {n} of {self.path}: {why}; the file keeps the {n} frame(s) "
+                          "written so far (free some space, or write fewer fields with output.fields)")
 
     def rewind(self, position, note):
         """Go back to a ``position()`` (a retry after an instability): buffered gauge samples
         are dropped, later frames will be written over, and ``note`` goes into the history."""
-        self._gauge_t.clear()
-        self._gauge_eta.clear()
-        self._next = dict(position)
-        try:
-            ds = netCDF4.Dataset(self.path, "a")
-        except OSError as exc:
-            raise UserError(f"cannot append to output file {self.path}: {exc.strerror or exc}") from None
+        self._restore(position)
+        ds = open_for_append(self.path)
         try:
             stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
             ds.history = f"{ds.history}\n{stamp} {note}"
@@ -240,8 +349,10 @@ class NetCDFWriter:
             ds.close()
 
     def position(self):
-        """Where the next frame, gauge sample and particle go (for checkpoints)."""
-        return dict(self._next)
+        """Where the next frame and gauge sample go, and the gauge samples not yet written
+        (for checkpoints: JSON-ready)."""
+        pending = [(t, [float(v) for v in e]) for t, e in zip(self._gauge_t, self._gauge_eta)]
+        return {**self._next, "pending_gauges": pending}
 
     # ---- file layout -------------------------------------------------------------
 
@@ -353,26 +464,13 @@ class NetCDFWriter:
             ds.gauge_feature_type = f"timeSeries ({N.STATION}, {N.GAUGE_TIME})"
 
         if "particles" in self.fields:
-            ds.createDimension(N.OBS, None)
-            for axis, name in zip("xyz", N.PARTICLE_POSITION):
-                v = ds.createVariable(name, "f4", (N.OBS,), compression="zlib", chunksizes=(65536,))
-                v.units = "m"
-                v.long_name = f"particle {axis} position"
-            for axis, name, std in zip("uvw", N.PARTICLE_VELOCITY, ("sea_water_x_velocity", "sea_water_y_velocity",
-                                                                     "upward_sea_water_velocity")):  # fmt: skip
-                v = ds.createVariable(name, "f4", (N.OBS,), compression="zlib", chunksizes=(65536,))
-                v.units = "m s-1"
-                v.standard_name = std
-                v.long_name = f"particle {axis} velocity"
-            start = ds.createVariable(N.FRAME_START, "i8", (N.TIME,))
-            start.long_name = "index along obs of the frame's first particle"
             count = ds.createVariable(N.FRAME_COUNT, "i8", (N.TIME,))
             count.long_name = "number of particles in the frame"
-            # a CF count variable: each frame's particles are one contiguous block of obs
-            count.sample_dimension = N.OBS
+            count.units = "1"
+            ds.particle_frames = f"{self.path.stem}{PARTICLE_FRAMES}/frame_{{frame:06d}}.nc"
             ds.particle_layout = (
-                "contiguous ragged array by frame: frame n holds obs frame_start[n] .. frame_start[n] + "
-                "frame_count[n] - 1"
+                "each frame's particles are in a file of their own, particle_frames formatted with the frame "
+                "index, beside this one: a CF file with dimension obs and particle_x ... particle_w"
             )
 
     # ---- appending -----------------------------------------------------------------
@@ -396,12 +494,16 @@ class NetCDFWriter:
                 (stored as a frame of no particles).
         """
         self._check_room(frame, particles)
+        n = self._next["frame"]
+        count = None
+        if "particles" in self.fields:
+            try:
+                count = write_particle_frame(self.path, n, time, particles)
+            except (OSError, RuntimeError) as exc:
+                raise OutputError(f"writing the particles of frame {n} beside {self.path} failed: "
+                                  f"{_why(particle_frame_path(self.path, n), exc)}") from None  # fmt: skip
+        ds = open_for_append(self.path)
         try:
-            ds = netCDF4.Dataset(self.path, "a")
-        except OSError as exc:
-            raise UserError(f"cannot append to output file {self.path}: {exc.strerror or exc}") from None
-        try:
-            n = self._next["frame"]
             ds[N.TIME][n] = time
             for name in self.variables:
                 ds[name][n] = _to_file_order(frame[name])
@@ -414,26 +516,15 @@ class NetCDFWriter:
                 k = len(self._gauge_t)
                 ds[N.GAUGE_TIME][m : m + k] = self._gauge_t
                 ds[N.GAUGE_ETA][m : m + k, :] = np.ma.masked_invalid(np.stack(self._gauge_eta))
-                self._gauge_t.clear()
-                self._gauge_eta.clear()
-                self._next["gauge"] = m + k
-            if "particles" in self.fields:
-                start = self._next["obs"]
-                count = 0
-                if particles is not None:
-                    pos, vel = particles["position"], particles["velocity"]
-                    count = pos.shape[0]
-                    for k, name in enumerate(N.PARTICLE_POSITION):
-                        ds[name][start : start + count] = pos[:, k]
-                    for k, name in enumerate(N.PARTICLE_VELOCITY):
-                        ds[name][start : start + count] = vel[:, k]
-                ds[N.FRAME_START][n] = start
+            if count is not None:
                 ds[N.FRAME_COUNT][n] = count
-                self._next["obs"] = start + count
             ds.sync()
-            self._next["frame"] = n + 1
         except (OSError, RuntimeError) as exc:
             _close_quietly(ds)
-            raise UserError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
-                            f"the file keeps the {n} frame(s) written before") from None
+            raise OutputError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
+                              f"the file keeps the {n} frame(s) written before") from None
         _close(ds, self.path)
+        self._next["gauge"] += len(self._gauge_t)
+        self._gauge_t.clear()
+        self._gauge_eta.clear()
+        self._next["frame"] = n + 1

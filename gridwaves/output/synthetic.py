@@ -39,6 +39,8 @@ class PrescribedSolver:
         step_delay: wall-clock seconds each step sleeps, to imitate a slow solver.
     """
 
+    waves = ()
+
     def __init__(self, case, indicator, dt=None, step_delay=0.0):
         self.case = case
         self.time = 0.0
@@ -63,6 +65,16 @@ class PrescribedSolver:
 
     def health(self):
         return None
+
+    def state(self):
+        """Time and step count are the whole state: the surface is a function of time."""
+        return {"time": self.time, "step_index": self.step_index}
+
+    def restore(self, state):
+        self.time, self.step_index = float(state["time"]), int(state["step_index"])
+
+    def set_waves(self, waves):
+        """The surface is prescribed: there are no waves to change."""
 
     def indicator(self):
         shape = (self._x.size, self._y.size, self._z.size)
@@ -93,15 +105,20 @@ class PrescribedSolver:
         return dict(water_volume=wet * self._cell_volume, kinetic_energy=0.0, max_speed=0.0, particle_count=wet)
 
 
-def write_run(path, case, indicator, backend="grid", dt=None, on_frame=None, step_delay=0.0):
+def write_run(path, case, indicator, backend="grid", dt=None, on_frame=None, step_delay=0.0, recovery=None):
     """Run ``PrescribedSolver`` through ``gridwaves.simulation.run`` into ``path``.
+
+    Args:
+        recovery: a ``gridwaves.simulation.Recovery`` (checkpoints, resume), or None.
 
     Returns:
         The path written.
     """
+    resume = None if recovery is None or recovery.resume is None else recovery.resume["meta"]["writer"]
     writer = NetCDFWriter(path, case, backend, "cpu (prescribed surface)", case.spec.output.fields,
-                          warp_version="none", command="gridwaves.output.synthetic.write_run")  # fmt: skip
-    run(PrescribedSolver(case, indicator, dt, step_delay), case, writer, progress=False, on_frame=on_frame)
+                          warp_version="none", command="gridwaves.output.synthetic.write_run", resume=resume)  # fmt: skip
+    run(PrescribedSolver(case, indicator, dt, step_delay), case, writer, progress=False, on_frame=on_frame,
+        recovery=recovery)  # fmt: skip
     return path
 
 

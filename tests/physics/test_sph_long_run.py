@@ -7,6 +7,7 @@ the one the output shows, the area under the written surface h.
 
 import numpy as np
 
+from gridwaves.analysis import particle_frame
 from gridwaves.sph.boundary import fluid_region_distance
 from tests.conftest import case_with, run_to_file
 
@@ -28,5 +29,7 @@ def test_sixty_seconds_of_plunging_breaker_keep_the_volume(cpu, tmp_path):
     drift = np.abs(area / area[0] - 1.0).max()
     assert drift < 0.01, f"volume drift {100 * drift:.2f}%"
     # no particle inside the walls or the bed in any frame
-    x = np.stack([ds.particle_x.values, ds.particle_y.values, ds.particle_z.values], axis=1)
+    frames = [particle_frame(ds, k) for k in range(ds.sizes["time"])]
+    x = np.concatenate([np.stack([p.particle_x.values, p.particle_y.values, p.particle_z.values], axis=1)
+                        for p in frames])  # fmt: skip
     assert np.isfinite(x).all() and fluid_region_distance(case, x).min() >= 0.0

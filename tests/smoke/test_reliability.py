@@ -143,3 +143,25 @@ def test_an_output_folder_that_is_a_file_is_bad_input(tmp_path, capsys):
     blocker.write_text("")
     assert main(["run", *DAM, "--out", str(blocker / "x.nc")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_a_failed_write_checkpoints_and_prints_the_resume_command(tmp_path, capsys, monkeypatch):
+    from gridwaves.output import netcdf
+    from tests.unit.test_output_netcdf import FailingAppends
+
+    opts = ["--set", "time.duration=0.1"]
+    whole = tmp_path / "whole.nc"
+    assert main(["run", *DAM, *opts, "--out", str(whole)]) == 0
+    out = tmp_path / "cut.nc"
+    monkeypatch.setattr(netcdf, "netCDF4", FailingAppends(fail_from=3))
+    monkeypatch.setattr(netcdf, "OPEN_TRIES", 2)
+    capsys.readouterr()
+    assert main(["run", *DAM, *opts, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot append to output file" in err and "HDF error" in err and "Traceback" not in err
+    resume = err.split("Resume with:\n")[1].split()
+    assert resume[:2] == ["gridwaves", "run"] and "--resume" in resume
+    monkeypatch.undo()
+    assert resume[resume.index("--device") + 1] == "cpu"
+    assert main([*resume[1:], "--no-preview"]) == 0
+    data_equal(whole, out)

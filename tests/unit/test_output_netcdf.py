@@ -176,17 +176,19 @@ def test_gauges_are_a_time_series_sampled_every_step(plunging):
     np.testing.assert_allclose(g.values, expected, atol=2e-6)
 
 
-def test_particles_are_one_contiguous_block_per_frame(plunging):
+def test_particles_are_one_file_per_frame(plunging):
     _, path = plunging
     ds = open_strict(path)
-    start, count = ds[N.FRAME_START].values, ds[N.FRAME_COUNT].values
-    np.testing.assert_array_equal(start[1:], start[:-1] + count[:-1])
-    assert start[-1] + count[-1] == ds.sizes[N.OBS]
-    for frame in (0, len(start) - 1):
+    count = ds[N.FRAME_COUNT].values
+    files = sorted(path.parent.glob(f"{path.stem}_particle_frames/*"))
+    assert [f.name for f in files] == [f"frame_{k:06d}.nc" for k in range(ds.sizes[N.TIME])]  # no temporary left
+    for frame in (0, len(count) - 1):
         p = particle_frame(ds, frame)
         # the stand-in puts one particle in each wet cell: the particles are the water
-        assert p.sizes[N.OBS] == np.count_nonzero(ds[N.PHI].values[frame] < 0)
+        assert p.sizes[N.OBS] == count[frame] == np.count_nonzero(ds[N.PHI].values[frame] < 0)
         assert (p["particle_z"].values < LEVEL + SOLITARY["height"]).all()
+        assert p[N.TIME].values == ds[N.TIME].values[frame]
+        assert p["particle_u"].attrs["standard_name"] == "sea_water_x_velocity"
 
 
 def test_case_and_provenance_are_stored(plunging):
@@ -209,7 +211,7 @@ def test_every_variable_says_what_it_is(plunging):
         if name.endswith("_bnds"):
             continue
         assert "long_name" in var.attrs or "standard_name" in var.attrs, name
-        if name not in (N.SOLID, N.STATION_NAME, N.FRAME_START, N.FRAME_COUNT):
+        if name not in (N.SOLID, N.STATION_NAME):
             assert var.attrs.get("units"), name
     for coord, axis in ((N.X, "X"), (N.Y, "Y"), (N.Z, "Z"), (N.TIME, "T")):
         assert ds[coord].attrs["axis"] == axis
@@ -222,3 +224,73 @@ def test_an_unwritable_path_is_a_user_error(tmp_path):
     case = load_case(CASES / "dam_break_2d.toml")
     with pytest.raises(UserError, match="cannot write output file"):
         NetCDFWriter(tmp_path / "missing" / "run.nc", case, "grid", "cpu", case.spec.output.fields)
+
+
+class FailingAppends:
+    """netCDF4 as the writer sees it, with every append from the ``fail_from``-th on
+    refused as HDF5 refuses a file it cannot lock or write."""
+
+    def __init__(self, fail_from):
+        self.default_fillvals = netCDF4.default_fillvals
+        self.appends = 0
+        self.fail_from = fail_from
+
+    def Dataset(self, path, mode="r", **kwargs):
+        if mode == "a":
+            self.appends += 1
+            if self.appends >= self.fail_from:
+                raise OSError(-101, "NetCDF: HDF error", str(path))
+        return netCDF4.Dataset(path, mode, **kwargs)
+
+
+def test_a_failed_frame_write_checkpoints_and_the_resume_completes_the_file(tmp_path, monkeypatch):
+    from gridwaves.checkpoint import checkpoint_path, load_checkpoint
+    from gridwaves.errors import OutputError
+    from gridwaves.output import netcdf
+    from gridwaves.simulation import Recovery
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", "time.max_dt=0.01", "output.interval=0.02",
+                                                   'output.fields=["eta", "particles"]'])  # fmt: skip
+    surface = solitary_surface(**SOLITARY)
+    whole = write_run(tmp_path / "whole.nc", case, surface)
+    path = tmp_path / "cut.nc"
+    failing = FailingAppends(fail_from=4)  # frames 0, 1 and 2 go in, frame 3 is refused
+    monkeypatch.setattr(netcdf, "netCDF4", failing)
+    monkeypatch.setattr(netcdf, "OPEN_TRIES", 3)
+    with pytest.raises(OutputError, match="writing frame 3|cannot append") as caught:
+        write_run(path, case, surface, recovery=Recovery(checkpoint=checkpoint_path(path)))
+    assert failing.appends == 3 + 3  # three frames, then three tries at the fourth
+    assert "HDF error" in str(caught.value)
+    assert caught.value.checkpoint == checkpoint_path(path)
+    with xr.open_dataset(path) as ds:
+        assert ds.sizes[N.TIME] == 3
+    monkeypatch.undo()
+    write_run(path, case, surface, recovery=Recovery(resume=load_checkpoint(checkpoint_path(path))))
+    with xr.open_dataset(whole) as a, xr.open_dataset(path) as b:
+        for name in (N.TIME, N.ETA, N.GAUGE_TIME, N.GAUGE_ETA, N.FRAME_COUNT):
+            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+        for k in range(a.sizes[N.TIME]):
+            np.testing.assert_array_equal(particle_frame(a, k).particle_x.values, particle_frame(b, k).particle_x.values)
+
+
+def test_an_open_that_fails_for_a_moment_is_tried_again(tmp_path, monkeypatch):
+    from gridwaves.output import netcdf
+
+    class Flaky(FailingAppends):
+        """Each append is refused twice before it goes through."""
+
+        def Dataset(self, path, mode="r", **kwargs):
+            if mode == "a":
+                self.appends += 1
+                if self.appends % 3:
+                    raise OSError(-101, "NetCDF: HDF error", str(path))
+            return netCDF4.Dataset(path, mode, **kwargs)
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.04", "output.interval=0.02"])
+    flaky = Flaky(fail_from=None)
+    monkeypatch.setattr(netcdf, "netCDF4", flaky)
+    path = write_run(tmp_path / "flaky.nc", case, solitary_surface(**SOLITARY))
+    monkeypatch.undo()
+    assert flaky.appends == 3 * 3
+    with xr.open_dataset(path) as ds:
+        assert ds.sizes[N.TIME] == 3
