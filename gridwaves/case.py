@@ -20,13 +20,18 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator, model_validator
 
 from .errors import UserError
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+# Strict: TOML's true and false are never read as the numbers 1 and 0 (integers still
+# pass as floats, as TOML writes them)
+PositiveFloat = Annotated[float, Strict(), Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Strict(), Field(ge=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+Fraction = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+# Warp indexes the grid's cells with 32-bit integers
+MAX_CELLS = 2**31 - 1
 Point2 = tuple[FiniteFloat, FiniteFloat]
 Polyline = tuple[Point2, ...]
 
@@ -70,6 +75,10 @@ class Domain(_Table):
                     f"cell_size: {self.cell_size} m gives {n} cells along {axis} "
                     f"(extent {extent} m); at least 4 are needed"
                 )
+        cells = math.prod(self.shape)
+        if cells > MAX_CELLS:
+            raise ValueError(f"cell_size: {self.cell_size} m gives {cells:,} cells, more than the {MAX_CELLS:,} "
+                             "the solvers can index (32-bit); make cell_size larger")  # fmt: skip
         return self
 
     def extents(self):
@@ -179,12 +188,13 @@ class WaveSpec(_Table):
     omega: FiniteFloat | None = Field(None, description="the paper's omega: crest advance per step (m)")
     omega_dt: PositiveFloat | None = Field(None, description="the step (s) that omega refers to")
     lambda_x: FiniteFloat = Field(1.0, description="scale of the horizontal force (s-1)")
-    lambda_z: FiniteFloat = Field(32.5, description="scale of the vertical force (s-2)")
+    lambda_z: NonNegativeFloat = Field(32.5, description="scale of the vertical force (s-2)")
     x_shoal: FiniteFloat = Field(0.0, description="shoaling point along the direction of travel (m)")
     x_break: FiniteFloat | None = Field(None, description="breaking point along the direction of travel (m)")
     break_time: PositiveFloat | None = Field(None, description="time after start_time at which it breaks (s)")
     start_time: NonNegativeFloat = Field(0.0, description="when the wave's force starts (s)")
-    direction: FiniteFloat = Field(0.0, description="theta, from +x towards +y (degrees)")
+    direction: Annotated[float, Strict(), Field(ge=-360.0, le=360.0)] = Field(
+        0.0, description="theta, from +x towards +y (degrees, -360 to 360)")
     origin: Point2 = Field((0.0, 0.0), description="(x0, y0) of the wave's frame (m)")
     crest_width: PositiveFloat | None = Field(None, description="lateral extent of the crest (m); default unlimited")
     crest_edge: NonNegativeFloat | None = Field(None, description="taper at each end of the crest (m); default d")
@@ -201,6 +211,9 @@ class WaveSpec(_Table):
             raise ValueError("omega needs omega_dt, the time step (s) it was tuned for (the paper used 0.001)")
         if self.omega is None and self.omega_dt is not None:
             raise ValueError("omega_dt only goes with omega")
+        if self.speed == 0.0:
+            raise ValueError(f"{'celerity' if self.celerity is not None else 'omega'}: must not be 0 "
+                             "(a crest that stands still never travels or breaks)")  # fmt: skip
         if self.x_break is not None and self.break_time is not None:
             raise ValueError("give x_break or break_time, not both")
         if self.crest_profile is not None:
@@ -225,6 +238,12 @@ class Time(_Table):
     max_dt: PositiveFloat = Field(0.005, description="largest time step (s)")
     min_dt: PositiveFloat = Field(1.0e-6, description="a step below this is reported as an instability (s)")
 
+    @model_validator(mode="after")
+    def _check(self):
+        if self.min_dt > self.max_dt:
+            raise ValueError(f"min_dt: {self.min_dt} s is above max_dt ({self.max_dt} s)")
+        return self
+
 
 FIELD_NAMES = ("eta", "h", "velocity", "phi", "pressure", "particles")
 
@@ -241,16 +260,16 @@ class Output(_Table):
 class GridSettings(_Table):
     """Settings of the FLIP/level-set grid backend."""
 
-    flip_ratio: Annotated[float, Field(ge=0.0, le=1.0)] = Field(0.97, description="FLIP share of the FLIP/PIC blend")
+    flip_ratio: Annotated[Fraction, Field(ge=0.0, le=1.0)] = Field(0.97, description="FLIP share of the FLIP/PIC blend")
     transfer: Literal["flip", "apic"] = Field("flip", description="particle-grid transfer")
-    particles_per_cell: int | None = Field(None, ge=1, le=64, description="default 2^dimensions")
-    tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = Field(1.0e-5, description="pressure relative residual")
-    max_iterations: int = Field(500, ge=1, description="pressure solver iteration limit")
+    particles_per_cell: int | None = Field(None, ge=1, le=64, strict=True, description="default 2^dimensions")
+    tolerance: Annotated[Fraction, Field(gt=0.0, lt=1.0)] = Field(1.0e-5, description="pressure relative residual")
+    max_iterations: int = Field(500, ge=1, strict=True, description="pressure solver iteration limit")
     pressure_solver: Literal["auto", "mgpcg", "amg"] = Field(
         "auto", description="auto: Warp MGPCG on any device; amg: scipy CG with a pyamg preconditioner (CPU)"
     )
     narrow_band: Literal["auto", "on", "off"] = Field("auto", description="particles only near the surface; auto: off (measured: not faster in 2D, loses volume in 3D)")
-    band_cells: int = Field(4, ge=2, le=32, description="narrow-band depth below the surface (cells)")
+    band_cells: int = Field(4, ge=2, le=32, strict=True, description="narrow-band depth below the surface (cells)")
 
 
 class SphSettings(_Table):
@@ -258,10 +277,10 @@ class SphSettings(_Table):
 
     spacing: PositiveFloat | None = Field(None, description="particle spacing (m); default domain.cell_size / 2")
     solver: Literal["dfsph", "iisph"] = Field("dfsph", description="pressure solver")
-    density_tolerance: Annotated[float, Field(gt=0.0, lt=0.1)] = Field(
+    density_tolerance: Annotated[Fraction, Field(gt=0.0, lt=0.1)] = Field(
         5.0e-4, description="mean density error to reach (fraction) in a step of time.max_dt; a shorter step dt solves to this times dt / max_dt"
     )
-    max_iterations: int = Field(1000, ge=1, description="pressure iteration limit per step (a deep column at a fine spacing needs hundreds in a transient: Jacobi carries pressure about one neighbour ring per iteration)")
+    max_iterations: int = Field(1000, ge=1, strict=True, description="pressure iteration limit per step (a deep column at a fine spacing needs hundreds in a transient: Jacobi carries pressure about one neighbour ring per iteration)")
     viscosity: NonNegativeFloat = Field(0.01, description="XSPH velocity smoothing factor")
 
 
@@ -270,7 +289,7 @@ class CaseSpec(_Table):
 
     title: str = Field("", description="a name for the scene")
     description: str = Field("", description="free text")
-    seed: int = Field(1, ge=0, description="seed of the random particle jitter")
+    seed: int = Field(1, ge=0, strict=True, description="seed of the random particle jitter")
     domain: Domain = Field(description="the box and its grid")
     water: Water = Field(description="still water and fluid properties")
     bed: Bed = Field(Bed(), description="bathymetry; flat at z = 0 by default")
@@ -300,8 +319,17 @@ class CaseSpec(_Table):
                         raise _LocatedError(
                             (kind, i), f"box extends outside the domain along {a}: [{lo_}, {hi_}] not within [0, {top}]"
                         )
-        if self.water.level > dom.height:
-            raise _LocatedError(("water", "level"), f"{self.water.level} m is above the domain top ({dom.height} m)")
+        if self.water.level >= dom.height:
+            raise _LocatedError(("water", "level"), f"{self.water.level} m is not below the domain top "
+                                f"({dom.height} m): the water needs air above it")  # fmt: skip
+        for i, s in enumerate(self.solitary):
+            if not 0.0 <= s.x <= dom.length:
+                raise _LocatedError(("solitary", i, "x"), f"the crest at {s.x} m is outside the domain [0, {dom.length}]")
+            depth = self.water.level - float(self.bed.elevation(s.x))
+            if depth <= 0.0:
+                raise _LocatedError(("solitary", i), f"no still water under the crest at x = {s.x} m (water.level "
+                                    f"{self.water.level} m, bed {self.bed.elevation(s.x):.4g} m): a solitary wave "
+                                    "needs a depth > 0")  # fmt: skip
         for i, g in enumerate(self.output.gauges):
             want = 1 if nd == 2 else 2
             if len(g) != want:
@@ -321,6 +349,9 @@ class CaseSpec(_Table):
                 raise _LocatedError(("wave", i, "direction"), "a 2D case takes direction 0 or 180 degrees only")
             if w.crest_width is not None and nd == 2:
                 raise _LocatedError(("wave", i, "crest_width"), "a 2D case has no lateral extent")
+            if w.depth is not None and w.depth > dom.height:
+                raise _LocatedError(("wave", i, "depth"), f"{w.depth} m is deeper than the domain is high "
+                                    f"({dom.height} m)")  # fmt: skip
         return self
 
 
@@ -379,10 +410,13 @@ def _describe(err):
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if kind == "tuple_type" and isinstance(got, dict) and loc and _model_at(loc) is not None:
+        return _format_loc(loc), f"a single table where a list of them belongs: write [[{loc[-1]}]], not [{loc[-1]}]"
+    shown = str(got).lower() if isinstance(got, bool) else repr(got)  # as TOML writes them
     if kind.endswith("_type") or kind.endswith("_parsing") or kind in ("literal_error",):
-        msg = f"{msg} (got {got!r})"
+        msg = f"{msg} (got {shown})"
     elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "finite_number"):
-        msg = f"{msg} (got {got!r})"
+        msg = f"{msg} (got {shown})"
     return _format_loc(loc), msg
 
 
@@ -490,19 +524,33 @@ def load_case(path, overrides=()) -> Case:
         UserError: the file is missing, not TOML, or not a valid case.
     """
     path = Path(path)
+    if path.is_dir():
+        raise UserError(f"case file {path} is a folder; give a case file (.toml) in it")
     if not path.is_file():
         raise UserError(f"case file {path} not found" + ("" if path.suffix == ".toml" else " (case files end in .toml)"))
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(_case_text(path))
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"case file {path} is not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise UserError(f"case file {path} is not a text file") from None
+    except OSError as exc:
+        raise UserError(f"case file {path} cannot be read: {exc.strerror or exc}") from None
     for text in overrides:
         key_path, value = parse_override(text)
         apply_override(raw, key_path, value, text)
     spec = validate_raw(raw, str(path))
     return Case(spec, path, raw)
+
+
+def _case_text(path):
+    """The text of a case file: UTF-8 (TOML's encoding), a byte-order mark allowed."""
+    data = path.read_bytes()
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise UserError(f"case file {path} is UTF-16 text; TOML files are UTF-8: save it as UTF-8")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"case file {path} is not UTF-8 text (byte {exc.start} is {data[exc.start]:#04x}); "
+                        "TOML files are UTF-8") from None  # fmt: skip
 
 
 def case_from_toml(text: str, source="<embedded case>") -> Case:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +54,7 @@ def save_checkpoint(path, case, backend, solver, driver, writer_position):
         "waves": [dataclasses.asdict(w) for w in solver.waves],
     }
     arrays = {f"solver/{k}": np.asarray(v) for k, v in solver.state().items()}
+    meta["arrays"] = sorted(arrays)  # a damaged member name would otherwise drop an array unseen
     tmp = path.with_name(path.name + ".tmp")
     try:
         with open(tmp, "wb") as f:
@@ -69,16 +72,29 @@ def load_checkpoint(path):
     path = Path(path)
     if not path.is_file():
         raise UserError(f"--resume {path}: no such checkpoint file")
+    if path.stat().st_size == 0:
+        raise UserError(f"--resume {path}: the checkpoint is empty (0 bytes); it cannot be resumed from")
     try:
-        with np.load(path) as data:
+        # every array is read whole here, so the zip's CRC-32 of each is checked: a
+        # truncated or bit-flipped checkpoint fails now, not inside the solver
+        with np.load(path, allow_pickle=False) as data:
             meta = json.loads(bytes(data["meta"]).decode())
+            listed = meta.get("arrays") if isinstance(meta, dict) else None
+            if listed is not None and sorted(k for k in data.files if k != "meta") != listed:
+                raise ValueError("its arrays are not the ones it lists")
             state = {k.split("/", 1)[1]: data[k] for k in data.files if k.startswith("solver/")}
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
-        raise UserError(f"--resume {path}: not a gridwaves checkpoint ({exc})") from None
-    if meta.get("format") != FORMAT:
-        raise UserError(f"--resume {path}: checkpoint format {meta.get('format')} is not {FORMAT}")
-    waves = [Wave(**{**w, "origin": tuple(w["origin"]), "crest_profile": _points(w["crest_profile"]),
-                     "curves": {k: _points(v) for k, v in w["curves"].items()}}) for w in meta["waves"]]  # fmt: skip
+        if not isinstance(meta, dict):
+            raise ValueError("its metadata is not a table")
+        if meta.get("format") != FORMAT:
+            raise UserError(f"--resume {path}: checkpoint format {meta.get('format')!r} is not {FORMAT}")
+        waves = [Wave(**{**w, "origin": tuple(w["origin"]), "crest_profile": _points(w["crest_profile"]),
+                         "curves": {k: _points(v) for k, v in w["curves"].items()}}) for w in meta["waves"]]  # fmt: skip
+        for key, kind in (("case", str), ("backend", str), ("driver", dict), ("writer", dict)):
+            if not isinstance(meta[key], kind):
+                raise ValueError(f"its {key} is not a {kind.__name__}")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise UserError(f"--resume {path}: damaged or not a gridwaves checkpoint ({type(exc).__name__}: {exc}); "
+                        "resume from an intact one, or run the case again without --resume") from None  # fmt: skip
     state = {k: (v.item() if v.ndim == 0 else v) for k, v in state.items()}
     return {"meta": meta, "state": state, "waves": waves}
 

@@ -162,6 +162,10 @@ def cmd_run(args):
         raise UserError("--checkpoint-every and --max-retries must be >= 0")
     if args.resume is not None and not Path(args.out or out).exists():
         raise UserError(f"--resume: output file {out} not found; give the interrupted run's file with --out")
+    from .case_checks import case_warnings
+
+    for note in case_warnings(case):
+        print(f"gridwaves: warning: {note}", file=sys.stderr)
     from .output.guard import OutputLock, check_target
     from .simulation import Interrupted, run_case
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from .case import solitary_celerity
+from .case_checks import case_warnings
 from .geometry import water_volume_estimate
 from .waves import load_waves
 
@@ -51,6 +52,7 @@ def describe_case(case) -> str:
         f"  particles   grid: about {fluid_cells * ppc:,.0f} FLIP particles ({ppc} per cell); "
         f"sph: about {volume / spacing**dom.dimensions:,.0f} at spacing {spacing} m"
     )
+    lines.append(f"  memory      grid: about {_grid_memory(case) / 2**30:.3g} GiB on the device")
     lines.append(f"  solids      bed profile {len(spec.bed.profile)} point(s), {len(spec.block)} block(s), "
                  f"{len(spec.sponge)} sponge(s)")  # fmt: skip
     lines.append(f"  time        {spec.time.duration} s, CFL {spec.time.cfl}, max dt {spec.time.max_dt} s; "
@@ -72,4 +74,11 @@ def describe_case(case) -> str:
             lines.append(f"    time curve {name}: {list(curve)}")
         for note in regime_notes(w):
             lines.append(f"    warning: {note}")
+    lines += [f"  warning: {note}" for note in case_warnings(case)]
     return "\n".join(lines)
+
+
+def _grid_memory(case):
+    from .grid import estimate_memory
+
+    return estimate_memory(case)

@@ -106,10 +106,16 @@ def initial_velocity(case, x, y, z):
     return u, np.zeros_like(x), w
 
 
+# samples at most in water_volume_estimate: a tenth of a second of NumPy, however fine the grid
+MAX_VOLUME_SAMPLES = 2**19
+
+
 def water_volume_estimate(case, samples_per_cell=2):
-    """Water volume at t = 0 (m^3 in 3D, m^2 in 2D) by midpoint sampling on a refined grid."""
+    """Water volume at t = 0 (m^3 in 3D, m^2 in 2D) by midpoint sampling on a refined grid
+    (coarser than the cells on grids of more than ``MAX_VOLUME_SAMPLES`` samples)."""
     dom = case.spec.domain
-    h = dom.cell_size / samples_per_cell
+    extents = list(dom.extents().values())
+    h = max(dom.cell_size / samples_per_cell, (np.prod(extents) / MAX_VOLUME_SAMPLES) ** (1 / dom.dimensions))
     xs = np.arange(h / 2, dom.length, h)
     zs = np.arange(h / 2, dom.height, h)
     if dom.dimensions == 2:

@@ -94,7 +94,9 @@ class SphSolver:
         self.fluid_volume = lattice_volume(self.kernel, self.spacing, self.dimensions, self.device)
         positions, velocities, depths = seed_fluid(case, self.spacing)
         if len(positions) == 0:
-            raise UserError("the case holds no water for the SPH backend (water.level = 0 and no [[column]])")
+            raise UserError(f"the case holds no water for the SPH backend: no particle at spacing {self.spacing:g} m "
+                            "fits in the water at t = 0 (still water, [[column]], [[solitary]]) outside the bed and "
+                            "blocks; `gridwaves check` says why, or make sph.spacing smaller")  # fmt: skip
         if len(positions) > MAX_PARTICLES:
             raise UserError(f"the case seeds {len(positions):,} fluid particles, more than the SPH backend's "
                             f"{MAX_PARTICLES:,} (its neighbour lists are indexed in 32 bits): set a larger "

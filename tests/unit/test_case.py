@@ -36,6 +36,22 @@ BROKEN = {
     "unknown field": (broken('fields = ["eta"', 'fields = ["foam"'), ["output.fields[0]", "foam"]),
     "curve not increasing": (broken("[[0.0, 0.0], [0.3, 1.0]]", "[[0.3, 0.0], [0.1, 1.0]]"), ["curves", "increasing"]),
     "not toml": ("[domain\nlength = 3", ["not valid TOML"]),
+    # issue 30: impossible values that used to run
+    "boolean gravity": (broken("height = 0.6 ", "height = 0.6\ngravity = true "), ["domain.gravity", "got true"]),
+    "boolean integer": (broken("seed = 1", "seed = true"), ["seed", "integer", "got true"]),
+    "celerity 0": (broken("omega_dt = 0.001", "celerity = 0.0\n#").replace("omega = 0.002", "#"),
+                   ["wave[0]", "celerity: must not be 0"]),
+    "omega 0": (broken("omega = 0.002       #", "omega = 0.0 #"), ["wave[0]", "omega: must not be 0"]),
+    "wave deeper than the tank": (broken("depth = 0.2 ", "depth = 50.0 "), ["wave[0].depth", "deeper than the domain"]),
+    "direction 1e300": (broken("x_break = 2.5", "x_break = 2.5\ndirection = 1e300"), ["wave[0].direction", "360"]),
+    "negative lambda_z": (broken("lambda_z = 32.5", "lambda_z = -1.0"), ["wave[0].lambda_z", "greater than or equal to 0"]),
+    "level at the top": (broken("level = 0.2 ", "level = 0.6 "), ["water.level", "not below the domain top"]),
+    "min_dt above max_dt": (broken("max_dt = 0.005", "max_dt = 0.005\nmin_dt = 0.01"), ["time", "min_dt", "above max_dt"]),
+    "solitary without still water": (broken("level = 0.2 ", "level = 0.0 ") + "\n[[solitary]]\nheight = 0.05\nx = 1.0\n",
+                                     ["solitary[0]", "no still water under the crest"]),  # fmt: skip
+    "solitary outside": (BASE + "\n[[solitary]]\nheight = 0.05\nx = 9.0\n", ["solitary[0].x", "outside the domain"]),
+    "too many cells": (broken("cell_size = 0.01", "cell_size = 0.000001"), ["cell_size", "more than the 2,147,483,647"]),
+    "table for a list": (BASE + "\n[block]\nmin = [1.0, 0.0]\nmax = [2.0, 0.1]\n", ["block", "write [[block]], not [block]"]),
 }
 
 
@@ -106,3 +122,65 @@ def test_case_format_doc_is_generated_from_the_schema():
 
     doc = (CASES.parent / "docs" / "case_format.md").read_text()
     assert doc.strip() == schema_markdown().strip(), "run: gridwaves schema > docs/case_format.md"
+
+
+def test_case_file_encodings_and_folders(tmp_path, capsys):
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
+    assert main(["check", str(bom)]) == 0  # a UTF-8 byte-order mark is harmless
+    utf16 = tmp_path / "utf16.toml"
+    utf16.write_text(BASE, encoding="utf-16")
+    assert main(["check", str(utf16)]) == 2
+    assert "is UTF-16 text" in capsys.readouterr().err
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(BASE.replace("Plunging", "Plong\xe9e").encode("latin-1"))
+    assert main(["check", str(latin)]) == 2
+    assert "is not UTF-8 text" in capsys.readouterr().err
+    assert main(["check", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+
+
+def test_set_reads_no_boolean_as_a_number(capsys):
+    assert main(["check", str(CASES / "plunging_2d.toml"), "--set", "domain.cell_size=true"]) == 2
+    assert "domain.cell_size: Input should be a valid number (got true)" in capsys.readouterr().err
+
+
+WARNED = {
+    "water inside a block": (BASE + "\n[[column]]\nmin = [1.0, 0.0]\nmax = [1.5, 0.4]\n"
+                             "\n[[block]]\nmin = [1.2, 0.0]\nmax = [1.4, 0.5]\n", "column[0]: overlaps block[0]"),
+    "bed above the water": (BASE + "\n[bed]\nprofile = [[0.0, 0.3]]\n", "water.level: the bed is at or above the water"),
+    "block filling the tank": (BASE + "\n[[block]]\nmin = [0.0, 0.0]\nmax = [6.0, 0.6]\n", "block[0]: fills the whole domain"),
+    "x_break before x_shoal": (broken("x_break = 2.5", "x_break = 0.2"), "wave[0].x_break: 0.2 m lies behind x_shoal"),
+    "wave after the end": (broken("x_break = 2.5", "x_break = 2.5\nstart_time = 5.0"), "wave[0].start_time: 5.0 s"),
+    "gauge in a block": (broken("[[1.0], [2.0]", "[[1.3], [2.0]") + "\n[[block]]\nmin = [1.2, 0.0]\nmax = [1.4, 0.5]\n",
+                         "output.gauges[0]: [1.3] is inside a solid"),  # fmt: skip
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(WARNED))
+def test_a_case_that_does_nothing_useful_is_warned_about(name, tmp_path, capsys):
+    text, needle = WARNED[name]
+    path = tmp_path / "useless.toml"
+    path.write_text(text)
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"warning: {needle}" in out, out
+
+
+@pytest.mark.parametrize("path", sorted(CASES.glob("*.toml")), ids=lambda p: p.stem)
+def test_no_shipped_case_is_warned_about(path, capsys):
+    assert main(["check", str(path)]) == 0
+    assert "warning:" not in capsys.readouterr().out
+
+
+def test_a_huge_grid_is_refused_or_estimated_at_once(capsys):
+    import time
+
+    began = time.perf_counter()
+    # 3D at 3.2 mm: 1.9e9 cells, valid, about 74 GiB for the grid backend
+    assert main(["check", str(CASES / "blocks_3d.toml"), "--set", "domain.cell_size=0.0032"]) == 0
+    assert "memory      grid: about 74 GiB" in capsys.readouterr().out
+    # 3D at 0.4 mm: 9.4e10 cells (about 20 TB), past what the solvers can index
+    assert main(["check", str(CASES / "blocks_3d.toml"), "--set", "domain.cell_size=0.0004"]) == 2
+    assert "93,750,000,000 cells" in capsys.readouterr().err
+    assert time.perf_counter() - began < 2.0
