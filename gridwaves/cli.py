@@ -1,6 +1,7 @@
 """The ``gridwaves`` command line (also ``python -m gridwaves``).
 
-Exit status: 0 ok, 1 internal error, 2 bad input, 3 simulation unstable, 130 interrupted.
+Exit status: 0 ok, 1 internal error, 2 bad input, 3 simulation unstable, 130 interrupted,
+141 the output pipe closed (as SIGPIPE would).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .errors import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, OutputError,
+from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, OutputError,
                      SimulationUnstable, UserError)
 
 BACKENDS = ("grid", "sph")
@@ -141,8 +142,8 @@ def cmd_forces(args):
 
     case = load_case(args.case, args.overrides)
     t = case.spec.time.duration / 2 if args.time is None else args.time
-    if t < 0:
-        raise UserError(f"--time {t}: must be >= 0 s")
+    if not 0 <= t < float("inf"):
+        raise UserError(f"--time {t}: must be a time >= 0 s")
     out = _writable_output(args.out or f"{case.name}_forces.png")
     draw_forces(case, t, out)
     print(f"wrote {out} (forces at t = {t:g} s)")
@@ -273,6 +274,14 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("gridwaves: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader of the output went away (`gridwaves check CASE | head`): stop without
+        # a word, as a C tool stopped by SIGPIPE does; stdout goes to /dev/null so that
+        # Python's final flush does not complain either
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except Exception:
         traceback.print_exc()
         print("gridwaves: internal error (a bug in gridwaves; please report it with the lines above)", file=sys.stderr)

@@ -333,7 +333,8 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
                 state, waves, driver, position = good
                 solver.restore(state)
                 solver.set_waves(waves)
-                loop.update({k: v for k, v in driver.items() if k != "wall_before"})
+                # the count of retries goes on from where it is: it is history, not state
+                loop.update({k: v for k, v in driver.items() if k not in ("wall_before", "retries")})
                 loop["retries"] += 1
                 loop["dt_scale"] = 0.5**in_a_row
                 writer.rewind(position, f"retry {loop['retries']}: back to t = {solver.time:.6g} s with the step "

@@ -1,10 +1,13 @@
 """``gridwaves compare A.nc B.nc --out DIR``: two runs of one case, side by side.
 
-The two files are aligned in time (the frames of the one with fewer frames; the
-other is interpolated linearly) and in space (identical grids are used as they are,
-otherwise eta is interpolated onto the coarser grid). Per-wave quantities (crest
-path, celerity, crest height), the breaking onset and the dam-break front are
-measured on each file's own frames and only then compared. Differences are b - a.
+Both files are first cut to the time window they share: a run stopped at 0.7 s and
+its full run are compared over 0 to 0.7 s, every quantity included (measured over
+each file's own length, the celerities of identical frames differed). Within it the
+files are aligned in time (the frames of the one with fewer frames; the other is
+interpolated linearly) and in space (identical grids are used as they are, otherwise
+eta is interpolated onto the coarser grid). Per-wave quantities (crest path, celerity,
+crest height), the breaking onset and the dam-break front are measured on each file's
+own frames in the window and only then compared. Differences are b - a.
 
 Writes into DIR: ``metrics.json`` (what ``compare_files`` returns), ``summary.md``
 and the figures ``eta_xt.png``, ``crest_paths.png`` (cases with waves),
@@ -25,7 +28,8 @@ from ..output import names as N
 from ..waves import load_waves
 from .crest import celerity, crest_height, crest_path
 from .dataset import case_of, open_output
-from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
+from .dataset import seconds
+from .differences import SAME_TIME, at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
 from .events import breaking_onset, dam_break_front
 
 # backend settings: runs of one case on two backends differ here by design
@@ -116,13 +120,42 @@ def compare_files(a, b, out_dir, allow_different_cases=False):
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UserError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
-        metrics = _compare(a, b, ds_a.load(), ds_b.load(), differences, out)
+        ds_a, ds_b, spans = common_window((a, ds_a.load()), (b, ds_b.load()))
+        metrics = _compare(a, b, ds_a, ds_b, differences, out, spans)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n")
     (out / "summary.md").write_text(_summary(metrics))
     return metrics
 
 
-def _compare(a, b, ds_a, ds_b, differences, out):
+def common_window(*files):
+    """Each (path, dataset) cut to the simulated time all of them cover, gauge samples
+    included; also returns each file's own span and the common one, {name: [start, end]} (s).
+
+    Raises:
+        UserError: a file holds no frame, or their spans do not overlap.
+    """
+    spans = {}
+    for key, (path, ds) in zip("ab", files):
+        t = seconds(ds)
+        if t.size == 0 or not np.isfinite(t).all():
+            raise UserError(f"{path} holds no frames with a valid time: nothing to compare")
+        spans[key] = [float(t[0]), float(t[-1])]
+    lo, hi = max(s[0] for s in spans.values()), min(s[1] for s in spans.values())
+    if hi < lo - SAME_TIME:
+        shown = " and ".join(f"{Path(p).name} {s[0]:g}..{s[1]:g} s" for (p, _), s in zip(files, spans.values()))
+        raise UserError(f"the two files share no time: {shown}")
+    cut = []
+    for _, ds in files:
+        keep = {}
+        for dim in (N.TIME, N.GAUGE_TIME):
+            if dim in ds.dims:
+                t = seconds(ds, dim)
+                keep[dim] = np.nonzero((t >= lo - SAME_TIME) & (t <= hi + SAME_TIME))[0]
+        cut.append(ds.isel(keep))
+    return (*cut, {**spans, "common": [lo, hi]})
+
+
+def _compare(a, b, ds_a, ds_b, differences, out, spans):
     from . import figures  # matplotlib loads here, not with every import of gridwaves.analysis
 
     labels = (_label(a, ds_a), _label(b, ds_b))
@@ -137,7 +170,7 @@ def _compare(a, b, ds_a, ds_b, differences, out):
         "case_differences": [{"key": k, "a": va, "b": vb} for k, va, vb in differences],
         "grid": {"identical": regridded is None, "regridded": regridded,
                  "cell_size": {k: case_of(ds).spec.domain.cell_size for k, ds in (("a", ds_a), ("b", ds_b))}},
-        "time": {"start": _number(times[0]), "end": _number(times[-1]), "frames": int(times.size)},
+        "time": {"start": _number(times[0]), "end": _number(times[-1]), "frames": int(times.size), "spans": spans},
         "eta": {
             "rms_difference": _number(rms_difference(eta_a, eta_b)),
             "max_abs_difference": _number(max_abs_difference(eta_a, eta_b)),
@@ -276,6 +309,12 @@ def _fmt(value, unit="", digits=4):
     return "n/a" if value is None else f"{value:.{digits}g}{unit}"
 
 
+def _spans_note(spans):
+    if spans["a"] == spans["b"]:
+        return ""
+    return f" (a runs {_fmt(spans['a'][0])} to {_fmt(spans['a'][1])} s, b {_fmt(spans['b'][0])} to {_fmt(spans['b'][1])} s)"
+
+
 def _summary(m):
     """The short markdown report of a comparison."""
     a, b = m["files"]["a"], m["files"]["b"]
@@ -285,7 +324,9 @@ def _summary(m):
         f"- a: `{a}` ({m['backends']['a']}), b: `{b}` ({m['backends']['b']}); differences are b - a.",
         f"- case: {m['case_name']['a']}" + ("" if m["same_case"] else
             f" vs {m['case_name']['b']}, **different cases** ({len(m['case_differences'])} keys differ)"),
-        f"- time: {_fmt(m['time']['start'])} to {_fmt(m['time']['end'])} s, {m['time']['frames']} common frames",
+        f"- time: {_fmt(m['time']['start'])} to {_fmt(m['time']['end'])} s, {m['time']['frames']} common frames; "
+        "every quantity below is measured over this common window only"
+        + _spans_note(m["time"]["spans"]),
         "- grid: " + ("identical" if m["grid"]["identical"] else f"different; {m['grid']['regridded']} was "
                       "interpolated onto the coarser grid"),
         "",

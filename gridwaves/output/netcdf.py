@@ -78,7 +78,8 @@ VOLUME_VARIABLES = {
         comment="negative in water, positive in air; zero at the free surface")),
     N.PRESSURE: ((N.TIME, N.Z, N.Y, N.X), "f4", dict(
         standard_name="sea_water_pressure_due_to_sea_water", long_name="pressure", units="Pa", cell_methods="time: mean",
-        comment="mean over the solver steps since the previous frame, weighted by their lengths")),
+        comment="mean over the solver steps since the previous frame, weighted by their lengths; in frame 0, "
+                "before any step, the initial pressure where the backend has one (sph), else missing (grid)")),
 }  # fmt: skip
 # the grid backend's indicator is a distance, the SPH backend's a colour fraction
 PHI_UNITS = {"grid": "m", "sph": "1"}

@@ -41,7 +41,8 @@ def test_runs_of_one_case_on_two_backends_are_compared(runs, tmp_path):
     m = compare_files(a, b, tmp_path / "cmp")
     assert m["same_case"] and m["case_differences"] == []
     assert m["backends"] == {"a": "grid", "b": "sph"}
-    assert m["grid"]["identical"] and m["time"] == {"start": 0.0, "end": 1.0, "frames": 21}
+    assert m["grid"]["identical"]
+    assert m["time"] == {"start": 0.0, "end": 1.0, "frames": 21, "spans": {"a": [0, 1], "b": [0, 1], "common": [0, 1]}}
     (wave,) = m["waves"]
     assert wave["name"] == "plunger"
     assert wave["celerity"]["a"] == pytest.approx(SPEED_A, rel=2e-3)
@@ -150,3 +151,31 @@ def test_bad_inputs_are_user_errors(runs, tmp_path):
         compare_files(text, a, tmp_path / "cmp")
     with pytest.raises(UserError, match="is not a folder"):
         compare_files(a, a, text)
+
+
+def test_a_run_cut_short_is_compared_over_the_time_both_cover(tmp_path):
+    """A run stopped at 0.7 s against its own full run: identical frames, so identical
+    celerities, measured over 0 to 0.7 s in both files (and the summary says so)."""
+    from gridwaves.simulation import Interrupted, Recovery
+
+    case = plunging("time.duration=2.0", "output.interval=0.1")
+    # a crest that slows down: measured over 2 s its mean speed is not the first 0.7 s's
+    surface = solitary_surface(0.2, 0.1, 0.2, 1.8, 0.5)
+
+    def slowing(t, x, y, z):
+        return surface(np.sqrt(t) * 0.9, x, y, z)
+
+    full = write_run(tmp_path / "full.nc", case, slowing)
+    cut = tmp_path / "cut.nc"
+    frames_after_the_first = iter(range(1, 100))  # asked after each frame but the first: stop at 0.7 s
+    with pytest.raises(Interrupted):
+        write_run(cut, case, slowing, recovery=Recovery(stop_requested=lambda: next(frames_after_the_first) == 7))
+    m = compare_files(cut, full, tmp_path / "cmp")
+    assert m["time"]["spans"] == {"a": [0.0, pytest.approx(0.7)], "b": [0.0, 2.0], "common": [0.0, pytest.approx(0.7)]}
+    (wave,) = m["waves"]
+    assert wave["celerity"]["a"] == wave["celerity"]["b"]
+    assert wave["celerity_samples"]["a"] == wave["celerity_samples"]["b"]
+    assert wave["crest_height_max"]["difference"] == 0.0
+    assert m["eta"]["max_abs_difference"] == 0.0
+    summary = (tmp_path / "cmp" / "summary.md").read_text()
+    assert "measured over this common window only (a runs 0 to 0.7 s, b 0 to 2 s)" in summary
