@@ -357,17 +357,21 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
 
 def _checkpoint_unwritten_frame(exc, recovery, case, solver, driver, position):
     """Save what a failed frame write would lose: the state at that frame, whose resume
-    writes the frame first. The error then names the checkpoint."""
+    writes the frame first. The error then names the checkpoint. The file system that
+    refused the frame may refuse the checkpoint too: then it goes to the temporary folder."""
+    import tempfile
+
     from .checkpoint import save_checkpoint
 
     if recovery.checkpoint is None:
         return
-    try:
-        save_checkpoint(recovery.checkpoint, case, recovery.backend, solver, {**driver, "frame_unwritten": True},
-                        position)  # fmt: skip
-    except UserError:
-        return  # the disk that refused the frame may refuse the checkpoint too; the write error is the one to tell
-    exc.checkpoint = recovery.checkpoint
+    for path in (Path(recovery.checkpoint), Path(tempfile.gettempdir()) / Path(recovery.checkpoint).name):
+        try:
+            save_checkpoint(path, case, recovery.backend, solver, {**driver, "frame_unwritten": True}, position)
+        except UserError:
+            continue  # the write error stays the one to tell
+        exc.checkpoint = path
+        return
 
 
 def sibling(out_path, suffix):

@@ -209,7 +209,7 @@ READER = textwrap.dedent("""
             time.sleep(0.01)
     print(opened, failed)
 """)
-WRITER_RUNS = 3
+WRITER_RUNS = int(os.environ.get("GRIDWAVES_READER_RUNS", "3"))
 
 
 def test_a_reader_holding_the_file_open_never_stops_the_run(tmp_path):

@@ -294,3 +294,23 @@ def test_an_open_that_fails_for_a_moment_is_tried_again(tmp_path, monkeypatch):
     assert flaky.appends == 3 * 3
     with xr.open_dataset(path) as ds:
         assert ds.sizes[N.TIME] == 3
+
+
+def test_a_checkpoint_the_output_folder_refuses_goes_to_the_temporary_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    from gridwaves.errors import OutputError
+    from gridwaves.output import netcdf
+    from gridwaves.simulation import Recovery
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.06", "output.interval=0.02"])
+    elsewhere = tmp_path / "tmp"
+    elsewhere.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(elsewhere))
+    monkeypatch.setattr(netcdf, "netCDF4", FailingAppends(fail_from=2))
+    monkeypatch.setattr(netcdf, "OPEN_TRIES", 1)
+    unwritable = tmp_path / "gone" / "run.checkpoint.npz"  # its folder is not there to write into
+    with pytest.raises(OutputError) as caught:
+        write_run(tmp_path / "run.nc", case, solitary_surface(**SOLITARY), recovery=Recovery(checkpoint=unwritable))
+    assert caught.value.checkpoint == elsewhere / "run.checkpoint.npz"
+    assert caught.value.checkpoint.is_file()
