@@ -324,7 +324,8 @@ class CaseSpec(_Table):
                                 f"({dom.height} m): the water needs air above it")  # fmt: skip
         for i, s in enumerate(self.solitary):
             if not 0.0 <= s.x <= dom.length:
-                raise _LocatedError(("solitary", i, "x"), f"the crest at {s.x} m is outside the domain [0, {dom.length}]")
+                raise _LocatedError(("solitary", i, "x"),
+                                    f"the crest at {s.x} m is outside the domain [0, {dom.length}]")  # fmt: skip
             depth = self.water.level - float(self.bed.elevation(s.x))
             if depth <= 0.0:
                 raise _LocatedError(("solitary", i), f"no still water under the crest at x = {s.x} m (water.level "

@@ -88,7 +88,8 @@ def load_checkpoint(path):
         if meta.get("format") != FORMAT:
             raise UserError(f"--resume {path}: checkpoint format {meta.get('format')!r} is not {FORMAT}")
         waves = [Wave(**{**w, "origin": tuple(w["origin"]), "crest_profile": _points(w["crest_profile"]),
-                         "curves": {k: _points(v) for k, v in w["curves"].items()}}) for w in meta["waves"]]  # fmt: skip
+                         "curves": {k: _points(v) for k, v in w["curves"].items()}})
+                 for w in meta["waves"]]  # fmt: skip
         for key, kind in (("case", str), ("backend", str), ("driver", dict), ("writer", dict)):
             if not isinstance(meta[key], kind):
                 raise ValueError(f"its {key} is not a {kind.__name__}")

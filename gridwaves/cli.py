@@ -12,8 +12,8 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, OutputError,
-                     SimulationUnstable, UserError)
+from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable,
+                     OutputError, SimulationUnstable, UserError)
 
 BACKENDS = ("grid", "sph")
 

@@ -312,7 +312,8 @@ def _fmt(value, unit="", digits=4):
 def _spans_note(spans):
     if spans["a"] == spans["b"]:
         return ""
-    return f" (a runs {_fmt(spans['a'][0])} to {_fmt(spans['a'][1])} s, b {_fmt(spans['b'][0])} to {_fmt(spans['b'][1])} s)"
+    (a0, a1), (b0, b1) = spans["a"], spans["b"]
+    return f" (a runs {_fmt(a0)} to {_fmt(a1)} s, b {_fmt(b0)} to {_fmt(b1)} s)"
 
 
 def _summary(m):

@@ -115,8 +115,8 @@ def write_run(path, case, indicator, backend="grid", dt=None, on_frame=None, ste
         The path written.
     """
     resume = None if recovery is None or recovery.resume is None else recovery.resume["meta"]["writer"]
-    writer = NetCDFWriter(path, case, backend, "cpu (prescribed surface)", case.spec.output.fields,
-                          warp_version="none", command="gridwaves.output.synthetic.write_run", resume=resume)  # fmt: skip
+    writer = NetCDFWriter(path, case, backend, "cpu (prescribed surface)", case.spec.output.fields, warp_version="none",
+                          command="gridwaves.output.synthetic.write_run", resume=resume)  # fmt: skip
     run(PrescribedSolver(case, indicator, dt, step_delay), case, writer, progress=False, on_frame=on_frame,
         recovery=recovery)  # fmt: skip
     return path

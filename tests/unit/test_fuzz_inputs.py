@@ -149,7 +149,6 @@ def test_mutated_case_files(tmp_path_factory, doc):
 def set_up_as_run_does(case, folder):
     """What ``run`` does with a case before its solver steps, on the host: the waves, the
     memory estimate, the output file's header and the SPH seeding (the grid seeds alike)."""
-    from gridwaves.geometry import water_volume_estimate
     from gridwaves.grid import estimate_memory
     from gridwaves.output.netcdf import NetCDFWriter
     from gridwaves.sph.seeding import seed_fluid
@@ -161,7 +160,8 @@ def set_up_as_run_does(case, folder):
     if np.prod(dom.shape) <= 200_000:
         NetCDFWriter(folder / "header.nc", case, "grid", "cpu", case.spec.output.fields)
     spacing = case.spec.sph.spacing or dom.cell_size / 2
-    if water_volume_estimate(case) / spacing**dom.dimensions <= 200_000:
+    # seeding samples the whole domain's lattice, whatever the water's share of it
+    if np.prod([extent / spacing for extent in dom.extents().values()]) <= 200_000:
         seed_fluid(case, spacing)
 
 
@@ -232,8 +232,9 @@ def written(tmp_path_factory):
     return out, checkpoint_path(out)
 
 
-def mangle(data, draw):
-    data = bytearray(data)
+def mangled_copy(source, target, draw):
+    """``target``, written with the bytes of ``source`` flipped, zeroed and cut at random."""
+    data = bytearray(source.read_bytes())
     for _ in range(draw(st.integers(1, 8))):
         at = draw(st.integers(0, len(data) - 1))
         op = draw(st.sampled_from(["flip", "flip", "zero", "cut"]))
@@ -244,7 +245,8 @@ def mangle(data, draw):
         else:
             del data[at:]
             break
-    return bytes(data)
+    target.write_bytes(bytes(data))
+    return target
 
 
 @fuzz_settings(60)
@@ -252,8 +254,7 @@ def mangle(data, draw):
 def test_mangled_checkpoints(written, tmp_path_factory, data):
     out, checkpoint = written
     folder = tmp_path_factory.mktemp("resume")
-    bad = folder / "bad.checkpoint.npz"
-    bad.write_bytes(mangle(checkpoint.read_bytes(), data.draw))
+    bad = mangled_copy(checkpoint, folder / "bad.checkpoint.npz", data.draw)
     target = folder / "run.nc"
     target.write_bytes(out.read_bytes())
     # another duration than the checkpoint's: a checkpoint that still loads is refused as
@@ -268,8 +269,7 @@ def test_mangled_checkpoints(written, tmp_path_factory, data):
 def test_mangled_files_given_to_compare(written, tmp_path_factory, data):
     out, _ = written
     folder = tmp_path_factory.mktemp("compare")
-    bad = folder / "bad.nc"
-    bad.write_bytes(mangle(out.read_bytes(), data.draw))
+    bad = mangled_copy(out, folder / "bad.nc", data.draw)
     first = data.draw(st.booleans())
     Outcome(["compare", *((bad, out) if first else (out, bad)), "--out", folder / "cmp"]).check()
 
