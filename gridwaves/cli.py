@@ -274,6 +274,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("gridwaves: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except MemoryError as exc:
+        # a case too big for the host that no estimate caught before it was allocated
+        print(f"gridwaves: error: the host ran out of memory ({exc or 'MemoryError'}); make domain.cell_size or "
+              "sph.spacing larger, or run on a machine with more memory", file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
     except BrokenPipeError:
         # the reader of the output went away (`gridwaves check CASE | head`): stop without
         # a word, as a C tool stopped by SIGPIPE does; stdout goes to /dev/null so that

@@ -62,3 +62,17 @@ def test_retries_in_a_row_are_numbered_on(tmp_path):
         assert f"retry {k}: back to t = 0.02 s" in history, history
     assert "retry 4" not in history
     assert retries == [0, 0, 3, 3]
+
+
+def test_a_case_too_big_for_the_host_is_bad_input_not_a_bug(tmp_path):
+    import resource
+
+    def four_gib():
+        resource.setrlimit(resource.RLIMIT_AS, (4 * 2**30, 4 * 2**30))
+
+    # 0.2 mm SPH spacing over the 6 m x 0.6 m tank: the seeding lattice alone is 690 MiB an array
+    cmd = [sys.executable, "-m", "gridwaves", "run", str(CASE), "--backend", "sph", "--device", "cpu", "--no-preview",
+           "--set", "sph.spacing=0.0002", "--out", str(tmp_path / "big.nc")]  # fmt: skip
+    proc = subprocess.run(cmd, preexec_fn=four_gib, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "the host ran out of memory" in proc.stderr and "Traceback" not in proc.stderr
