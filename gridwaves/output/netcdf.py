@@ -201,6 +201,8 @@ def write_particle_frame(path, frame, time, particles):
     try:
         ds.Conventions = "CF-1.12"
         ds.title = f"particles of frame {frame} of {Path(path).name}"
+        ds.source = f"gridwaves {__version__}"
+        ds.history = f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ')} written with frame {frame}"
         ds.frame = frame
         ds.createDimension(N.OBS, count)
         t = ds.createVariable(N.TIME, "f8", ())

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from gridwaves.case import case_from_toml, load_case
+from gridwaves.output.netcdf import particle_frame_path
 from gridwaves.output.synthetic import solitary_surface, write_run
 
 checker = pytest.importorskip("compliance_checker.suite", reason="the CF check needs compliance-checker")
@@ -37,6 +38,7 @@ def test_2d_file_with_every_field_gauges_and_particles_is_cf(tmp_path):
     case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", fields])
     path = write_run(tmp_path / "a.nc", case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), dt=0.01)
     assert cf_findings(path) == [VERSION_LAG]
+    assert cf_findings(particle_frame_path(path, 2)) == [VERSION_LAG]  # a frame's particles, in a file of their own
 
 
 def test_3d_file_over_a_dry_beach_is_cf(tmp_path):
