@@ -1,6 +1,7 @@
 """The ``gridwaves`` command line (also ``python -m gridwaves``).
 
-Exit status: 0 ok, 1 internal error, 2 bad input, 3 simulation unstable, 130 interrupted.
+Exit status: 0 ok, 1 internal error, 2 bad input, 3 simulation unstable, 130 interrupted,
+141 the output pipe closed (as SIGPIPE would).
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ import traceback
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable,
+                     OutputError, SimulationUnstable, UserError)
 
 from .charts import CHARTS
 from .solvers import BACKENDS
@@ -71,6 +73,8 @@ def build_parser():
     p.add_argument("--max-retries", type=int, default=3, metavar="N", help="retries in a row before stopping")
     p.add_argument("--allow-cpu-fallback", action="store_true",
                    help="run on the CPU, saying so, when --device asks for a GPU and there is none")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace --out even when it is not an output of this case (default: refuse)")
 
     p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
@@ -148,8 +152,8 @@ def cmd_forces(args):
 
     case = load_case(args.case, args.overrides)
     t = case.spec.time.duration / 2 if args.time is None else args.time
-    if t < 0:
-        raise UserError(f"--time {t}: must be >= 0 s")
+    if not 0 <= t < float("inf"):
+        raise UserError(f"--time {t}: must be a time >= 0 s")
     out = _writable_output(args.out or f"{case.name}_forces.png")
     draw_forces(case, t, out)
     print(f"wrote {out} (forces at t = {t:g} s)")
@@ -169,21 +173,41 @@ def cmd_run(args):
         raise UserError("--checkpoint-every and --max-retries must be >= 0")
     if args.resume is not None and not Path(args.out or out).exists():
         raise UserError(f"--resume: output file {out} not found; give the interrupted run's file with --out")
+    from .case_checks import case_warnings
+
+    for note in case_warnings(case):
+        print(f"gridwaves: warning: {note}", file=sys.stderr)
+    from .output.guard import OutputLock, check_target
     from .run import Interrupted, run_case
 
     try:
-        run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
-                 preview_every=args.preview_every, export_mesh=args.export_mesh,
-                 export_particles=args.export_particles, control=args.control,
-                 checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
-                 max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
+        with OutputLock(out):
+            check_target(out, case, overwrite=args.overwrite or args.resume is not None)  # a resume appends
+            run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
+                     preview_every=args.preview_every, export_mesh=args.export_mesh,
+                     export_particles=args.export_particles, control=args.control,
+                     checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
+                     max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
     except Interrupted as exc:
-        sets = "".join(f" --set {o}" for o in args.overrides)
-        print(f"gridwaves: {exc}; {out} holds every frame so far. Resume with:\n"
-              f"  gridwaves run {args.case} --backend {args.backend} --out {out} --resume {exc.checkpoint}{sets}",
+        print(f"gridwaves: {exc}; {out} holds every frame so far. {_resume_command(args, out, exc.checkpoint)}",
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
+    except OutputError as exc:
+        if exc.checkpoint is None:
+            raise
+        print(f"gridwaves: error: {exc}\ngridwaves: the state at that frame is saved. Once the cause is fixed, "
+              f"{_resume_command(args, out, exc.checkpoint)}", file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
     return EXIT_OK
+
+
+def _resume_command(args, out, checkpoint):
+    from shlex import quote
+
+    sets = "".join(f" --set {quote(o)}" for o in args.overrides)
+    device = "" if args.device is None else f" --device {quote(args.device)}"
+    return (f"Resume with:\n  gridwaves run {quote(args.case)} --backend {args.backend}{device} "
+            f"--out {quote(str(out))} --resume {quote(str(checkpoint))}{sets}")  # fmt: skip
 
 
 def cmd_bench(args):
@@ -285,6 +309,19 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("gridwaves: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except MemoryError as exc:
+        # a case too big for the host that no estimate caught before it was allocated
+        print(f"gridwaves: error: the host ran out of memory ({exc or 'MemoryError'}); make domain.cell_size or "
+              "sph.spacing larger, or run on a machine with more memory", file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # the reader of the output went away (`gridwaves check CASE | head`): stop without
+        # a word, as a C tool stopped by SIGPIPE does; stdout goes to /dev/null so that
+        # Python's final flush does not complain either
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except Exception:
         traceback.print_exc()
         print("gridwaves: internal error (a bug in gridwaves; please report it with the lines above)", file=sys.stderr)

@@ -10,12 +10,22 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_UNSTABLE = 3
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 128 + 13  # as a process ended by SIGPIPE reports it
 
 
 class UserError(Exception):
     """Bad input: a case file, a command-line value, a path. Exit status 2."""
 
     exit_status = EXIT_BAD_INPUT
+
+
+class OutputError(UserError):
+    """Writing the output file failed; the run stops with the frames it wrote (exit status 2).
+
+    ``checkpoint`` is the checkpoint the time loop saved to resume from, or None.
+    """
+
+    checkpoint = None
 
 
 class NotAvailable(Exception):

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import signal
 import sys
+import tempfile
 from pathlib import Path
 
-from .errors import SimulationUnstable, UserError
+from .errors import OutputError, SimulationUnstable, UserError
 
 
 class Interrupted(Exception):
@@ -46,7 +47,8 @@ class Progress:
 
 
 class Checkpoints:
-    """Writes the checkpoint (gridwaves.checkpoint) when called: every N frames, and on Ctrl-C."""
+    """Writes the checkpoint (gridwaves.checkpoint) when called: every N frames, on Ctrl-C,
+    and when the output cannot write a frame (``run``)."""
 
     def __init__(self, path, output):
         self.path = path
@@ -60,6 +62,29 @@ class Checkpoints:
         from .checkpoint import save_checkpoint
 
         save_checkpoint(self.path, sim.case, sim.backend, sim.solver, sim.driver_state(), self.output.writer.position())
+
+    def run(self, sim):
+        """``sim.run()``; a frame that cannot be written leaves a checkpoint at that frame,
+        named by the ``OutputError`` (its ``checkpoint``), whose resume writes the frame first."""
+        try:
+            sim.run(load=False)
+        except OutputError as exc:
+            self._save_unwritten(sim, exc)
+            raise
+
+    def _save_unwritten(self, sim, exc):
+        from .checkpoint import save_checkpoint
+
+        # the file system that refused the frame may refuse the checkpoint too: then it
+        # goes to the temporary folder
+        for path in (Path(self.path), Path(tempfile.gettempdir()) / Path(self.path).name):
+            try:
+                save_checkpoint(path, sim.case, sim.backend, sim.solver, sim.driver_state(),
+                                self.output.writer.position())  # fmt: skip
+            except UserError:
+                continue  # the write error stays the one to tell
+            exc.checkpoint = path
+            return
 
 
 class StopOnRequest:
@@ -126,6 +151,7 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
 
     Raises:
         Interrupted: Ctrl-C; the run finished its frame and wrote a checkpoint.
+        OutputError: a frame could not be written; its ``checkpoint`` resumes from that frame.
         SimulationUnstable: a step went bad; the file keeps the frames written before.
     """
     from .checkpoint import checkpoint_path, load_checkpoint
@@ -187,7 +213,7 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
     try:
         with StopOnRequest(checkpoints) as stop:
             sim.add_callback(stop, every="frame")
-            sim.run(load=False)
+            checkpoints.run(sim)
     except SimulationUnstable as exc:
         raise SimulationUnstable(exc.cause + f"; {out_path} keeps the frames written before", exc.time, exc.step,
                                  exc.location) from None  # fmt: skip

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SimulationUnstable, UserError
+from .errors import OutputError, SimulationUnstable, UserError
 from .schedules import Frames, Seconds, as_schedule, tolerance
 
 
@@ -188,6 +188,7 @@ class Simulation:
         self._good = None  # the state at the last frame, for retries
         self._dt_scale = 1.0
         self._in_a_row = 0
+        self._unwritten = None  # a frame an output failed to write: written first when the run goes on
 
     def _build_solver(self):
         from .solvers import make_solver
@@ -485,6 +486,9 @@ class Simulation:
             self._started = True
             self.at_frame = True
             self._after(math.nan, initial=True)
+        elif self._unwritten is not None:
+            pending, self._unwritten = self._unwritten, None
+            self._frame_out(pending["outputs"], pending["previous"], pending["initial"])
         else:
             for output in self._all_outputs():
                 if output.frames_written == 0:
@@ -512,15 +516,22 @@ class Simulation:
 
     def _after(self, previous, initial=False):
         """Outputs, then callbacks, due at the current state; the retry point at frames."""
-        wrote = False
-        for output in self._all_outputs():
-            if initial:
+        outputs = self._all_outputs()
+        if initial:
+            for output in outputs:
                 output.sample_gauges(self)
-            if initial or output.schedule.due(self, previous):
-                output.write(self)
-                wrote = True
-        if wrote:
-            self.solver.start_frame()
+        self._frame_out([k for k, o in enumerate(outputs) if initial or o.schedule.due(self, previous)], previous,
+                        initial)  # fmt: skip
+
+    def _frame_out(self, due, previous, initial):
+        """Write the outputs numbered ``due``, then call the callbacks due; the retry point at frames.
+
+        Raises:
+            OutputError: an output could not write its frame. The state stays at that
+                frame, and ``driver_state()`` says what is left of it: the next ``run()``,
+                or a run resumed from a checkpoint of it, writes the rest first.
+        """
+        self._write_outputs(due, previous, initial)
         for callback in list(self._callbacks):
             if not callback.before_step and (initial or callback.schedule.due(self, previous)):
                 callback.fn(self)
@@ -530,12 +541,23 @@ class Simulation:
             if self.max_retries > 0:
                 self._good = self._snapshot()
 
+    def _write_outputs(self, due, previous, initial):
+        """Write the outputs numbered ``due`` (see ``_frame_out`` for a failure)."""
+        outputs = self._all_outputs()
+        for n, k in enumerate(due):
+            try:
+                outputs[k].write(self)
+            except OutputError:
+                self._unwritten = {"outputs": due[n:], "previous": previous, "initial": initial}
+                raise
+        if due:
+            self.solver.start_frame()
+
     def _final_frame(self):
         """The end of a run is a frame of every output, and of the frame clock, if it was not one already."""
-        for output in self._all_outputs():
-            if output.frames_written == 0 or abs(output.last_time - self.time) > tolerance(self.time):
-                output.write(self)
-                self.solver.start_frame()
+        due = [k for k, o in enumerate(self._all_outputs())
+               if o.frames_written == 0 or abs(o.last_time - self.time) > tolerance(self.time)]  # fmt: skip
+        self._write_outputs(due, self.time, False)
         if self.at_frame:
             return
         self.at_frame = True
@@ -569,7 +591,7 @@ class Simulation:
     def driver_state(self):
         """The loop's own counters, JSON-ready (what a checkpoint keeps besides the solver's state)."""
         return {"frame_index": self.frame_index, "retries": self.retries, "wall_before": self.wall_clock(),
-                "outputs": [o.state() for o in self._all_outputs()]}  # fmt: skip
+                "outputs": [o.state() for o in self._all_outputs()], "frame_unwritten": self._unwritten}  # fmt: skip
 
     def resume(self, checkpoint):
         """Continue from a loaded checkpoint (``gridwaves.checkpoint.load_checkpoint``).
@@ -586,6 +608,7 @@ class Simulation:
         self._wall_spent = driver["wall_before"]
         for output, state in zip(self._all_outputs(), driver["outputs"]):
             output.load_stats(state)
+        self._unwritten = driver.get("frame_unwritten")
         self._cache.clear()
         self._started = True
         self.at_frame = True

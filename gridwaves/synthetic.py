@@ -38,6 +38,8 @@ class PrescribedSolver:
         step_delay: wall-clock seconds each step sleeps, to imitate a slow solver.
     """
 
+    waves = ()
+
     def __init__(self, case, indicator, dt=None, step_delay=0.0):
         self.case = case
         self.time = 0.0
@@ -62,6 +64,16 @@ class PrescribedSolver:
 
     def health(self):
         return None
+
+    def state(self):
+        """Time and step count are the whole state: the surface is a function of time."""
+        return {"time": self.time, "step_index": self.step_index}
+
+    def restore(self, state):
+        self.time, self.step_index = float(state["time"]), int(state["step_index"])
+
+    def set_waves(self, waves):
+        """The surface is prescribed: there are no waves to change."""
 
     def indicator(self):
         shape = (self._x.size, self._y.size, self._z.size)
@@ -92,20 +104,37 @@ class PrescribedSolver:
         return dict(water_volume=wet * self._cell_volume, kinetic_energy=0.0, max_speed=0.0, particle_count=wet)
 
 
-def write_run(path, case, indicator, backend="grid", dt=None, on_frame=(), step_delay=0.0):
+def write_run(path, case, indicator, backend="grid", dt=None, on_frame=(), step_delay=0.0, checkpoint=None,
+              checkpoint_every=0, resume=None):  # fmt: skip
     """Run ``PrescribedSolver`` through ``gridwaves.Simulation`` into ``path``.
 
     Args:
         on_frame: callables ``f(sim)`` (or one) called every frame, as ``add_callback`` does.
+        checkpoint: the checkpoint file, as ``gridwaves run`` keeps it: written every
+            ``checkpoint_every`` frames (0: never) and when a frame cannot be written.
+        resume: a loaded checkpoint (``gridwaves.checkpoint.load_checkpoint``) to continue
+            ``path`` from.
 
     Returns:
         The path written.
     """
+    from .run import Checkpoints
+    from .schedules import Frames
+
     sim = Simulation(case, backend, solver=PrescribedSolver(case, indicator, dt, step_delay))
-    sim.add_output(path, command="gridwaves.synthetic.write_run")
+    output = sim.add_output(path, resume=None if resume is None else resume["meta"]["writer"],
+                            command="gridwaves.synthetic.write_run")  # fmt: skip
+    if resume is not None:
+        sim.resume(resume)
     for fn in (on_frame,) if callable(on_frame) else on_frame:
         sim.add_callback(fn, every="frame")
-    sim.run(load=False)
+    if checkpoint is None:
+        sim.run(load=False)
+        return path
+    checkpoints = Checkpoints(checkpoint, output)
+    if checkpoint_every:
+        sim.add_callback(checkpoints, every=Frames(checkpoint_every))
+    checkpoints.run(sim)
     return path
 
 

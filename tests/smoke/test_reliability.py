@@ -61,6 +61,39 @@ def test_ctrl_c_then_resume_reproduces_the_uninterrupted_run(tmp_path, variant):
     data_equal(whole, cut)
 
 
+def test_a_frame_that_cannot_be_written_is_saved_and_its_resume_command_completes_the_run(tmp_path, monkeypatch,
+                                                                                          capsys):  # fmt: skip
+    import shlex
+
+    from gridwaves.errors import OutputError
+    from gridwaves.output import netcdf
+
+    opts = ["--set", 'grid.narrow_band="off"', "--set", "time.duration=0.03"]
+    whole = tmp_path / "whole.nc"
+    assert main(["run", *DAM, *opts, "--out", str(whole)]) == 0
+    appends = iter(range(100))
+    real = netcdf.open_for_append
+
+    def refuse_frame_3(path, what="append to"):
+        if next(appends) == 3:
+            raise OutputError(f"cannot {what} output file {path}: the disk went away (a test)")
+        return real(path, what)
+
+    monkeypatch.setattr(netcdf, "open_for_append", refuse_frame_3)
+    cut = tmp_path / "cut.nc"
+    capsys.readouterr()
+    assert main(["run", *DAM, *opts, "--out", str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert "the disk went away" in err and "the state at that frame is saved" in err and "Traceback" not in err
+    with xr.open_dataset(cut) as ds:
+        assert ds.sizes["time"] == 3
+    monkeypatch.undo()
+    command = shlex.split(err.split("Resume with:\n", 1)[1].splitlines()[0])
+    assert command[:2] == ["gridwaves", "run"] and "--resume" in command
+    assert main([*command[1:], "--no-preview"]) == 0
+    data_equal(whole, cut)
+
+
 def test_resume_refuses_another_case(tmp_path, capsys):
     out = tmp_path / "a.nc"
     assert main(["run", *DAM, "--set", "time.duration=0.02", "--checkpoint-every", "1", "--out", str(out)]) == 0
@@ -143,3 +176,25 @@ def test_an_output_folder_that_is_a_file_is_bad_input(tmp_path, capsys):
     blocker.write_text("")
     assert main(["run", *DAM, "--out", str(blocker / "x.nc")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_a_failed_write_checkpoints_and_prints_the_resume_command(tmp_path, capsys, monkeypatch):
+    from gridwaves.output import netcdf
+    from tests.unit.test_output_netcdf import FailingAppends
+
+    opts = ["--set", "time.duration=0.1"]
+    whole = tmp_path / "whole.nc"
+    assert main(["run", *DAM, *opts, "--out", str(whole)]) == 0
+    out = tmp_path / "cut.nc"
+    monkeypatch.setattr(netcdf, "netCDF4", FailingAppends(fail_from=3))
+    monkeypatch.setattr(netcdf, "OPEN_TRIES", 2)
+    capsys.readouterr()
+    assert main(["run", *DAM, *opts, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot append to output file" in err and "HDF error" in err and "Traceback" not in err
+    resume = err.split("Resume with:\n")[1].split()
+    assert resume[:2] == ["gridwaves", "run"] and "--resume" in resume
+    monkeypatch.undo()
+    assert resume[resume.index("--device") + 1] == "cpu"
+    assert main([*resume[1:], "--no-preview"]) == 0
+    data_equal(whole, out)
