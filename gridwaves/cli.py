@@ -112,6 +112,14 @@ def build_parser():
     p.add_argument("chart", choices=("speed-accuracy", "stability"), help="which chart")
     p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
 
+    p = sub.add_parser("studio", help="edit the waves of a case in the browser while it runs (docs/studio.md)")
+    _case_args(p)
+    p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver (default: grid)")
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
+    p.add_argument("--port", type=int, default=8080, help="port of the page (default 8080; the next free one if busy)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1, this machine only; see docs/studio.md for SSH)")
+
     sub.add_parser("schema", help="print the case file format (markdown)")
     return parser
 
@@ -210,6 +218,20 @@ def cmd_bench(args):
     return EXIT_OK
 
 
+def cmd_studio(args):
+    from .case import load_case
+
+    case = load_case(args.case, args.overrides)
+    if not 0 < args.port < 65536:
+        raise UserError(f"--port {args.port}: expected a port number from 1 to 65535")
+    try:
+        from .studio.app import serve
+    except ModuleNotFoundError as exc:
+        raise NotAvailable(f"the studio needs {exc.name}: pip install -e . installs it") from None
+    serve(case, backend=args.backend, device=args.device, host=args.host, port=args.port)
+    return EXIT_OK
+
+
 def cmd_compare(args):
     from .analysis.compare import compare_files
 
@@ -231,7 +253,7 @@ def cmd_chart(args):
     return main_chart(args)
 
 
-COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
+COMMANDS = {"studio": cmd_studio, "sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
 
 
 def main(argv=None):

@@ -195,15 +195,19 @@ def _changes(old, new):
 class LiveControl:
     """The ``before_step`` callback that applies a control file to a running solver.
 
+    Wave lists handed to ``submit`` (the studio's edits) are applied the same way,
+    before the next step, and enter the replay case like the file's.
+
     Args:
-        path: the control file; created with the case's waves when missing.
+        path: the control file; created with the case's waves when missing; None to
+            watch no file (changes come through ``submit`` only).
         case: the ``Case`` being run.
         output: the run's NetCDF file, whose ``history`` logs each change (or None).
         interval: wall-clock seconds between looks at the file (0: before every step).
     """
 
     def __init__(self, path, case, output=None, interval=CHECK_INTERVAL):
-        self.path = Path(path)
+        self.path = None if path is None else Path(path)
         self.case = case
         self.output = output
         self.interval = interval
@@ -214,11 +218,14 @@ class LiveControl:
         self._last_look = -math.inf
         self._last_time = None
         self._step_ending = {}  # simulated time: length of the step that ended there (s)
+        self._submitted = None  # (tables, waves) handed to submit(), applied before the next step
+        self._stamp = None  # read the file before the first step
+        if self.path is None:
+            return
         if self.path.is_dir():
             raise UserError(f"--control {self.path}: is a directory; give a file name")
         if not self.path.exists():
             self._write_template()
-        self._stamp = None  # read the file before the first step
 
     def _write_template(self):
         head = (f"# Live control of {self.case.path or self.case.name}: the waves of the run.\n"
@@ -246,6 +253,14 @@ class LiveControl:
             self._step_ending = {k: v for k, v in self._step_ending.items() if k >= horizon}
         self._last_time = t
         step = self._step_ending.get(t, 0.0)
+        if self._submitted is not None:
+            (tables, waves), self._submitted = self._submitted, None
+            if tables != self.current:
+                solver.set_waves(waves)
+                self._record(Switch(t, step), tables, "the studio")
+            return
+        if self.path is None:
+            return
         now = _time.perf_counter()
         if now - self._last_look < self.interval:
             return
@@ -265,7 +280,7 @@ class LiveControl:
         if tables == self.current:
             return
         solver.set_waves(waves)
-        self._record(Switch(t, step), tables)
+        self._record(Switch(t, step), tables, self.path)
 
     def _rewound(self, t):
         """The driver went back to time t (a retry restores the state and the waves of a frame):
@@ -300,14 +315,40 @@ class LiveControl:
         if not isinstance(raw["wave"], list):
             raise UserError("wave must be an array of tables ([[wave]])")
         try:
-            spec = validate_raw({**self.base, "wave": raw["wave"]}, f"control file {self.path}")
+            return self.validate(raw["wave"])
         except UserError as exc:
-            # the first line names the file, which the caller's message already does
-            raise UserError("invalid: " + _one_line("\n".join(str(exc).splitlines()[1:]))) from None
-        waves = load_waves(Case(spec, self.case.path, {**self.base, "wave": raw["wave"]}))
+            raise UserError(f"invalid: {exc}") from None
+
+    def validate(self, wave_tables):
+        """Wave tables checked by the case schema, on the case with its wave list replaced.
+
+        Returns:
+            The tables resolved as the case stores them, and their ``Wave`` objects.
+
+        Raises:
+            UserError: the schema's message in one line, naming the key (``wave[0].height: ...``).
+        """
+        try:
+            spec = validate_raw({**self.base, "wave": wave_tables}, "the wave list")
+        except UserError as exc:
+            # the first line names the source, which the caller's message already does
+            raise UserError(_one_line("\n".join(str(exc).splitlines()[1:]))) from None
+        waves = load_waves(Case(spec, self.case.path, {**self.base, "wave": wave_tables}))
         return [w.model_dump(mode="json", exclude_none=True) for w in spec.wave], waves
 
-    def _record(self, switch, tables):
+    def submit(self, wave_tables):
+        """Replace the whole wave list from the next step (the studio's edits).
+
+        Returns:
+            The resolved tables that will apply.
+
+        Raises:
+            UserError: the list is invalid (the schema's message); nothing changes.
+        """
+        self._submitted = self.validate(wave_tables)
+        return self._submitted[0]
+
+    def _record(self, switch, tables, source):
         description = _changes(self.current, tables)
         active = [s for s in self.segments if s.off is None]
         for i, table in enumerate(tables):
@@ -320,7 +361,7 @@ class LiveControl:
             s.off = switch
         self.current = tables
         self.changes.append((switch, description, tables))
-        line = f"live control: t = {switch.time:.6g} s, waves from {self.path}: {description}"
+        line = f"live control: t = {switch.time:.6g} s, waves from {source}: {description}"
         _log(f"gridwaves: {line}")
         if self.output is not None:
             append_history(self.output, f"gridwaves {line}")
@@ -352,7 +393,7 @@ class LiveControl:
         raw = {**self.base, "wave": self.replay_tables()}
         # cannot fail for a valid run: every table came from a validated case
         validate_raw(raw, "the replay case")
-        head = [f"# Replay of {self.case.path or self.case.name} under live control from {self.path}.",
+        head = [f"# Replay of {self.case.path or self.case.name} under live control from {self.path or 'the studio'}.",
                 "# Waves that changed while it ran end (height curve to 0) and start (height curve from 0)",
                 "# within the step before each change; see docs/live_control.md. Changes:"]  # fmt: skip
         head += [f"#   t = {sw.time:.6g} s: {d}" for sw, d, _ in self.changes] or ["#   none"]

@@ -39,9 +39,19 @@ def _mark_waves(ax, waves, t, lateral=None):
 
 def draw_forces(case, time, out_path, resolution=400):
     """Write the forcing figure of ``case`` at simulated ``time`` (s) to ``out_path`` (PNG)."""
+    fig = forces_figure(case, time, load_waves(case), resolution)
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+
+
+def forces_figure(case, time, waves, resolution=400):
+    """The forcing figure of ``waves`` (resolved ``Wave`` objects) in the tank of ``case`` at ``time`` (s).
+
+    Returns:
+        The matplotlib Figure (the caller saves and closes it).
+    """
     spec = case.spec
     dom = spec.domain
-    waves = load_waves(case)
     level = spec.water.level
     fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
 
@@ -113,5 +123,4 @@ def draw_forces(case, time, out_path, resolution=400):
     if waves:
         axes[2].legend(fontsize=7)
     fig.suptitle(spec.title or case.name)
-    fig.savefig(out_path, dpi=110)
-    plt.close(fig)
+    return fig

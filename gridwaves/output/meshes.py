@@ -198,6 +198,26 @@ def vertex_speed(vertices, speed, cell):
     return speed[i, j, k].astype(np.float32)
 
 
+def speed_surface(indicator, speed, solid, domain, device=None):
+    """The free surface (``surface_mesh``) with the water's speed at its vertices (``vertex_speed``).
+
+    Args:
+        indicator: (nx, ny, nz) indicator, < 0 in water (NumPy or Warp).
+        speed: (nx, ny, nz) speed at cell centres (m/s), NaN off water.
+        solid: (nx, ny, nz) booleans, cell centres inside solids.
+        domain: the case's ``Domain``.
+        device: Warp device for the marching cubes (default as ``surface_mesh``).
+
+    Returns:
+        (vertices, triangles, vertex speeds).
+    """
+    verts, tris = surface_mesh(indicator, solid, domain.cell_size, domain.dimensions, device)
+    flat = verts.copy()
+    if domain.dimensions == 2:
+        flat[:, 1] = 0.0  # every slab vertex samples the one slice
+    return verts, tris, vertex_speed(flat, speed, domain.cell_size)
+
+
 # ---- the on_frame callbacks ------------------------------------------------------------------
 
 
@@ -227,14 +247,9 @@ class MeshExport:
         self.vmax = speed_scale(case)
 
     def __call__(self, solver, frame):
-        dom = self.case.spec.domain
-        verts, tris = surface_mesh(frame.indicator(), self.solid, dom.cell_size, dom.dimensions,
-                                   getattr(solver, "device", None))  # fmt: skip
         u, v, w = frame.velocity()
-        flat = verts.copy()
-        if dom.dimensions == 2:
-            flat[:, 1] = 0.0  # every slab vertex samples the one slice
-        speed = vertex_speed(flat, np.sqrt(u * u + v * v + w * w), dom.cell_size)
+        verts, tris, speed = speed_surface(frame.indicator(), np.sqrt(u * u + v * v + w * w), self.solid,
+                                           self.case.spec.domain, getattr(solver, "device", None))  # fmt: skip
         vertex = {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}
         write_ply(self.folder / f"frame_{frame.index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
 
