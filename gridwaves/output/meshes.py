@@ -231,7 +231,7 @@ def _folder(path):
 
 
 class MeshExport:
-    """``on_frame`` callback writing the free surface of every frame as ``frame_NNNN.ply``.
+    """Callback (every frame) writing the free surface of every frame as ``frame_NNNN.ply``.
 
     Args:
         case: the ``Case`` being run.
@@ -246,16 +246,16 @@ class MeshExport:
         self.solid = solid_cells(case)
         self.vmax = speed_scale(case)
 
-    def __call__(self, solver, frame):
-        u, v, w = frame.velocity()
-        verts, tris, speed = speed_surface(frame.indicator(), np.sqrt(u * u + v * v + w * w), self.solid,
-                                           self.case.spec.domain, getattr(solver, "device", None))  # fmt: skip
+    def __call__(self, sim):
+        u, v, w = sim.velocity()
+        verts, tris, speed = speed_surface(sim.indicator(on_device=True), np.sqrt(u * u + v * v + w * w), self.solid,
+                                           self.case.spec.domain, sim.device)  # fmt: skip
         vertex = {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}
-        write_ply(self.folder / f"frame_{frame.index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
+        write_ply(self.folder / f"frame_{sim.frame_index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
 
 
 class ParticleExport:
-    """``on_frame`` callback writing the solver's particles of every frame as ``frame_NNNN.ply``.
+    """Callback (every frame) writing the solver's particles of every frame as ``frame_NNNN.ply``.
 
     Args:
         case: the ``Case`` being run.
@@ -268,10 +268,10 @@ class ParticleExport:
         self.folder = _folder(folder)
         self.vmax = speed_scale(case)
 
-    def __call__(self, solver, frame):
-        p = frame.particles()
+    def __call__(self, sim):
+        p = sim.particles()
         pos = np.asarray(p["position"], dtype=np.float32).reshape(-1, 3)
         vel = np.asarray(p["velocity"], dtype=np.float32).reshape(-1, 3)
         vertex = {"x": pos[:, 0], "y": pos[:, 1], "z": pos[:, 2], "vx": vel[:, 0], "vy": vel[:, 1], "vz": vel[:, 2]}
         speed = np.linalg.norm(vel, axis=1)
-        write_ply(self.folder / f"frame_{frame.index:04d}.ply", _with_speed(vertex, speed, self.vmax))
+        write_ply(self.folder / f"frame_{sim.frame_index:04d}.ply", _with_speed(vertex, speed, self.vmax))

@@ -1,8 +1,8 @@
 """The studio's live run: a solver stepping in its own thread, steered by the user.
 
-The studio reaches the simulation through this module only. It runs the case with the
-time loop of ``gridwaves.simulation.run``, so its steps are those of ``gridwaves run``
-(the same step sizes, frames landed on exactly), and adds:
+The studio reaches the simulation through this module only. It steps a
+``gridwaves.Simulation`` as ``Simulation.run`` does (the step sizes of ``gridwaves run``,
+frames landed on exactly), one step at a time, and adds:
 
 - a gate before each step that holds the loop while paused: the solver waits for the
   user, never for a browser;
@@ -10,7 +10,7 @@ time loop of ``gridwaves.simulation.run``, so its steps are those of ``gridwaves
   the next step and written into the replay case that ``export`` writes;
 - the latest frame as a ``Snapshot`` that the view takes when it is ready (it may skip
   frames);
-- recording to NetCDF through ``NetCDFWriter``, from the next frame on.
+- recording to NetCDF through the simulation's own output (``Simulation.add_output``).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ import numpy as np
 from ..case import Case, validate_raw
 from ..control import LiveControl
 from ..errors import SimulationUnstable, UserError
-from ..simulation import make_solver, run
-from ..waves import load_waves
+from ..schedules import Seconds, tolerance
+from ..simulation import Simulation, landing_step
 
 
 @dataclass(frozen=True)
@@ -56,41 +56,6 @@ class Snapshot:
     waves: tuple
 
 
-class Recorder:
-    """The loop's writer: passes frames to a ``NetCDFWriter`` while recording, drops them otherwise."""
-
-    def __init__(self):
-        self.writer = None
-
-    def start(self, path, case, backend, device_name):
-        import warp as wp
-
-        from ..output.netcdf import NetCDFWriter
-
-        self.writer = NetCDFWriter(path, case, backend, device_name, case.spec.output.fields,
-                                   warp_version=wp.config.version, command=f"gridwaves studio {case.path or case.name}")  # fmt: skip
-
-    def stop(self):
-        """Stop recording; returns the file's path, or None when none was being written."""
-        writer, self.writer = self.writer, None
-        return None if writer is None else writer.path
-
-    def sample_gauges(self, time, eta):
-        if self.writer is not None:
-            self.writer.sample_gauges(time, eta)
-
-    def write_frame(self, time, frame, diagnostics, particles=None):
-        if self.writer is not None:
-            self.writer.write_frame(time, frame, diagnostics, particles)
-
-    def position(self):
-        return None if self.writer is None else self.writer.position()
-
-    def rewind(self, position, note):
-        if self.writer is not None:
-            self.writer.rewind(position, note)
-
-
 class _Interrupt(Exception):
     """Raised in the gate to leave the time loop (restart or close)."""
 
@@ -107,20 +72,16 @@ class Session:
     """
 
     def __init__(self, case, backend="grid", device=None):
-        import warp as wp
-
-        from ..device import device_description, resolve_device
+        from ..device import device_description
 
         self.backend = backend
-        self.device = resolve_device(device)
+        self.sim = self._simulation(case, device)
+        self.device = self.sim.device
         self.device_name = device_description(self.device)
-        self.case = case
-        with wp.ScopedDevice(self.device):
-            self.solver = make_solver(case, backend, self.device)
-        self._initial = self.solver.state()
-        self.control = LiveControl(None, case)
+        self.case = self.sim.case
+        self.control = LiveControl(None, self.case)
         self.tables = list(self.control.current)  # the wave list as edited (in force from the next step)
-        self.recorder = Recorder()
+        self.recording = None  # the FileOutput being written, or None
         self.show_particles = False
         self.latest = None
         self.status = "paused"
@@ -136,13 +97,18 @@ class Session:
 
     # ---- what the studio reads -------------------------------------------------------
 
+    def _simulation(self, case, device):
+        sim = Simulation(case, self.backend, device)
+        sim.add_callback(self._publish, every="frame")
+        return sim
+
     @property
     def time(self):
-        return self.solver.time
+        return self.sim.time
 
     @property
     def step_index(self):
-        return self.solver.step_index
+        return self.sim.step_index
 
     @property
     def waves(self):
@@ -153,7 +119,7 @@ class Session:
     @property
     def solver_waves(self):
         """The ``Wave`` objects the solver steps with now."""
-        return tuple(self.solver.waves)
+        return self.sim.waves
 
     @property
     def playing(self):
@@ -250,7 +216,7 @@ class Session:
             table = {"height": round(0.25 * depth, 6), "celerity": round(math.sqrt(spec.domain.gravity * depth), 6),
                      "x_shoal": round(0.1 * spec.domain.length, 6)}  # fmt: skip
         table["name"] = f"wave{len(self.tables)}"
-        table["start_time"] = round(self.solver.time, 6)  # its crest sets off now, from x_shoal
+        table["start_time"] = round(self.sim.time, 6)  # its crest sets off now, from x_shoal
         return table
 
     def _check_index(self, index, tables):
@@ -270,41 +236,54 @@ class Session:
             return self.control.write_replay(path)
 
     def record(self, path):
-        """Write every frame from the next one on to NetCDF file ``path``, through the writer of ``gridwaves run``."""
+        """Write frames to NetCDF file ``path`` as ``gridwaves run`` does: the state at the next step, then every frame."""
         with self._lock:
-            self.recorder.start(path, self.case, self.backend, self.device_name)
+            self.stop_recording()
+            self.recording = self.sim.add_output(path, command=f"gridwaves studio {self.case.path or self.case.name}")
             self.control.output = path  # each change goes into its history too
 
     def stop_recording(self):
+        """Stop writing; returns the file's path, or None when none was being written."""
         with self._lock:
-            self.control.output = None
-            return self.recorder.stop()
-
-    @property
-    def recording(self):
-        return self.recorder.writer is not None
+            output, self.recording, self.control.output = self.recording, None, None
+            if output is None:
+                return None
+            self.sim.remove_output(output)
+            return output.path
 
     # ---- the solver thread -----------------------------------------------------------
 
     def _loop(self):
         import warp as wp
 
-        with wp.ScopedDevice(self.device):
-            while True:
-                try:
-                    run(self.solver, self.case, self.recorder, progress=False, on_frame=self._publish,
-                        before_step=[self._gate, self._apply_edits])  # fmt: skip
-                    self._finish(f"finished at t = {self.solver.time:.4g} s; restart to run again")
-                except _Interrupt:
-                    pass
-                except (SimulationUnstable, UserError) as exc:
-                    self._finish(f"stopped: {exc}; restart to run again")
-                with self._lock:
-                    while not (self._restart or self._closed):
-                        self._lock.wait()
-                    if self._closed:
-                        return
-                    self._begin_again()
+        while True:
+            try:
+                with wp.ScopedDevice(self.device):
+                    self._publish(self.sim)  # the state at hand, before any step
+                    self._run()
+                self._finish(f"finished at t = {self.sim.time:.4g} s; restart to run again")
+            except _Interrupt:
+                pass
+            except (SimulationUnstable, UserError) as exc:
+                self._finish(f"stopped: {exc}; restart to run again")
+            with self._lock:
+                while not (self._restart or self._closed):
+                    self._lock.wait()
+                if self._closed:
+                    return
+                self._begin_again()
+
+    def _run(self):
+        """``Simulation.run`` to the case's duration, a step at a time: the waves' edits first
+        (they may change the stable step), then the step towards the next frame."""
+        sim, spec = self.sim, self.case.spec
+        end = spec.time.duration
+        while sim.time < end - tolerance(end):
+            self._gate()
+            with self._lock:
+                self.control(sim)
+            target = min(end, Seconds(spec.output.interval).next_time(sim.time))
+            sim.step(landing_step(min(sim.solver.stable_dt(), spec.time.max_dt), target - sim.time))
 
     def _finish(self, status):
         with self._lock:
@@ -313,17 +292,16 @@ class Session:
 
     def _begin_again(self):
         """Back to t = 0 with the current waves: the run the replay of an export starts from."""
+        self.stop_recording()
         raw = {**self.case.spec.model_dump(mode="json", exclude_none=True), "wave": self.tables}
         self.case = Case(validate_raw(raw, "the studio's case"), self.case.path, raw)
-        self.stop_recording()
-        self.solver.restore(self._initial)
-        self.solver.set_waves(load_waves(self.case))
+        self.sim = self._simulation(self.case, self.device)
         self.control = LiveControl(None, self.case)
         self.tables = list(self.control.current)
         self._restart, self._frames_to_go, self._left_gate = False, 0, None
         self.status = "playing" if self._playing else "paused"
 
-    def _gate(self, solver):
+    def _gate(self):
         with self._lock:
             if self._left_gate is not None:
                 self._step_walls.append(_time.perf_counter() - self._left_gate)
@@ -333,22 +311,17 @@ class Session:
                 raise _Interrupt
             self._left_gate = _time.perf_counter()
 
-    def _apply_edits(self, solver):
-        with self._lock:
-            self.control(solver)
-
-    def _publish(self, solver, frame):
-        indicator = frame.indicator()
-        indicator = np.array(indicator.numpy() if hasattr(indicator, "numpy") else indicator)
+    def _publish(self, sim):
         particles = None
         if self.show_particles:
-            particles = {k: np.array(v) for k, v in frame.particles().items()}
+            particles = {k: np.array(v) for k, v in sim.particles().items()}
         with self._lock:
             self._published += 1
-            self.latest = Snapshot(self._published, frame.time, solver.step_index, np.array(frame.eta()),
-                                   tuple(np.array(a) for a in frame.velocity()), indicator, particles,
+            # copies: on the CPU the solver's arrays are shared and change with the next step
+            self.latest = Snapshot(self._published, sim.time, sim.step_index, np.array(sim.eta()),
+                                   tuple(np.array(a) for a in sim.velocity()), np.array(sim.indicator()), particles,
                                    tuple(copy.deepcopy(self.control.current)))  # fmt: skip
-            if self._frames_to_go > 0:
+            if self._frames_to_go > 0 and sim.time > 0:
                 self._frames_to_go -= 1
                 if self._frames_to_go == 0 and not self._playing:
                     self.status = "paused"

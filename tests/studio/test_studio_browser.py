@@ -21,8 +21,7 @@ import xarray as xr
 from gridwaves.analysis import seconds
 from gridwaves.case import load_case, validate_raw
 from gridwaves.errors import UserError
-from gridwaves.output.netcdf import NetCDFWriter
-from gridwaves.simulation import make_solver, run
+from gridwaves.simulation import Simulation
 from tests.conftest import CASES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -85,16 +84,14 @@ def _wait(page, condition, what, timeout_s=120):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def _plain_eta(case, until, tmp_path, cpu):
-    """eta of the case as written, without the studio's edit, at the frames up to ``until``."""
-    short = load_case(CASES / "plunging_2d.toml", SMALL[:1] + [f"time.duration={until}"])
-    path = tmp_path / "plain.nc"
-    run(make_solver(short, "grid", cpu), short, NetCDFWriter(path, short, "grid", "cpu", short.spec.output.fields),
-        progress=False)  # fmt: skip
-    return xr.open_dataset(path)
+def _plain_eta(case, until):
+    """eta (nx, ny) of the case as written, without the studio's edit, at ``until`` (s)."""
+    sim = Simulation(case, "grid", "cpu")
+    sim.run(until=until, load=False)
+    return sim.eta()
 
 
-def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_case(cpu, tmp_path):
+def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_case(tmp_path):
     executable = _chromium()
     from playwright.sync_api import sync_playwright
 
@@ -161,8 +158,7 @@ def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_c
             page.wait_for_timeout(1000)
             shown = studio.shown
             assert _shown_time(page) == pytest.approx(shown.time, abs=1e-3) == pytest.approx(1.0)
-            plain = _plain_eta(case, shown.time, tmp_path, cpu)
-            assert np.nanmax(np.abs(shown.eta.ravel() - plain.eta.values[-1].ravel())) > 0.005
+            assert np.nanmax(np.abs(shown.eta - _plain_eta(case, shown.time))) > 0.005
 
             export = tmp_path / "studio.toml"
             _text_input(page, "export to").fill(str(export))
