@@ -45,6 +45,13 @@ def _box3(case, box):
     return np.array([box.min[0], 0.0, box.min[1]]), np.array([box.max[0], width, box.max[1]])
 
 
+def _linear(rgb):
+    """sRGB colours (uint8) as linear ones: glTF vertex colours are linear, and the page shows them as sRGB."""
+    c = rgb / 255.0
+    c = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return np.round(255.0 * c).astype(np.uint8)
+
+
 class TankScene:
     """Draws a case into a viser scene.
 
@@ -88,9 +95,12 @@ class TankScene:
         length, width, height = _extent(self.case)
         centre = np.array([length / 2, width / 2, height / 2])
         span = max(length, width, height)
+        # aimed right of the centre: the control panel covers the right of the page
         if self.case.spec.domain.dimensions == 2:
-            return tuple(centre + [0.0, -0.75 * span, 0.1 * span]), tuple(centre)
-        return tuple(centre + np.array([-0.45, -0.75, 0.5]) * span), tuple(centre)
+            centre[0] += 0.2 * length
+            return tuple(centre + [0.0, -0.7 * span, 0.06 * span]), tuple(centre)
+        centre[0] += 0.12 * length
+        return tuple(centre + np.array([-0.45, -0.8, 0.55]) * span), tuple(centre)
 
     def draw(self, snapshot, show_particles):
         """Show the water of ``snapshot`` (a ``gridwaves.studio.session.Snapshot``)."""
@@ -127,7 +137,8 @@ class TankScene:
         verts, tris, vertex_speed = speed_surface(indicator, speed, self.solid, self.case.spec.domain, "cpu")
         if len(tris) == 0:
             return
-        colours = np.concatenate([speed_colours(vertex_speed, self.vmax), np.full((len(verts), 1), 255, np.uint8)], 1)
+        rgb = _linear(speed_colours(vertex_speed, self.vmax))
+        colours = np.concatenate([rgb, np.full((len(verts), 1), 255, np.uint8)], 1)
         mesh = trimesh.Trimesh(verts, tris, vertex_colors=colours, process=False)
         self.scene.add_mesh_trimesh("/water/surface", mesh)
 
