@@ -393,7 +393,8 @@ class LiveControl:
         raw = {**self.base, "wave": self.replay_tables()}
         # cannot fail for a valid run: every table came from a validated case
         validate_raw(raw, "the replay case")
-        head = [f"# Replay of {self.case.path or self.case.name} under live control from {self.path or 'the studio'}.",
+        source = self.path or "the studio"
+        head = [f"# Replay of {self.case.path or self.case.name} under live control from {source}.",
                 "# Waves that changed while it ran end (height curve to 0) and start (height curve from 0)",
                 "# within the step before each change; see docs/live_control.md. Changes:"]  # fmt: skip
         head += [f"#   t = {sw.time:.6g} s: {d}" for sw, d, _ in self.changes] or ["#   none"]

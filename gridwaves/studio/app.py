@@ -75,17 +75,17 @@ class Studio:
         self.readout = gui.add_markdown(self._readout_text())
         with gui.add_folder("Run"):
             buttons = gui.add_button_group("control", ("play", "pause", "step frame", "restart"))
-            self.particles = gui.add_checkbox("show particles", False, hint="draw the solver's particles (costs a copy per frame)")
+            self.particles = gui.add_checkbox("show particles", False, hint="the solver's particles, a copy a frame")
             gui.add_markdown(f"Colour: speed, 0 to {self.scene.vmax:.3g} m/s (viridis)")
         buttons.on_click(lambda event: self._control(event.target.value))
         self.particles.on_update(lambda _: setattr(session, "show_particles", self.particles.value))
         with gui.add_folder("Files"):
             stem = case.name
             self.export_path = gui.add_text("export to", f"{stem}_studio.toml",
-                                            hint="the case with every applied change; gridwaves run replays it")  # fmt: skip
+                                            hint="the case with every applied change, for gridwaves run")  # fmt: skip
             export = gui.add_button("export case")
             self.record_path = gui.add_text("record to", f"{stem}_studio.nc",
-                                            hint="NetCDF, as gridwaves run writes it, from the next frame on")  # fmt: skip
+                                            hint="NetCDF as gridwaves run writes it, from the next step")  # fmt: skip
             self.record_button = gui.add_button("start recording")
             self.files_message = gui.add_markdown("")
         export.on_click(lambda _: self._export())
@@ -159,7 +159,7 @@ class Studio:
             self.files_message.content = f"cannot record: {exc}"
             return
         self.record_button.label = "stop recording"
-        self.files_message.content = f"recording to {self.record_path.value} from the next frame"
+        self.files_message.content = f"recording to {self.record_path.value} from the next step"
 
     def _draw_forces(self):
         """The figure of ``gridwaves forces`` for the selected wave at the current time."""

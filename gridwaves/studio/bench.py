@@ -13,6 +13,7 @@ else a websocket client that takes every message as a browser would, without dra
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
@@ -38,11 +39,11 @@ class _WebsocketClient:
         self._thread.start()
 
     def _drain(self):
-        try:
+        from websockets.exceptions import ConnectionClosed
+
+        with contextlib.suppress(ConnectionClosed):  # closed under it at the end
             for message in self.connection:
                 self.received += len(message)
-        except Exception:  # the connection closed under it at the end
-            pass
 
     def close(self):
         self.connection.close()

@@ -14,6 +14,7 @@ import re
 import typing
 
 import numpy as np
+from viser import uplot
 
 from ..case import CURVE_PARAMETERS, Curves, WaveSpec
 from ..errors import UserError
@@ -66,23 +67,23 @@ class CurveEditor:
 
     Args:
         gui: the server's ``GuiApi``.
-        title: what the polyline is, e.g. "curves.height: factor on H".
+        title: the polyline's key, e.g. "curves.height".
+        meaning: what it is, from the schema.
         axes: labels of the two coordinates.
         points: the polyline, or None.
         on_change: called with no argument after any edit.
     """
 
-    def __init__(self, gui, title, axes, points, on_change):
+    def __init__(self, gui, title, meaning, axes, points, on_change):
         self.gui = gui
         self.axes = axes
         self.on_change = on_change
         self.folder = gui.add_folder(title, expand_by_default=False)
         self.rows = []
         with self.folder:
-            from viser import uplot
-
+            gui.add_markdown(f"{meaning}; points ({axes[0]}, {axes[1]})")
             series = (uplot.Series(label=axes[0]), uplot.Series(label=axes[1], stroke="#1f77b4", width=2))
-            self.plot = gui.add_uplot(self._plot_data(points), series, height=140)
+            self.plot = gui.add_uplot(self._plot_data(points), series, scales={"x": {"time": False}}, height=140)
             self.box = gui.add_folder("points", expand_by_default=True)
             add = gui.add_button("add point")
             drop = gui.add_button("remove last point")
@@ -94,7 +95,8 @@ class CurveEditor:
 
     def _row(self, point):
         with self.box:
-            row = self.gui.add_vector2(f"{len(self.rows)}: {self.axes[0]}, {self.axes[1]}", point, step=0.01)
+            row = self.gui.add_vector2(f"point {len(self.rows)}", point, step=0.01,
+                                       hint=f"({self.axes[0]}, {self.axes[1]})")  # fmt: skip
         row.on_update(lambda _: self._changed())
         self.rows.append(row)
 
@@ -154,8 +156,8 @@ class WavePanel:
                     continue
                 self._control(name, table.get(name))
             for name in CURVE_PARAMETERS:
-                unit, allowed, meaning = describe_field(Curves, name)
-                self.curves[name] = CurveEditor(gui, f"curves.{name}: {meaning}", ("t since start (s)", "factor"),
+                meaning = describe_field(Curves, name)[2]
+                self.curves[name] = CurveEditor(gui, f"curves.{name}", meaning, ("t since start (s)", "factor"),
                                                 table.get("curves", {}).get(name), self._changed)  # fmt: skip
             remove = gui.add_button(f"remove wave {index}", color="red")
             self.message = gui.add_html("", visible=False)
@@ -167,8 +169,7 @@ class WavePanel:
         hint = f"{meaning}. Allowed: {allowed}"
         field = WaveSpec.model_fields[name]
         if name == "crest_profile":
-            self.curves[name] = CurveEditor(gui, f"crest_profile: {meaning}", ("offset (m)", "factor on H"), value,
-                                            self._changed)  # fmt: skip
+            self.curves[name] = CurveEditor(gui, name, meaning, ("offset (m)", "factor on H"), value, self._changed)
             return
         if name == "origin":
             handle = gui.add_vector2(_label(name, unit), tuple(value), step=0.01, hint=hint)

@@ -65,6 +65,7 @@ class TankScene:
         self.case = case
         self.solid = solid_cells(case)
         self.vmax = speed_scale(case)
+        self._particles = None  # the point cloud's handle while shown
         self._draw_tank()
 
     def _draw_tank(self):
@@ -78,7 +79,8 @@ class TankScene:
         zs = np.interp(xs, profile[:, 0], profile[:, 1]) if len(profile) > 1 else np.full(len(xs), profile[0, 1])
         if np.any(zs > 0):
             # the bed as a strip across the tank, from x = 0 to the length
-            verts = np.concatenate([np.stack([xs, np.zeros_like(xs), zs], 1), np.stack([xs, np.full_like(xs, width), zs], 1)])
+            front, back = np.stack([xs, np.zeros_like(xs), zs], 1), np.stack([xs, np.full_like(xs, width), zs], 1)
+            verts = np.concatenate([front, back])
             n = len(xs)
             faces = [[i, i + 1, n + i] for i in range(n - 1)] + [[i + 1, n + i + 1, n + i] for i in range(n - 1)]
             scene.add_mesh_simple("/tank/bed", verts, np.array(faces), color=BED_RGB, side="double")
@@ -112,9 +114,10 @@ class TankScene:
         else:
             self._draw_surface(snapshot.indicator, speed)
         if show_particles and snapshot.particles is not None:
-            self._draw_particles(snapshot.particles)
-        else:
-            self.scene.add_point_cloud("/water/particles", np.zeros((0, 3), np.float32), (0, 0, 0), visible=False)
+            self._particles = self._draw_particles(snapshot.particles)
+        elif self._particles is not None:
+            self._particles.remove()
+            self._particles = None
 
     def _draw_side(self, speed, eta):
         dom = self.case.spec.domain
@@ -152,4 +155,4 @@ class TankScene:
             pos[:, 1] = -3e-3 * self.case.spec.domain.length  # in front of the side view
         colours = speed_colours(np.linalg.norm(vel, axis=1), self.vmax)
         size = 0.5 * self.case.spec.domain.cell_size
-        self.scene.add_point_cloud("/water/particles", pos, colours, point_size=size, point_shape="circle")
+        return self.scene.add_point_cloud("/water/particles", pos, colours, point_size=size, point_shape="circle")

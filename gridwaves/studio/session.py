@@ -19,6 +19,7 @@ import copy
 import math
 import threading
 import time as _time
+import traceback
 from collections import deque
 from dataclasses import dataclass
 
@@ -43,7 +44,6 @@ class Snapshot:
         velocity: (u, v, w), each (nx, ny, nz) in m/s, NaN in air and solids.
         indicator: (nx, ny, nz) free-surface indicator, < 0 in water.
         particles: "position" and "velocity" (N, 3) arrays, or None when not asked for.
-        waves: the wave tables in force at this frame.
     """
 
     serial: int
@@ -53,7 +53,6 @@ class Snapshot:
     velocity: tuple
     indicator: np.ndarray
     particles: dict | None
-    waves: tuple
 
 
 class _Interrupt(Exception):
@@ -236,7 +235,8 @@ class Session:
             return self.control.write_replay(path)
 
     def record(self, path):
-        """Write frames to NetCDF file ``path`` as ``gridwaves run`` does: the state at the next step, then every frame."""
+        """Write frames to NetCDF file ``path`` as ``gridwaves run`` does: the state at the next step, then
+        every frame."""
         with self._lock:
             self.stop_recording()
             self.recording = self.sim.add_output(path, command=f"gridwaves studio {self.case.path or self.case.name}")
@@ -266,6 +266,9 @@ class Session:
                 pass
             except (SimulationUnstable, UserError) as exc:
                 self._finish(f"stopped: {exc}; restart to run again")
+            except Exception:  # noqa: BLE001 (a bug: said on the page and in the terminal; the page stays up)
+                traceback.print_exc()
+                self._finish("stopped by an internal error (a bug in gridwaves; the terminal shows it)")
             with self._lock:
                 while not (self._restart or self._closed):
                     self._lock.wait()
@@ -319,8 +322,8 @@ class Session:
             self._published += 1
             # copies: on the CPU the solver's arrays are shared and change with the next step
             self.latest = Snapshot(self._published, sim.time, sim.step_index, np.array(sim.eta()),
-                                   tuple(np.array(a) for a in sim.velocity()), np.array(sim.indicator()), particles,
-                                   tuple(copy.deepcopy(self.control.current)))  # fmt: skip
+                                   tuple(np.array(a) for a in sim.velocity()), np.array(sim.indicator()),
+                                   particles)  # fmt: skip
             if self._frames_to_go > 0 and sim.time > 0:
                 self._frames_to_go -= 1
                 if self._frames_to_go == 0 and not self._playing:

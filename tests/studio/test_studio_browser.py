@@ -34,9 +34,10 @@ PANEL = 440  # px of the control panel at the right of the page; the scene is le
 def _chromium():
     """The system's Chromium, installed through .ci/browser when missing; skips when it cannot be."""
     if shutil.which("chromium") is None:
-        proc = subprocess.run([str(ROOT / ".ci" / "browser")], capture_output=True, text=True, timeout=900)
+        proc = subprocess.run([str(ROOT / ".ci" / "browser")], check=False, capture_output=True, text=True, timeout=900)
         if proc.returncode != 0 or shutil.which("chromium") is None:
-            pytest.skip(f"no Chromium for the browser test: .ci/browser could not install it ({proc.stderr.strip()[-300:]})")
+            why = proc.stderr.strip()[-300:]
+            pytest.skip(f"no Chromium for the browser test: .ci/browser could not install it ({why})")
     return shutil.which("chromium")
 
 
@@ -47,8 +48,8 @@ def _free_port():
 
 
 def _cli(*args):
-    proc = subprocess.run([sys.executable, "-m", "gridwaves", *args], capture_output=True, text=True, timeout=600,
-                          cwd=ROOT)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "gridwaves", *args], check=False, capture_output=True, text=True,
+                          timeout=600, cwd=ROOT)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc
 

@@ -66,7 +66,7 @@ def test_the_session_steps_a_frame_adds_and_removes_waves_and_restarts_with_them
 
 
 def test_the_studio_command_reports_a_missing_case_in_one_line():
-    proc = subprocess.run([sys.executable, "-m", "gridwaves", "studio", "no_such_case.toml"], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "gridwaves", "studio", "no_such_case.toml"], check=False,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2
     assert proc.stderr.strip() == "gridwaves: error: case file no_such_case.toml not found"
