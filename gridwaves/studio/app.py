@@ -228,6 +228,8 @@ def serve(case, backend="grid", device=None, host="127.0.0.1", port=8080):
     try:
         while True:
             _time.sleep(3600)
+    except KeyboardInterrupt:
+        print("gridwaves: studio stopped")
     finally:
         studio.close()
         session.close()

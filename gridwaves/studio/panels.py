@@ -1,8 +1,8 @@
 """The studio's wave panels: one folder per wave with a control for every parameter of
 ``[[wave]]`` and ``[wave.curves]``, built from the case schema (``gridwaves.case.WaveSpec``).
 
-Each control shows the parameter's unit in its label and its meaning and allowed range
-in its hint, all read from the schema. Any change sends the panel's whole wave, as the
+Each control shows the parameter's unit and bounds in its label and its meaning and
+allowed range in its hint, all read from the schema. Any change sends the panel's whole wave, as the
 controls now read, to ``Session.replace_wave``; the schema checks it there, and its
 message appears under the control it names (nothing changes until the wave is valid).
 Polylines (time curves, the crest profile) are edited by their points and drawn as a plot.
@@ -21,6 +21,7 @@ from ..errors import UserError
 
 ERROR_HTML = '<div style="color:#b00020;font-size:0.8em;padding:0 0.5em">{}</div>'
 ERROR_KEY = re.compile(r"^wave\[(\d+)\]\.([a-z_]+)(?:\.([a-z_]+))?")
+NUMBER_DIGITS = 6  # decimals a number control keeps
 UNIT = re.compile(r"\(([a-z0-9 \-]{1,10})\)")
 
 
@@ -58,8 +59,11 @@ def describe_field(model, name):
     return (units[-1] if units else ""), allowed, meaning
 
 
-def _label(name, unit):
-    return f"{name} ({unit})" if unit else name
+def _label(name, unit, allowed):
+    """A control's label: the key, its unit and its bound, e.g. "height (m, > 0)"."""
+    bound = allowed.split(";")[0]
+    parts = [p for p in (unit, "" if bound == "any value" else bound) if p]
+    return f"{name} ({', '.join(parts)})" if parts else name
 
 
 class CurveEditor:
@@ -97,6 +101,7 @@ class CurveEditor:
         with self.box:
             row = self.gui.add_vector2(f"point {len(self.rows)}", point, step=0.01,
                                        hint=f"({self.axes[0]}, {self.axes[1]})")  # fmt: skip
+            row.precision = NUMBER_DIGITS
         row.on_update(lambda _: self._changed())
         self.rows.append(row)
 
@@ -172,13 +177,15 @@ class WavePanel:
             self.curves[name] = CurveEditor(gui, name, meaning, ("offset (m)", "factor on H"), value, self._changed)
             return
         if name == "origin":
-            handle = gui.add_vector2(_label(name, unit), tuple(value), step=0.01, hint=hint)
+            handle = gui.add_vector2(_label(name, unit, allowed), tuple(value), step=0.01, hint=hint)
+            handle.precision = NUMBER_DIGITS
         elif field.annotation is str:
             handle = gui.add_text(name, value or "", hint=hint)
         elif field.is_required() or field.default is not None:
-            handle = gui.add_number(_label(name, unit), float(value), step=0.001, hint=hint)
+            handle = gui.add_number(_label(name, unit, allowed), float(value), step=0.01, hint=hint)
+            handle.precision = NUMBER_DIGITS  # the arrows step by 0.01; typed values keep their digits
         else:  # an optional number: empty means the schema's default
-            handle = gui.add_text(_label(name, unit), "" if value is None else f"{value:g}", hint=hint)
+            handle = gui.add_text(_label(name, unit, allowed), "" if value is None else str(value), hint=hint)
         self.inputs[name] = handle
         self.errors[name] = gui.add_html("", visible=False)
         handle.on_update(lambda _, key=name: self._changed(key))

@@ -27,7 +27,7 @@ from tests.conftest import CASES
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ["domain.cell_size=0.04", "time.duration=1.0"]
 CHROMIUM_FLAGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
-NEW_HEIGHT = 0.36  # m, from the case's 0.24
+NEW_HEIGHT = 0.3625  # m, from the case's 0.24; four decimals, kept as typed
 PANEL = 440  # px of the control panel at the right of the page; the scene is left of it
 
 
@@ -127,7 +127,7 @@ def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_c
             assert np.abs(_scene(page) - at_start).sum(axis=2).astype(bool).mean() > 0.002  # the water moved on screen
 
             # a new height: the solver's wave changes from the next step
-            height = page.get_by_label("height (m)").first
+            height = page.get_by_label("height (m, > 0)").first
             height.fill(str(NEW_HEIGHT))
             height.press("Tab")
             _wait(page, lambda: session.waves[0]["height"] == NEW_HEIGHT, "the edit to reach the session")
