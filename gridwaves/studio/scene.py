@@ -2,8 +2,8 @@
 
 2D cases show the side view of the previews (``gridwaves.output.previews``) as an image
 standing in the x-z plane, with the free surface drawn over it; 3D cases show the free
-surface as a shaded mesh (``gridwaves.output.meshes.speed_surface``). Both are coloured
-by speed on the previews' scale, fixed for the run.
+surface as a shaded mesh (``gridwaves.output.meshes.surface_mesh``) coloured by the top
+view of the previews. Both use the previews' speed scale, fixed for the run.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..output.meshes import speed_colours, speed_surface
+from ..output.meshes import speed_colours, surface_mesh
 from ..output.previews import EMPTY_RGB, colour_image, solid_cells, speed_scale, view
 
 OUTLINE_RGB = (40, 40, 40)
@@ -137,10 +137,15 @@ class TankScene:
     def _draw_surface(self, indicator, speed):
         import trimesh
 
-        verts, tris, vertex_speed = speed_surface(indicator, speed, self.solid, self.case.spec.domain, "cpu")
+        dom = self.case.spec.domain
+        verts, tris = surface_mesh(indicator, self.solid, dom.cell_size, dom.dimensions, "cpu")
         if len(tris) == 0:
             return
-        rgb = _linear(speed_colours(vertex_speed, self.vmax))
+        # each vertex takes the speed of the water seen from above in its column: the top
+        # view of the previews, cheap enough to leave the solver's thread the interpreter
+        _, top = view(speed, np.isfinite(speed), self.solid, axis=2, reverse=True)
+        ij = np.clip(np.floor(verts[:, :2] / dom.cell_size).astype(int), 0, np.array(top.shape) - 1)
+        rgb = _linear(speed_colours(top[ij[:, 0], ij[:, 1]], self.vmax))
         colours = np.concatenate([rgb, np.full((len(verts), 1), 255, np.uint8)], 1)
         mesh = trimesh.Trimesh(verts, tris, vertex_colors=colours, process=False)
         self.scene.add_mesh_trimesh("/water/surface", mesh)
