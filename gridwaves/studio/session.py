@@ -94,12 +94,12 @@ class Session:
         self._thread = threading.Thread(target=self._loop, name="gridwaves-solver", daemon=True)
         self._thread.start()
 
-    # ---- what the studio reads -------------------------------------------------------
-
     def _simulation(self, case, device):
         sim = Simulation(case, self.backend, device)
         sim.add_callback(self._publish, every="frame")
         return sim
+
+    # ---- what the studio reads -------------------------------------------------------
 
     @property
     def time(self):
@@ -119,10 +119,6 @@ class Session:
     def solver_waves(self):
         """The ``Wave`` objects the solver steps with now."""
         return self.sim.waves
-
-    @property
-    def playing(self):
-        return self._playing
 
     def steps_per_second(self):
         """Solver steps per wall-clock second over the last steps taken (pauses excluded), or NaN."""
@@ -155,28 +151,12 @@ class Session:
 
     def _set(self, playing, status, frames=0):
         with self._lock:
-            if self.status.startswith(("finished", "unstable")):
+            if self.status.startswith(("finished", "stopped")):
                 return
             self._playing, self.status, self._frames_to_go = playing, status, frames
             self._lock.notify_all()
 
     # ---- the waves -------------------------------------------------------------------
-
-    def edit_wave(self, index, **params):
-        """Change parameters of wave ``index`` from the next step; a value of None restores the default.
-
-        Raises:
-            UserError: no such wave, or the schema's message; nothing changes.
-        """
-        with self._lock:
-            tables = copy.deepcopy(self.tables)
-            self._check_index(index, tables)
-            for key, value in params.items():
-                if value is None:
-                    tables[index].pop(key, None)
-                else:
-                    tables[index][key] = value
-            return self._submit(tables)
 
     def replace_wave(self, index, table):
         """Put ``table`` (every key of the wave) in place of wave ``index`` from the next step.

@@ -45,10 +45,10 @@ def test_the_session_steps_a_frame_adds_and_removes_waves_and_restarts_with_them
         index = session.add_wave()
         assert index == 1 and session.waves[1]["start_time"] == pytest.approx(session.time)
         with pytest.raises(UserError, match=r"wave\[1\]\.direction: a 2D case takes direction 0 or 180"):
-            session.edit_wave(1, direction=45.0)
+            session.replace_wave(1, {**session.waves[1], "direction": 45.0})
         with pytest.raises(UserError, match="no wave 5"):
             session.remove_wave(5)
-        session.edit_wave(1, height=0.1)
+        session.replace_wave(1, {**session.waves[1], "height": 0.1})
         session.remove_wave(0)
         assert [t["height"] for t in session.waves] == [0.1]
         session.step_frame()
