@@ -49,12 +49,14 @@ class Studio:
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self._draws = deque(maxlen=200)
         self._closed = threading.Event()
-        self._force_lock = threading.Lock()
+        self._forces_wanted = threading.Event()
         self.panels = []
         self.shown = None  # the Snapshot the scene shows
         self._build_gui()
         self._thread = threading.Thread(target=self._view_loop, name="gridwaves-view", daemon=True)
         self._thread.start()
+        self._forces = threading.Thread(target=self._forces_loop, name="gridwaves-forces", daemon=True)
+        self._forces.start()
 
     @property
     def url(self):
@@ -62,7 +64,9 @@ class Studio:
 
     def close(self):
         self._closed.set()
+        self._forces_wanted.set()
         self._thread.join(timeout=10)
+        self._forces.join(timeout=10)
         self.server.stop()
 
     # ---- the GUI ---------------------------------------------------------------------
@@ -162,7 +166,19 @@ class Studio:
         self.files_message.content = f"recording to {self.record_path.value} from the next step"
 
     def _draw_forces(self):
-        """The figure of ``gridwaves forces`` for the selected wave at the current time."""
+        """Ask for the force figure; asks made while one is drawn give one more drawing, not one each."""
+        self._forces_wanted.set()
+
+    def _forces_loop(self):
+        while True:
+            self._forces_wanted.wait()
+            if self._closed.is_set():
+                return
+            self._forces_wanted.clear()
+            self._render_forces()
+
+    def _render_forces(self):
+        """The figure of ``gridwaves forces`` for the chosen wave, as edited, at the current time."""
         import matplotlib
 
         matplotlib.use("Agg")
@@ -174,15 +190,14 @@ class Studio:
         if not choice[:1].isdigit():
             return
         index = int(choice.split(":")[0])
-        with self._force_lock:
-            waves = self.session.solver_waves
-            if index >= len(waves):
-                return
-            fig = forces_figure(self.session.case, self.session.time, [waves[index]], resolution=200)
-            fig.set_dpi(FORCE_DPI)
-            fig.canvas.draw()
-            self.force_image.image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-            plt.close(fig)
+        waves = self.session.control.validate(self.session.waves)[1]  # as edited, in force from the next step
+        if index >= len(waves):
+            return
+        fig = forces_figure(self.session.case, self.session.time, [waves[index]], resolution=200)
+        fig.set_dpi(FORCE_DPI)
+        fig.canvas.draw()
+        self.force_image.image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        plt.close(fig)
 
     # ---- the view --------------------------------------------------------------------
 

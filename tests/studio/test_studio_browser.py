@@ -3,9 +3,9 @@ Playwright, against a coarse 2D plunging breaker on the CPU, in one browser sess
 
 It checks what a user does: the page loads and its view follows the run; typing a new
 height changes the solver's wave from the next step and the surface the page shows; an
-invalid height shows the schema's message beside the control and changes nothing; the
-exported case passes ``gridwaves check`` and ``gridwaves run`` of it reproduces the
-frames the studio recorded.
+invalid height shows the schema's message beside the control and changes nothing; a
+second tab shows the same run; the force profile is drawn; the exported case passes
+``gridwaves check`` and ``gridwaves run`` of it reproduces the frames the studio recorded.
 """
 
 import shutil
@@ -160,6 +160,17 @@ def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_c
             shown = studio.shown
             assert _shown_time(page) == pytest.approx(shown.time, abs=1e-3) == pytest.approx(1.0)
             assert np.nanmax(np.abs(shown.eta - _plain_eta(case, shown.time))) > 0.005
+
+            # a second tab watches the same run; the force profile of the wave is drawn on request
+            other = browser.new_page(viewport={"width": 1100, "height": 700})
+            other.goto(studio.url)
+            other.get_by_text(f"t = {shown.time:.3f} s").wait_for(timeout=60_000)
+            other.close()
+            before = studio.force_image.image  # (each accepted edit of the chosen wave redrew it too)
+            page.get_by_text("Forces", exact=True).click()
+            page.get_by_role("button", name="draw at the current time").click()
+            _wait(page, lambda: studio.force_image.image is not before, "the force profile")
+            assert studio.force_image.image.shape[0] > 200
 
             export = tmp_path / "studio.toml"
             _text_input(page, "export to").fill(str(export))
