@@ -365,6 +365,10 @@ class Simulation:
         self._outputs.append(output)
         return output
 
+    def remove_output(self, output):
+        """Stop writing ``output`` (one ``add_output`` returned); its file keeps the frames written."""
+        self._outputs.remove(output)
+
     def add_callback(self, fn, every="frame", before_step=False):
         """Call ``fn(sim)`` on a schedule.
 

@@ -198,6 +198,26 @@ def vertex_speed(vertices, speed, cell):
     return speed[i, j, k].astype(np.float32)
 
 
+def speed_surface(indicator, speed, solid, domain, device=None):
+    """The free surface (``surface_mesh``) with the water's speed at its vertices (``vertex_speed``).
+
+    Args:
+        indicator: (nx, ny, nz) indicator, < 0 in water (NumPy or Warp).
+        speed: (nx, ny, nz) speed at cell centres (m/s), NaN off water.
+        solid: (nx, ny, nz) booleans, cell centres inside solids.
+        domain: the case's ``Domain``.
+        device: Warp device for the marching cubes (default as ``surface_mesh``).
+
+    Returns:
+        (vertices, triangles, vertex speeds).
+    """
+    verts, tris = surface_mesh(indicator, solid, domain.cell_size, domain.dimensions, device)
+    flat = verts.copy()
+    if domain.dimensions == 2:
+        flat[:, 1] = 0.0  # every slab vertex samples the one slice
+    return verts, tris, vertex_speed(flat, speed, domain.cell_size)
+
+
 # ---- the on_frame callbacks ------------------------------------------------------------------
 
 
@@ -227,14 +247,9 @@ class MeshExport:
         self.vmax = speed_scale(case)
 
     def __call__(self, sim):
-        dom = self.case.spec.domain
-        verts, tris = surface_mesh(sim.indicator(on_device=True), self.solid, dom.cell_size, dom.dimensions,
-                                   sim.device)  # fmt: skip
         u, v, w = sim.velocity()
-        flat = verts.copy()
-        if dom.dimensions == 2:
-            flat[:, 1] = 0.0  # every slab vertex samples the one slice
-        speed = vertex_speed(flat, np.sqrt(u * u + v * v + w * w), dom.cell_size)
+        verts, tris, speed = speed_surface(sim.indicator(on_device=True), np.sqrt(u * u + v * v + w * w), self.solid,
+                                           self.case.spec.domain, sim.device)  # fmt: skip
         vertex = {"x": verts[:, 0], "y": verts[:, 1], "z": verts[:, 2]}
         write_ply(self.folder / f"frame_{sim.frame_index:04d}.ply", _with_speed(vertex, speed, self.vmax), tris)
 
