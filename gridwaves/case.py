@@ -196,7 +196,7 @@ class WaveSpec(_Table):
     break_time: PositiveFloat | None = Field(None, description="time after start_time at which it breaks (s)")
     start_time: NonNegativeFloat = Field(0.0, description="when the wave's force starts (s)")
     direction: Annotated[float, Strict(), Field(ge=-360.0, le=360.0)] = Field(
-        0.0, description="theta, from +x towards +y (degrees, -360 to 360)")
+        0.0, description="theta, from +x towards +y (degrees); -360 to 360")
     origin: Point2 = Field((0.0, 0.0), description="(x0, y0) of the wave's frame (m)")
     crest_width: PositiveFloat | None = Field(None, description="lateral extent of the crest (m); default unlimited")
     crest_edge: NonNegativeFloat | None = Field(None, description="taper at each end of the crest (m); default d")

@@ -59,6 +59,15 @@ def describe_field(model, name):
     return (units[-1] if units else ""), allowed, meaning
 
 
+def _number_or_text(text):
+    """A number typed into a text control, as a number (the schema takes no numeric text);
+    anything else as typed, for the schema to name."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
 def _label(name, unit, allowed):
     """A control's label: the key, its unit and its bound, e.g. "height (m, > 0)"."""
     bound = allowed.split(";")[0]
@@ -199,6 +208,8 @@ class WavePanel:
                 value = value.strip()
                 if value == "" and name != "name":
                     continue
+                if name != "name":
+                    value = _number_or_text(value)
             elif isinstance(value, tuple):
                 value = [float(v) for v in value]
             out[name] = value

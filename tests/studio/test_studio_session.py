@@ -19,7 +19,7 @@ def test_each_wave_control_names_the_unit_and_range_of_its_schema_field():
     assert describe_field(WaveSpec, "height")[:2] == ("m", "> 0")
     assert describe_field(WaveSpec, "celerity")[:2] == ("m s-1", "any value; empty: the default")
     assert describe_field(WaveSpec, "start_time")[:2] == ("s", ">= 0")
-    assert describe_field(WaveSpec, "direction")[:2] == ("degrees", "any value")
+    assert describe_field(WaveSpec, "direction")[:2] == ("degrees", ">= -360, <= 360")
     assert describe_field(WaveSpec, "lambda_z")[0] == "s-2"
     assert describe_field(Curves, "height")[2] == "factor on H"
 
