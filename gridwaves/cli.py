@@ -114,6 +114,9 @@ def build_parser():
                    help="a running dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")  # fmt: skip
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local cluster size (default: one worker per GPU, else one per CPU core)")  # fmt: skip
+    p.add_argument("--gpus", default=None, metavar="all|N|LIST",
+                   help="local cluster: one worker per GPU, pinned to it: all, the first N, or a list such as 0,2 "
+                        "(default: every GPU found)")  # fmt: skip
     p.add_argument("--out", default=None, metavar="DIR", help="sweep folder (default: ./<sweep name>)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip

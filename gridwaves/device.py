@@ -96,14 +96,30 @@ def available_memory(device) -> int:
         return 0  # unknown: the check is skipped
 
 
+def memory_refusal(needed, free, where, what):
+    """The message refusing a run whose estimate does not fit, with both numbers; None when it fits.
+
+    Args:
+        needed: the estimate (bytes).
+        free: the memory it may use (bytes); 0 when unknown, which passes.
+        where: the device, for the message.
+        what: the run, for the message.
+    """
+    if free and needed > 0.9 * free:  # headroom for what the estimate does not count
+        return (f"{what} needs about {_size(needed)} on {where}, which has {_size(free)} free; "
+                "make domain.cell_size (or sph.spacing) larger, or use a bigger device")
+    return None
+
+
+def _size(n):
+    return f"{n / 2**30:.2f} GiB" if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
 def check_memory(needed, device, what):
     """Refuse a run whose estimate does not fit, with both numbers (exit status 2)."""
-    free = available_memory(device)
-    if free and needed > 0.9 * free:
-        raise UserError(
-            f"{what} needs about {needed / 2**30:.2f} GiB on {device_description(device)}, which has "
-            f"{free / 2**30:.2f} GiB free; make domain.cell_size (or sph.spacing) larger, or use a bigger device"
-        )
+    message = memory_refusal(needed, available_memory(device), device_description(device), what)
+    if message is not None:
+        raise UserError(message)
 
 
 def device_description(device) -> str:

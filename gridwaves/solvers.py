@@ -96,9 +96,16 @@ def make_solver(case, backend, device):
         if exc.name and exc.name.startswith(BACKENDS[backend]):
             raise NotAvailable(f"the {backend} backend is not part of this installation yet") from None
         raise
-    if hasattr(module, "estimate_memory"):
-        check_memory(module.estimate_memory(case), device, f"the {backend} backend for {case.name}")
+    needed = estimate_memory(case, backend)
+    if needed is not None:
+        check_memory(needed, device, f"the {backend} backend for {case.name}")
     return module.make_solver(case, device)
+
+
+def estimate_memory(case, backend):
+    """Device memory (bytes) the backend will allocate for ``case``, or None where it gives no estimate."""
+    estimate = getattr(importlib.import_module(BACKENDS[backend]), "estimate_memory", None)
+    return None if estimate is None else estimate(case)
 
 
 def backend_notes(case):

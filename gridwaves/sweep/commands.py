@@ -10,8 +10,9 @@ from ..errors import EXIT_OK
 
 
 def main_sweep(args):
-    """``gridwaves sweep SWEEP.toml [--scheduler ADDRESS] [--workers N] [--out DIR] [--set KEY=VALUE ...]``."""
+    """``gridwaves sweep SWEEP.toml [--scheduler ADDRESS] [--workers N] [--gpus all|N|LIST] [--out DIR] [--set ...]``."""
     from .runner import run_sweep
 
-    run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out, overrides=args.overrides)
+    run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out, overrides=args.overrides,
+              gpus=args.gpus)
     return EXIT_OK

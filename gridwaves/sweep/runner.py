@@ -6,10 +6,10 @@ waits for it. Why a process per member and not ``run_case`` in the worker itself
 
 - Warp is imported and initialised only in that process, with the environment the task
   gives it: ``WARP_CACHE_PATH`` (one kernel cache per worker, so workers that compile at
-  the same time never share a cache directory) and, on a local GPU cluster,
-  ``CUDA_VISIBLE_DEVICES`` (the worker's GPU, which Warp then calls cuda:0). The dask
-  worker never touches CUDA, so nothing depends on how dask starts its processes; the
-  local cluster spawns them anyway (no fork after CUDA initialisation).
+  the same time never share a cache directory) and the worker's ``CUDA_VISIBLE_DEVICES``
+  (its GPU, which Warp then calls cuda:0; see ``gpus``). The dask worker never touches
+  CUDA, so nothing depends on how dask starts its processes; the local cluster spawns
+  them anyway (no fork after CUDA initialisation).
 - A member that crashes the process (a segfault, a CUDA error that poisons the context,
   running out of memory) or runs past the sweep's timeout takes nothing down with it:
   the worker records it as failed and takes the next member.
@@ -40,6 +40,7 @@ from pathlib import Path
 from ..device import process_kernel_cache
 from ..errors import UserError
 from . import status as S
+from .gpus import pin_workers, probe_gpus, refusal, select_gpus
 from .spec import load_sweep
 from .summary import MEMBERS_DIR, SUMMARY_NAME, build_summary, member_paths, write_summary
 
@@ -77,9 +78,7 @@ def execute_member(task):
 
     Args:
         task: dict with ``id``, ``case``, ``output``, ``record``, ``log`` (paths),
-            ``backend``, ``device`` (or None), ``timeout`` (s or None), ``gpu_of_worker``
-            (worker name -> CUDA_VISIBLE_DEVICES entry, local GPU clusters only) and
-            ``parameters``.
+            ``backend``, ``device`` (or None), ``timeout`` (s or None) and ``parameters``.
 
     Returns:
         The record, as also written to ``task["record"]``. Never raises for a member
@@ -88,9 +87,6 @@ def execute_member(task):
     slot = _worker_slot()
     env = dict(os.environ)
     env["WARP_CACHE_PATH"] = str(worker_cache_dir(slot))
-    gpu_of_worker = task.get("gpu_of_worker")
-    if gpu_of_worker:
-        env["CUDA_VISIBLE_DEVICES"] = gpu_of_worker[slot]
     for name in ("output", "record"):
         Path(task[name]).unlink(missing_ok=True)  # a fresh start: the writer and the resume check see no old run
     record = None
@@ -125,24 +121,6 @@ def execute_member(task):
     return record
 
 
-def _visible_gpus():
-    """CUDA_VISIBLE_DEVICES entries of this machine's GPUs, found by Warp in a short-lived process.
-
-    The sweep's own process stays free of CUDA: it only schedules.
-    """
-    probe = "from gridwaves.device import init_warp; print(init_warp().get_cuda_device_count())"
-    env = dict(os.environ, WARP_CACHE_PATH=str(worker_cache_dir("probe")))
-    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
-    lines = proc.stdout.strip().splitlines()
-    if proc.returncode != 0 or not lines or not lines[-1].isdigit():
-        raise UserError(f"could not count this machine's GPUs with Warp (exit status {proc.returncode}: "
-                        f"{proc.stderr.strip()[-300:]}); set device = \"cpu\" in the sweep file to use the CPU")
-    count = int(lines[-1])
-    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
-    ids = [v.strip() for v in visible.split(",") if v.strip()] if visible else [str(i) for i in range(count)]
-    return ids[:count]
-
-
 def _cpu_count():
     try:
         return len(os.sched_getaffinity(0))
@@ -150,55 +128,94 @@ def _cpu_count():
         return os.cpu_count() or 1
 
 
-@contextlib.contextmanager
-def _cluster(spec, scheduler, workers):
-    """A dask client, the member device, the worker -> GPU map (local GPU clusters) and a description."""
-    from distributed import Client
+def _plural(n, word):
+    return f"{n} {word}{'s' if n != 1 else ''}"
 
-    if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise UserError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc}); start one "
-                            "with `dask scheduler` and workers with `dask worker ADDRESS --nthreads 1`, or leave "
-                            "--scheduler out for a local cluster") from None  # fmt: skip
-        try:
-            try:
-                client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
-            except TimeoutError:
-                raise UserError(f"--scheduler {scheduler}: the scheduler has no workers; start them with "
-                                f"`dask worker {scheduler} --nthreads 1` (one per GPU)") from None  # fmt: skip
-            device = {"auto": None, "cpu": "cpu", "cuda": "cuda"}[spec.device]
-            n = len(client.scheduler_info()["workers"])
-            yield client, device, None, f"the dask cluster at {scheduler} ({n} worker{'s' if n != 1 else ''})"
-        finally:
-            client.close()
-        return
 
-    import dask
-    from distributed import LocalCluster
+def _local_placement(spec, gpus, workers):
+    """The local cluster to start: worker name -> its GPU (None for CPU workers), the
+    members' device, and a description.
 
-    gpus = [] if spec.device == "cpu" else _visible_gpus()
-    if spec.device == "cuda" and not gpus:
+    Args:
+        spec: the ``SweepSpec`` (its ``device`` and ``workers_per_gpu``).
+        gpus: ``--gpus`` (``all``, a count or a list), or None for every GPU found.
+        workers: ``--workers``, or None (one per GPU times ``workers_per_gpu``, else one
+            per CPU core).
+    """
+    if spec.device == "cpu":
+        if gpus is not None:
+            raise UserError(f"--gpus {gpus}: sweep file {spec.path} says device = \"cpu\"; set device = "
+                            "\"cuda\" or \"auto\" there, or leave --gpus out")  # fmt: skip
+        found = []
+    else:
+        found = probe_gpus(worker_cache_dir("probe"))
+        if gpus is not None:
+            found = select_gpus(gpus, found)
+    if spec.device == "cuda" and not found:
         raise UserError(f"sweep file {spec.path}: device = \"cuda\" but Warp finds no CUDA device here; "
                         "use device = \"cpu\" or \"auto\"")  # fmt: skip
-    if gpus:
-        n = workers or len(gpus) * spec.workers_per_gpu
-        gpu_of_worker = {str(i): gpus[i % len(gpus)] for i in range(n)}
-        device, what = "cuda:0", f"{n} worker{'s' if n != 1 else ''} on {len(gpus)} GPU{'s' if len(gpus) != 1 else ''}"
-    else:
-        # Warp runs a CPU kernel on one thread, so one member per core
-        n = workers or _cpu_count()
-        gpu_of_worker, device, what = None, "cpu", f"{n} CPU worker{'s' if n != 1 else ''}"
+    if found:
+        pins = pin_workers(found, workers or len(found) * spec.workers_per_gpu)
+        return pins, "cuda:0", f"{_plural(len(pins), 'worker')} on {_plural(len(found), 'GPU')}"
+    # Warp runs a CPU kernel on one thread, so one member per core
+    n = workers or _cpu_count()
+    return {str(i): None for i in range(n)}, "cpu", _plural(n, "CPU worker")
+
+
+@contextlib.contextmanager
+def _local_cluster(pins):
+    """A client of a local cluster with one single-threaded worker per entry of ``pins``,
+    each with its GPU in ``CUDA_VISIBLE_DEVICES`` (see ``gpus``)."""
+    import dask
+    from distributed import Client, Nanny, Scheduler, SpecCluster
+
+    def worker(name, gpu):
+        env = {} if gpu is None else {"CUDA_VISIBLE_DEVICES": gpu.id}
+        return {"cls": Nanny, "options": {"name": name, "nthreads": 1, "memory_limit": 0, "env": env,
+                                          "silence_logs": logging.ERROR}}  # fmt: skip
+
+    specs = {name: worker(name, gpu) for name, gpu in pins.items()}
+    scheduler = {"cls": Scheduler, "options": {"host": "127.0.0.1", "port": 0, "dashboard_address": None}}
     # spawn, not fork: the safe way whatever the parent has initialised (dask's default, made explicit)
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               memory_limit=0, silence_logs=logging.ERROR)  # fmt: skip
+        cluster = SpecCluster(workers=specs, scheduler=scheduler, silence_logs=logging.ERROR)
     try:
         with Client(cluster) as client:
-            yield client, device, gpu_of_worker, f"a local cluster of {what}"
+            yield client
     finally:
         cluster.close()
+
+
+@contextlib.contextmanager
+def _remote_cluster(scheduler):
+    """A client of the dask scheduler at ``scheduler``, once it has a worker, and its description."""
+    from distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise UserError(f"--scheduler {scheduler}: cannot reach a dask scheduler there ({exc}); start one "
+                        "with `dask scheduler` and workers with `dask worker ADDRESS --nthreads 1`, or leave "
+                        "--scheduler out for a local cluster") from None  # fmt: skip
+    try:
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except TimeoutError:
+            raise UserError(f"--scheduler {scheduler}: the scheduler has no workers; start them with "
+                            f"`dask worker {scheduler} --nthreads 1` (one per GPU)") from None  # fmt: skip
+        n = len(client.scheduler_info()["workers"])
+        yield client, f"the dask cluster at {scheduler} ({_plural(n, 'worker')})"
+    finally:
+        client.close()
+
+
+def _refuse(member, files, why):
+    """The record of a member refused before it started."""
+    record = {"status": S.FAILED, "reason": why, "member": member.id, "backend": member.backend,
+              "parameters": member.parameters, "duration": member.case.spec.time.duration,
+              "command": _command(member, files)}  # fmt: skip
+    S.write_record(files["record"], record)
+    return record
 
 
 def _prepare_folder(out_dir, spec):
@@ -223,16 +240,15 @@ def _line(done, total, member, record):
     return f"[{done}/{total}] {record['status']:<9} {member.label}{took}{why}"
 
 
-def _run_members(client, todo, spec, out_dir, placement, records, summary_path, echo):
+def _run_members(client, todo, spec, out_dir, device, records, summary_path, echo):
     """Submit the members to run, record each as it ends and rewrite the summary after each."""
     from distributed import as_completed
 
-    device, gpu_of_worker = placement
     futures = {}
     for m in todo:
         files = member_paths(out_dir, m)
         task = {"id": m.id, "backend": m.backend, "device": device, "timeout": spec.timeout,
-                "gpu_of_worker": gpu_of_worker, "parameters": m.parameters, "duration": m.case.spec.time.duration,
+                "parameters": m.parameters, "duration": m.case.spec.time.duration,
                 "command": _command(m, files), **{k: str(v) for k, v in files.items()}}  # fmt: skip
         # a fresh key per submission: a long-lived scheduler must not answer with an old result
         key = f"gridwaves-member-{m.id}-{uuid.uuid4().hex[:8]}"
@@ -250,7 +266,7 @@ def _run_members(client, todo, spec, out_dir, placement, records, summary_path, 
         echo(_line(done, len(todo), m, record))
 
 
-def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=print):
+def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=None, echo=print):
     """Run a sweep file's members on dask.distributed and write its summary.
 
     Args:
@@ -260,6 +276,9 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
             ``workers_per_gpu``), or one per CPU core when there is no GPU or the file
             says device = "cpu".
         workers: worker count of the local cluster (not with ``scheduler``).
+        gpus: the local cluster's GPUs (``--gpus``): ``all``, a count ``N`` (the first
+            N) or a list ``0,2``; one worker each (times ``workers_per_gpu``), pinned to
+            it. None: every GPU found. Not with ``scheduler``.
         out: the sweep folder; default ``./<sweep name>``.
         overrides: ``KEY=VALUE`` texts added to the file's [set] (``--set``).
         echo: where progress lines go.
@@ -268,12 +287,16 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
         Path of the summary (``summary.nc`` in the sweep folder).
 
     Raises:
-        UserError: a bad sweep file, folder or worker count, or an unreachable scheduler.
+        UserError: a bad sweep file, folder, worker count or GPU choice, or an unreachable
+            scheduler.
     """
     spec = load_sweep(path, overrides)
     if workers is not None and scheduler is not None:
         raise UserError("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
                         "the members: give one or the other")  # fmt: skip
+    if gpus is not None and scheduler is not None:
+        raise UserError(f"--gpus {gpus} picks this machine's GPUs for a local cluster; with --scheduler each worker "
+                        "uses the GPU in its own CUDA_VISIBLE_DEVICES (docs/sweeps.md): give one or the other")
     if workers is not None and workers < 1:
         raise UserError(f"--workers {workers}: must be at least 1")
     out_dir = Path(out).resolve() if out is not None else Path.cwd() / spec.name
@@ -293,19 +316,35 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
     echo(f"sweep {spec.name}: {len(spec.members)} cells, {len(runs)} runs; "
          f"{len(runs) - len(todo)} finished before, {len(todo)} to run; folder {out_dir}")  # fmt: skip
 
+    refused = {}
+    if todo and scheduler is None:
+        pins, device, what = _local_placement(spec, gpus, workers)
+        pinned = {name: gpu for name, gpu in pins.items() if gpu is not None}
+        # a member too big for a worker's GPU is refused now, not after its process has started
+        refused = {m.id: why for m in todo if pinned and (why := refusal(m, pinned)) is not None}
+    run_now = [m for m in todo if m.id not in refused]
+
     with contextlib.ExitStack() as stack:
         # the cluster first: an unreachable scheduler is reported before anything is written
-        if todo:
-            client, device, gpu_of_worker, what = stack.enter_context(_cluster(spec, scheduler, workers))
+        if run_now and scheduler is not None:
+            client, what = stack.enter_context(_remote_cluster(scheduler))
+            device = {"auto": None, "cpu": "cpu", "cuda": "cuda"}[spec.device]
+        elif run_now:
+            client = stack.enter_context(_local_cluster(pins))
+            what = f"a local cluster of {what}"
         _prepare_folder(out_dir, spec)
         for m in runs:
             case_file, text = member_paths(out_dir, m)["case"], m.case.to_toml()
             if not case_file.is_file() or case_file.read_text() != text:
                 case_file.write_text(text)
+        for m in todo:
+            if m.id in refused:
+                records[m.id] = _refuse(m, member_paths(out_dir, m), refused[m.id])
+                echo(f"refused before it started: {m.label}: {refused[m.id]}")
         write_summary(build_summary(spec, records, out_dir), summary_path)
-        if todo:
+        if run_now:
             echo(f"running on {what}")
-            _run_members(client, todo, spec, out_dir, (device, gpu_of_worker), records, summary_path, echo)
+            _run_members(client, run_now, spec, out_dir, device, records, summary_path, echo)
 
     counts = {}
     for m in runs:

@@ -30,9 +30,9 @@ DEVICES = ("auto", "cpu", "cuda")
 TOP_KEYS = ("case", "name", "description", "backend", "device", "timeout", "workers_per_gpu", "set", "axis")
 AXIS_KEYS = ("key", "values", "name", "zip")
 # names the summary dataset uses for its own variables; an axis may not take them
-RESERVED_NAMES = ("status", "status_code", "reason", "member", "file", "device", "wall_clock", "simulated_time",
-                  "duration", "steps", "wall_per_simulated_second", "breaking_onset_time", "breaking_onset_x",
-                  "unstable_time")  # fmt: skip
+RESERVED_NAMES = ("status", "status_code", "reason", "member", "file", "device", "gpu", "worker", "host",
+                  "wall_clock", "simulated_time", "duration", "steps", "wall_per_simulated_second",
+                  "breaking_onset_time", "breaking_onset_x", "unstable_time")  # fmt: skip
 
 
 @dataclass(frozen=True)

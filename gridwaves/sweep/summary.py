@@ -8,7 +8,9 @@ axis sets; a zipped group has one more coordinate per key along it), and per mem
 - ``reason``: the instability's cause or the failure, empty otherwise;
 - ``member``, ``file``: the run's id and its NetCDF file, relative to the sweep folder
   (cells that differ only in a setting their backend ignores share one run);
-- ``device``, ``wall_clock`` (s), ``simulated_time`` (s, last frame), ``duration`` (s),
+- ``device`` (as Warp named it in the member's process), ``gpu`` (the
+  ``CUDA_VISIBLE_DEVICES`` its worker was pinned to, empty when none), ``worker`` and
+  ``host`` (where it ran), ``wall_clock`` (s), ``simulated_time`` (s, last frame), ``duration`` (s),
   ``steps``, ``wall_per_simulated_second``, ``breaking_onset_time`` (s),
   ``breaking_onset_x`` (m), ``unstable_time`` (s); NaN where they do not apply.
 """
@@ -28,6 +30,8 @@ from . import status as S
 SUMMARY_NAME = "summary.nc"
 MEMBERS_DIR = "members"
 
+# summary variable -> the status record's key it is read from
+TEXT_FROM_RECORD = {"device": "device", "gpu": "cuda_visible_devices", "worker": "worker", "host": "host"}
 NUMBERS = {  # summary variable -> (units, long name, how to read it from a record)
     "wall_clock": ("s", "wall-clock time of the run up to its last frame", lambda r: r.get("wall_clock")),
     "simulated_time": ("s", "simulated time of the last frame written", lambda r: r.get("simulated_time")),
@@ -65,7 +69,7 @@ def build_summary(spec, records, out_dir):
 
     dims = [a.name for a in spec.axes]
     shape = spec.shape
-    text = {name: np.full(shape, "", dtype=object) for name in ("status", "reason", "member", "file", "device")}
+    text = {name: np.full(shape, "", dtype=object) for name in (*TEXT_FROM_RECORD, "status", "reason", "member", "file")}
     numbers = {name: np.full(shape, np.nan) for name in NUMBERS}
     for m in spec.members:
         record = records.get(m.id) or {"status": S.PENDING}
@@ -73,7 +77,8 @@ def build_summary(spec, records, out_dir):
         text["reason"][m.index] = record.get("reason") or ""
         text["member"][m.index] = m.id
         text["file"][m.index] = str(member_paths(out_dir, m)["output"].relative_to(out_dir))
-        text["device"][m.index] = record.get("device") or ""
+        for name, key in TEXT_FROM_RECORD.items():
+            text[name][m.index] = record.get(key) or ""
         numbers["duration"][m.index] = m.case.spec.time.duration
         for name, (_, _, get) in NUMBERS.items():
             if name != "duration":
@@ -87,7 +92,10 @@ def build_summary(spec, records, out_dir):
         "reason": (dims, text["reason"], {"long_name": "cause of the instability or the failure"}),
         "member": (dims, text["member"], {"long_name": "member id: hash of the backend and the resolved case"}),
         "file": (dims, text["file"], {"long_name": "the member's output file, relative to the sweep folder"}),
-        "device": (dims, text["device"], {"long_name": "device the member ran on"}),
+        "device": (dims, text["device"], {"long_name": "device the member ran on, as its process named it"}),
+        "gpu": (dims, text["gpu"], {"long_name": "CUDA_VISIBLE_DEVICES of the member's worker (its GPU)"}),
+        "worker": (dims, text["worker"], {"long_name": "dask worker that ran the member"}),
+        "host": (dims, text["host"], {"long_name": "host that ran the member"}),
     }  # fmt: skip
     for name, (units, long_name, _) in NUMBERS.items():
         data[name] = (dims, numbers[name], {"units": units, "long_name": long_name})

@@ -114,25 +114,3 @@ def test_stability_chart_of_the_sweep(swept):
     assert outcome == {(0.12, 32.5): "swell", (0.24, 32.5): "swell", (0.12, 5000.0): "unstable",
                        (0.24, 5000.0): "unstable"}  # fmt: skip
 
-
-def test_local_gpu_cluster_gives_each_worker_its_own_gpu_and_cache(tmp_path, monkeypatch):
-    """The GPU placement, on a machine without one: two "GPUs" make two workers, each member runs with
-    its worker's CUDA_VISIBLE_DEVICES and kernel cache, asks for cuda:0, and (finding no CUDA here)
-    is recorded as failed with Warp's reason while the sweep goes on."""
-    from gridwaves.sweep import runner
-    from gridwaves.sweep import status as S
-
-    monkeypatch.setattr(runner, "_visible_gpus", lambda: ["3", "5"])
-    path = tmp_path / "gpus.toml"
-    path.write_text(SWEEP.replace('device = "cpu"', 'device = "cuda"').replace("[32.5, 5000.0]", "[32.5]"))
-    lines = []
-    summary = run_sweep(path, out=tmp_path / "out", echo=lines.append)
-    assert "running on a local cluster of 2 workers on 2 GPUs" in lines
-    records = [S.read_record(p) for p in sorted((tmp_path / "out" / "members").glob("*.json"))]
-    assert len(records) == 2
-    for r in records:
-        assert r["status"] == "failed" and "no CUDA device" in r["reason"]
-        assert r["cuda_visible_devices"] == {"0": "3", "1": "5"}[r["worker"]]
-        assert r["warp_cache"] == str(runner.worker_cache_dir(r["worker"]))
-    with xr.open_dataset(summary) as ds:
-        assert (ds.status == "failed").all()

@@ -117,7 +117,8 @@ def test_command_functions_pass_their_arguments_on(sweep, tmp_path):
     from gridwaves.sweep.commands import main_sweep
 
     with pytest.raises(UserError, match="--workers 0: must be at least 1"):
-        main_sweep(Namespace(sweep=str(sweep), scheduler=None, workers=0, out=str(tmp_path / "out"), overrides=[]))
+        main_sweep(Namespace(sweep=str(sweep), scheduler=None, workers=0, out=str(tmp_path / "out"), overrides=[],
+                             gpus=None))
     with pytest.raises(UserError, match="sweep folder .*nowhere not found"):
         draw_chart("stability", str(tmp_path / "nowhere"))
     with pytest.raises(UserError, match="has no summary.nc"):
