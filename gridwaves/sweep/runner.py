@@ -175,7 +175,9 @@ def _local_cluster(pins):
                                           "silence_logs": logging.ERROR}}  # fmt: skip
 
     specs = {name: worker(name, gpu) for name, gpu in pins.items()}
-    scheduler = {"cls": Scheduler, "options": {"host": "127.0.0.1", "port": 0, "dashboard_address": None}}
+    # no dashboard; its HTTP server (metrics) still starts, on any free port rather than 8787
+    scheduler = {"cls": Scheduler, "options": {"host": "127.0.0.1", "port": 0, "dashboard": False,
+                                               "dashboard_address": "127.0.0.1:0"}}  # fmt: skip
     # spawn, not fork: the safe way whatever the parent has initialised (dask's default, made explicit)
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
         cluster = SpecCluster(workers=specs, scheduler=scheduler, silence_logs=logging.ERROR)
