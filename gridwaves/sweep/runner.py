@@ -156,7 +156,8 @@ def _local_placement(spec, gpus, workers):
                         "use device = \"cpu\" or \"auto\"")  # fmt: skip
     if found:
         pins = pin_workers(found, workers or len(found) * spec.workers_per_gpu)
-        return pins, "cuda:0", f"{_plural(len(pins), 'worker')} on {_plural(len(found), 'GPU')}"
+        used = len({gpu.id for gpu in pins.values()})  # fewer than found where --workers is smaller
+        return pins, "cuda:0", f"{_plural(len(pins), 'worker')} on {_plural(used, 'GPU')}"
     # Warp runs a CPU kernel on one thread, so one member per core
     n = workers or _cpu_count()
     return {str(i): None for i in range(n)}, "cpu", _plural(n, "CPU worker")

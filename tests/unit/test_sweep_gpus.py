@@ -73,6 +73,7 @@ def test_each_worker_its_own_gpu_and_extra_workers_dealt_in_turn():
     ids = [g.id for g in pins.values()]
     assert ids.count("GPU-fake-a") == 3 and ids.count("GPU-fake-b") == 2
     assert len(set(pins)) == 5  # workers sharing a GPU keep names of their own
+    assert [g.id for g in G.pin_workers(FAKE, 2).values()] == ["GPU-fake-a", "GPU-fake-b"]  # --workers 2
 
 
 def test_refusal_counts_the_workers_sharing_a_gpu(tmp_path):

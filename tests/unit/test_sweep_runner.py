@@ -119,6 +119,9 @@ def test_command_functions_pass_their_arguments_on(sweep, tmp_path):
     with pytest.raises(UserError, match="--workers 0: must be at least 1"):
         main_sweep(Namespace(sweep=str(sweep), scheduler=None, workers=0, out=str(tmp_path / "out"), overrides=[],
                              gpus=None))
+    with pytest.raises(UserError, match="--gpus all picks this machine's GPUs"):
+        main_sweep(Namespace(sweep=str(sweep), scheduler="tcp://127.0.0.1:8786", workers=None,
+                             out=str(tmp_path / "out"), overrides=[], gpus="all"))
     with pytest.raises(UserError, match="sweep folder .*nowhere not found"):
         draw_chart("stability", str(tmp_path / "nowhere"))
     with pytest.raises(UserError, match="has no summary.nc"):
