@@ -121,6 +121,12 @@ def build_parser():
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
+    p = sub.add_parser("sweep-workers", help="start this host's dask workers for gridwaves sweep --scheduler, "
+                                             "one per GPU, each pinned to it (docs/sweeps.md)")  # fmt: skip
+    p.add_argument("address", metavar="ADDRESS", help="the dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--gpus", default="all", metavar="all|N|LIST",
+                   help="which GPUs: all (default), the first N, or a list such as 0,2")
+
     p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
     p.add_argument("chart", choices=CHARTS, help="which chart")
     p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
@@ -261,6 +267,12 @@ def cmd_sweep(args):
     return main_sweep(args)
 
 
+def cmd_sweep_workers(args):
+    from .sweep.commands import main_sweep_workers
+
+    return main_sweep_workers(args)
+
+
 def cmd_chart(args):
     from .charts import draw_chart
 
@@ -269,7 +281,7 @@ def cmd_chart(args):
     return EXIT_OK
 
 
-COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
+COMMANDS = {"sweep": cmd_sweep, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
 
 
 def main(argv=None):

@@ -5,7 +5,8 @@ environment (the dask Nanny sets it before the worker starts), and its member pr
 inherit it. Why the variable and not Warp's device choice (``--device cuda:N``): a
 member then sees one GPU only, as ``cuda:0``, so neither its kernels, its memory nor a
 CUDA context of its own can land on another card, and a worker on another host is
-pinned the same way by starting it with the variable set (docs/sweeps.md).
+pinned the same way by starting it with the variable set: ``gridwaves sweep-workers``
+(``start_pinned_workers``) does that for each GPU of its host (docs/sweeps.md).
 
 The sweep's own process never initialises CUDA: ``probe_gpus`` asks Warp in a
 short-lived child.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -140,3 +142,22 @@ def refusal(member, pins):
     gpu, sharing = min(per_gpu.items(), key=lambda item: item[0].free // item[1])
     where = f"GPU {gpu.id} ({gpu.name})" + (f" shared by {sharing} workers" if sharing > 1 else "")
     return memory_refusal(needed, gpu.free // sharing, where, f"the {member.backend} backend for this member")
+
+
+def start_pinned_workers(address, pins):
+    """Start one single-threaded ``dask worker`` per entry of ``pins``, connected to the
+    scheduler at ``address``, each with its GPU in ``CUDA_VISIBLE_DEVICES``.
+
+    The workers are named ``<host>-<pin name>`` (names are unique per scheduler).
+
+    Returns:
+        The worker processes (``subprocess.Popen``), running.
+    """
+    host = platform.node()
+    procs = []
+    for name, gpu in pins.items():
+        cmd = [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
+               "--name", f"{host}-{name}", "--no-dashboard"]  # fmt: skip
+        env = dict(os.environ, CUDA_VISIBLE_DEVICES=gpu.id)
+        procs.append(subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL))
+    return procs

@@ -124,3 +124,26 @@ def test_gpus_where_they_do_not_apply(tmp_path, monkeypatch, device, kw, words):
     with pytest.raises(UserError, match=re.escape(words)):
         runner.run_sweep(path, gpus="all", out=tmp_path / "out", echo=lambda line: None, **kw)
     assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+def test_sweep_workers_of_a_host_connect_one_per_gpu_each_pinned():
+    import os
+    import platform
+
+    from distributed import Client, LocalCluster
+
+    host = platform.node()
+    scheduler = LocalCluster(n_workers=0, processes=False, protocol="tcp://", dashboard_address=None)
+    with scheduler as cluster, Client(cluster) as client:
+        procs = G.start_pinned_workers(cluster.scheduler_address, G.pin_workers(FAKE[:2], 2))
+        try:
+            client.wait_for_workers(2, timeout=120)
+            seen = client.run(lambda: os.environ.get("CUDA_VISIBLE_DEVICES"))  # in each worker's own process
+            names = {address: w["name"] for address, w in client.scheduler_info()["workers"].items()}
+        finally:
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.wait(timeout=60)
+    assert {names[address]: gpu for address, gpu in seen.items()} == {
+        f"{host}-gpuGPU-fake-a": "GPU-fake-a", f"{host}-gpuGPU-fake-b": "GPU-fake-b"}
