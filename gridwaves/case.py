@@ -480,7 +480,7 @@ def load_case(path, overrides=()) -> Case:
     """Read, override and validate a case file.
 
     Args:
-        path: the TOML file.
+        path: the TOML file, or the name of a shipped case (``plunging_2d``).
         overrides: ``KEY=VALUE`` strings applied on top of the file, in order.
 
     Returns:
@@ -491,7 +491,13 @@ def load_case(path, overrides=()) -> Case:
     """
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"case file {path} not found" + ("" if path.suffix == ".toml" else " (case files end in .toml)"))
+        from .shipped import shipped_file, shipped_names
+
+        shipped = shipped_file("cases", str(path))
+        if shipped is None:
+            hint = "" if path.suffix == ".toml" else " (case files end in .toml)"
+            raise UserError(f"case file {path} not found{hint}; shipped cases, by name: {', '.join(shipped_names('cases'))}")
+        path = shipped
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
@@ -534,6 +540,16 @@ _TABLES = (
     ("[grid]", GridSettings, "FLIP/level-set backend settings"),
     ("[sph]", SphSettings, "SPH backend settings"),
 )
+
+
+def schema_json() -> dict:
+    """The case format as a JSON Schema (draft 2020-12), for editors that validate TOML or
+    JSON as it is typed (e.g. Taplo, VS Code). The checks across keys (a 3D domain needs a
+    width, boxes inside the domain, ...) are only in ``load_case``."""
+    schema = CaseSpec.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "gridwaves case file"
+    return schema
 
 
 def schema_markdown() -> str:

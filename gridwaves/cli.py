@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .logs import LOG, configure
+from .shipped import shipped_names
 
 BACKENDS = ("grid", "sph")
 
@@ -31,7 +32,7 @@ def _writable_output(path, what="--out"):
 
 
 def _case_args(p):
-    p.add_argument("case", help="case file (TOML), e.g. cases/plunging_2d.toml")
+    p.add_argument("case", help="case file (TOML), e.g. cases/plunging_2d.toml, or a shipped case's name (plunging_2d)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case value, e.g. --set domain.cell_size=0.02 --set wave.0.height=0.3")  # fmt: skip
 
@@ -42,9 +43,20 @@ def build_parser():
         description="Controllable swells and breaking waves: a FLIP/level-set grid solver and an SPH solver in Warp.",
     )
     parser.add_argument("--version", action="version", version=f"gridwaves {__version__}")
+    # every command takes -q / -v, after its name as users type them
+    chatter = argparse.ArgumentParser(add_help=False)
+    loud = chatter.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const="quiet", default="normal",
+                      help="only warnings and errors (no progress bar)")  # fmt: skip
+    loud.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const="verbose",
+                      help="debug lines as well")  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("run", help="simulate a case and write a NetCDF file")
+    def command(name, **kwargs):
+        return sub.add_parser(name, parents=[chatter], **kwargs)
+
+
+    p = command("run", help="simulate a case and write a NetCDF file")
     _case_args(p)
     p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver (default: grid)")
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
@@ -71,15 +83,15 @@ def build_parser():
     p.add_argument("--allow-cpu-fallback", action="store_true",
                    help="run on the CPU, saying so, when --device asks for a GPU and there is none")
 
-    p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
+    p = command("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
 
-    p = sub.add_parser("forces", help="draw a case's wave forces at one time (PNG)")
+    p = command("forces", help="draw a case's wave forces at one time (PNG)")
     _case_args(p)
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
 
-    p = sub.add_parser("bench", help="time a backend's phases on a device, print them and write JSON")
+    p = command("bench", help="time a backend's phases on a device, print them and write JSON")
     p.add_argument("--backend", choices=BACKENDS, default="grid")
     p.add_argument("--size", type=int, default=64, help="grid: cells per side (default 64)")
     p.add_argument("--dim", type=int, choices=(2, 3), default=3, help="grid: 2D or 3D (default 3)")
@@ -91,14 +103,14 @@ def build_parser():
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
     p.add_argument("--json", default=None, help="JSON file (default: bench_<backend>_<size>.json here)")
 
-    p = sub.add_parser("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
+    p = command("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
     p.add_argument("a", help="first output file (NetCDF)")
     p.add_argument("b", help="second output file (NetCDF), a run of the same case")
     p.add_argument("--out", required=True, help="folder for metrics.json, summary.md and the figures (created if missing)")
     p.add_argument("--allow-different-cases", action="store_true",
                    help="compare files whose cases differ beyond [grid] and [sph]")  # fmt: skip
 
-    p = sub.add_parser("sweep", help="run a parameter sweep on dask.distributed and write its summary (docs/sweeps.md)")
+    p = command("sweep", help="run a parameter sweep on dask.distributed and write its summary (docs/sweeps.md)")
     p.add_argument("sweep", help="sweep file (TOML), e.g. cases/sweeps/dam_break_resolution.toml")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a running dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")  # fmt: skip
@@ -108,18 +120,50 @@ def build_parser():
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
-    p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
+    p = command("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
     p.add_argument("chart", choices=("speed-accuracy", "stability"), help="which chart")
     p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
 
-    sub.add_parser("schema", help="print the case file format (markdown)")
+    p = command("schema", help="print the case file format (markdown, or JSON Schema with --json)")
+    p.add_argument("--json", action="store_true", help="JSON Schema (draft 2020-12) for editors' validation")
+
+    p = command("postprocess", help="run a shipped postprocess script by name, e.g. eta_xt FILE.nc")
+    p.add_argument("script", help=f"one of: {', '.join(shipped_names('postprocess'))}")
+    p.add_argument("script_args", nargs=argparse.REMAINDER, metavar="ARGS", help="the script's own arguments")
     return parser
 
 
 def cmd_schema(args):
-    from .case import schema_markdown
+    if args.json:
+        import json
 
-    print(schema_markdown())
+        from .case import schema_json
+
+        print(json.dumps(schema_json(), indent=2))
+    else:
+        from .case import schema_markdown
+
+        print(schema_markdown())
+    return EXIT_OK
+
+
+def cmd_postprocess(args):
+    import runpy
+
+    from .shipped import find_postprocess
+
+    script = find_postprocess(args.script)
+    argv = sys.argv
+    sys.argv = [str(script), *args.script_args]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:  # argparse's exit status, or a script's sys.exit("error: ...") on bad input
+        if isinstance(exc.code, str):
+            LOG.error(f"{args.script}: {exc.code}")
+            return EXIT_BAD_INPUT
+        return exc.code or EXIT_OK
+    finally:
+        sys.argv = argv
     return EXIT_OK
 
 
@@ -142,7 +186,7 @@ def cmd_forces(args):
         raise UserError(f"--time {t}: must be >= 0 s")
     out = _writable_output(args.out or f"{case.name}_forces.png")
     draw_forces(case, t, out)
-    print(f"wrote {out} (forces at t = {t:g} s)")
+    LOG.info(f"wrote {out} (forces at t = {t:g} s)")
     return EXIT_OK
 
 
@@ -166,12 +210,12 @@ def cmd_run(args):
                  preview_every=args.preview_every, export_mesh=args.export_mesh,
                  export_particles=args.export_particles, control=args.control,
                  checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
-                 max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
+                 max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback,
+                 progress=args.verbosity != "quiet")  # fmt: skip
     except Interrupted as exc:
         sets = "".join(f" --set {o}" for o in args.overrides)
-        print(f"gridwaves: {exc}; {out} holds every frame so far. Resume with:\n"
-              f"  gridwaves run {args.case} --backend {args.backend} --out {out} --resume {exc.checkpoint}{sets}",
-              file=sys.stderr)  # fmt: skip
+        LOG.warning(f"{exc}; {out} holds every frame so far. Resume with:\n"
+                    f"  gridwaves run {args.case} --backend {args.backend} --out {out} --resume {exc.checkpoint}{sets}")  # fmt: skip
         return EXIT_INTERRUPTED
     return EXIT_OK
 
@@ -202,11 +246,11 @@ def cmd_bench(args):
         label = str(args.particles)
         print(json.dumps(result, indent=2))
         if result["health"] is not None:
-            print(f"warning: the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
-                  "of a healthy run")  # fmt: skip
+            LOG.warning(f"the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
+                        "of a healthy run")  # fmt: skip
     out = _writable_output(args.json or f"bench_{args.backend}_{label}.json", "--json")
     out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    LOG.info(f"wrote {out}")
     return EXIT_OK
 
 
@@ -215,7 +259,7 @@ def cmd_compare(args):
 
     metrics = compare_files(args.a, args.b, args.out, allow_different_cases=args.allow_different_cases)
     print((Path(args.out) / "summary.md").read_text())
-    print(f"wrote {args.out}: metrics.json, summary.md, {', '.join(metrics['figures'])}")
+    LOG.info(f"wrote {args.out}: metrics.json, summary.md, {', '.join(metrics['figures'])}")
     return EXIT_OK
 
 
@@ -231,28 +275,26 @@ def cmd_chart(args):
     return main_chart(args)
 
 
-COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema}
+COMMANDS = {"sweep": cmd_sweep, "chart": cmd_chart, "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run,
+            "check": cmd_check, "forces": cmd_forces, "schema": cmd_schema, "postprocess": cmd_postprocess}
 
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    configure(args.verbosity)
     try:
         return COMMANDS[args.command](args)
     except UserError as exc:
-        print(f"gridwaves: error: {exc}", file=sys.stderr)
+        LOG.error(f"error: {exc}")
         return exc.exit_status
-    except SimulationUnstable as exc:
-        print(f"gridwaves: {exc}", file=sys.stderr)
-        return exc.exit_status
-    except NotAvailable as exc:
-        print(f"gridwaves: {exc}", file=sys.stderr)
+    except (SimulationUnstable, NotAvailable) as exc:
+        LOG.error(str(exc))
         return exc.exit_status
     except KeyboardInterrupt:
-        print("gridwaves: interrupted", file=sys.stderr)
+        LOG.error("interrupted")
         return EXIT_INTERRUPTED
     except Exception:
-        traceback.print_exc()
-        print("gridwaves: internal error (a bug in gridwaves; please report it with the lines above)", file=sys.stderr)
+        LOG.error("internal error (a bug in gridwaves; please report it with the traceback below)", exc_info=True)
         return EXIT_INTERNAL
 
 

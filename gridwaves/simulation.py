@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import NotAvailable, SimulationUnstable, UserError
+from .logs import LOG
 from .surface import Surface
 
 BACKENDS = {"grid": "gridwaves.grid", "sph": "gridwaves.sph"}
@@ -277,6 +278,8 @@ def run(solver, case, writer, progress=True, on_frame=None, before_step=None, re
         frame = Frame(loop["written"], solver.time, arrays, diag, solver, surface,
                       cache={} if particles is None else {"particles": particles})  # fmt: skip
         loop["written"] += 1
+        LOG.debug(f"frame {frame.index} at t = {solver.time:.6g} s, step {solver.step_index}, "
+                  f"water volume {diag.get('water_volume', math.nan):.6g}")  # fmt: skip
         for hook in frame_hooks:
             hook(solver, frame)
 
@@ -413,7 +416,7 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
                               warp_version=wp.config.version,
                               resume=None if loaded is None else loaded["meta"]["writer"])  # fmt: skip
         verb = "appending to" if loaded is not None else "writing"
-        print(f"gridwaves: {backend} backend on {device_description(dev)}, {verb} {out_path}")
+        LOG.info(f"{backend} backend on {device_description(dev)}, {verb} {out_path}")
         on_frame, before_step, notes = [], [], []
         preview = live = None
         if previews:
@@ -439,14 +442,14 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
             before_step.append(live)
             notes.append(f"watching {control} for wave changes")
         if notes:
-            print("gridwaves: " + "; ".join(notes))
+            LOG.info("; ".join(notes))
         stop = {"asked": False}
 
         def ask_to_stop(signum, frame):
             # the first Ctrl-C finishes the frame and checkpoints; a second one stops at once
             stop["asked"] = True
             signal.signal(signal.SIGINT, signal.default_int_handler)
-            print("\ngridwaves: stopping after this frame (Ctrl-C again to stop at once)", flush=True)
+            LOG.warning("stopping after this frame (Ctrl-C again to stop at once)")
 
         recovery = Recovery(checkpoint=checkpoint_path(out_path), every=checkpoint_every, on_unstable=on_unstable,
                             max_retries=max_retries, stop_requested=lambda: stop["asked"], resume=loaded,
@@ -462,12 +465,11 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
             # what a run leaves is worth keeping when it stops early: the animation of the
             # frames so far, and the changes made to it
             if preview is not None and (movie := preview.close()) is not None:
-                print(f"gridwaves: wrote {movie}")
+                LOG.info(f"wrote {movie}")
             if live is not None:
-                print(f"gridwaves: wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
-                      f"({len(live.changes)} change(s))")  # fmt: skip
+                LOG.info(f"wrote {live.write_replay(sibling(out_path, '_replay.toml'))} ({len(live.changes)} change(s))")
             signal.signal(signal.SIGINT, previous)
-    print(f"gridwaves: done, {solver.step_index} steps, wrote {out_path}")
+    LOG.info(f"done, {solver.step_index} steps, wrote {out_path}")
     return solver
 
 
@@ -480,5 +482,5 @@ def _pick_device(name, allow_cpu_fallback):
     except UserError:
         if not (allow_cpu_fallback and name is not None and name.startswith("cuda")):
             raise
-        print(f"gridwaves: no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
+        LOG.info(f"no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
         return resolve_device("cpu")

@@ -38,6 +38,7 @@ import uuid
 from pathlib import Path
 
 from ..device import process_kernel_cache
+from ..logs import LOG
 from ..errors import UserError
 from . import status as S
 from .spec import load_sweep
@@ -192,7 +193,8 @@ def _cluster(spec, scheduler, workers):
         gpu_of_worker, device, what = None, "cpu", f"{n} CPU worker{'s' if n != 1 else ''}"
     # spawn, not fork: the safe way whatever the parent has initialised (dask's default, made explicit)
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        # the dashboard on dask's usual port (the next free one when taken): run_sweep prints its address
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":8787",
                                memory_limit=0, silence_logs=logging.ERROR)  # fmt: skip
     try:
         with Client(cluster) as client:
@@ -250,7 +252,7 @@ def _run_members(client, todo, spec, out_dir, placement, records, summary_path, 
         echo(_line(done, len(todo), m, record))
 
 
-def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=print):
+def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=None):
     """Run a sweep file's members on dask.distributed and write its summary.
 
     Args:
@@ -262,7 +264,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
         workers: worker count of the local cluster (not with ``scheduler``).
         out: the sweep folder; default ``./<sweep name>``.
         overrides: ``KEY=VALUE`` texts added to the file's [set] (``--set``).
-        echo: where progress lines go.
+        echo: where progress lines go (default: the ``gridwaves`` logger, at INFO).
 
     Returns:
         Path of the summary (``summary.nc`` in the sweep folder).
@@ -270,6 +272,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
     Raises:
         UserError: a bad sweep file, folder or worker count, or an unreachable scheduler.
     """
+    echo = echo or LOG.info
     spec = load_sweep(path, overrides)
     if workers is not None and scheduler is not None:
         raise UserError("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
@@ -305,6 +308,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), echo=p
         write_summary(build_summary(spec, records, out_dir), summary_path)
         if todo:
             echo(f"running on {what}")
+            echo(f"dask dashboard: {client.dashboard_link}")
             _run_members(client, todo, spec, out_dir, (device, gpu_of_worker), records, summary_path, echo)
 
     counts = {}

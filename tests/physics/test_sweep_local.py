@@ -6,6 +6,8 @@ sweep must finish, record those two as unstable with the solver's cause, and on 
 run compute nothing again, except a member whose file no longer reaches the duration.
 """
 
+import urllib.request
+
 import pandas as pd
 import pytest
 import xarray as xr
@@ -47,8 +49,16 @@ def swept(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
     path = d / "tiny.toml"
     path.write_text(SWEEP)
-    lines = []
-    summary = run_sweep(path, workers=2, out=d / "out", echo=lines.append)
+    lines, dashboard = [], {}
+
+    def echo(line):
+        lines.append(line)
+        if line.startswith("dask dashboard: "):  # while the cluster runs, its dashboard answers
+            with urllib.request.urlopen(line.split(": ", 1)[1], timeout=10) as reply:
+                dashboard["status"] = reply.status
+
+    summary = run_sweep(path, workers=2, out=d / "out", echo=echo)
+    assert dashboard == {"status": 200}
     return path, d / "out", summary, lines
 
 
