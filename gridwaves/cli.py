@@ -15,6 +15,7 @@ from .logs import LOG, configure
 from .shipped import shipped_names
 
 BACKENDS = ("grid", "sph")
+EXPORTS = ("usd", "vdb")
 
 
 def _writable_output(path, what="--out"):
@@ -69,6 +70,9 @@ def build_parser():
                    help="write the free surface of every frame as a PLY mesh in <out stem>_mesh/")
     p.add_argument("--export-particles", action="store_true",
                    help="write the particles of every frame as PLY in <out stem>_particles/")
+    p.add_argument("--export", action="append", choices=EXPORTS, default=[],
+                   help="render caches, written as frames come: usd (one animated stage <out stem>.usdc: surface "
+                        "with velocities, particles, solids), vdb (<out stem>_vdb/: the level set as NanoVDB)")  # fmt: skip
     p.add_argument("--control", default=None, metavar="FILE",
                    help="live control: re-read the [[wave]] tables of FILE whenever it changes and use them from "
                         "the next step (created from the case when missing); writes <out stem>_replay.toml")  # fmt: skip
@@ -211,7 +215,7 @@ def cmd_run(args):
                  export_particles=args.export_particles, control=args.control,
                  checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
                  max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback,
-                 progress=args.verbosity != "quiet")  # fmt: skip
+                 progress=args.verbosity != "quiet", exports=args.export)  # fmt: skip
     except Interrupted as exc:
         sets = "".join(f" --set {o}" for o in args.overrides)
         LOG.warning(f"{exc}; {out} holds every frame so far. Resume with:\n"

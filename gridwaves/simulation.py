@@ -15,7 +15,8 @@ object with this interface (the loop knows nothing else about it):
     pressure() -> array       (nx, ny, nz), Pa: the mean over the steps since start_frame(),
                               weighted by their lengths
     start_frame()             begin the next frame's means (after each frame is written)
-    particles() -> dict       "position", "velocity": (N, 3) arrays
+    particles() -> dict       "position", "velocity": (N, 3) arrays; "id" (N,) where the
+                              backend keeps each particle's identity through the run
     diagnostics() -> dict     water_volume, kinetic_energy, max_speed, particle_count, density_error
     waves                     the resolved Wave objects in use (gridwaves.waves.Wave)
     set_waves(waves)          replace them from the next step (live control)
@@ -360,7 +361,7 @@ def sibling(out_path, suffix):
 
 def run_case(case, backend, device=None, out_path=None, progress=True, previews=False, preview_every=None,
              export_mesh=False, export_particles=False, control=None, checkpoint_every=0, resume=None,
-             on_unstable="stop", max_retries=3, allow_cpu_fallback=False):  # fmt: skip
+             on_unstable="stop", max_retries=3, allow_cpu_fallback=False, exports=()):  # fmt: skip
     """Build the solver and writer for ``case`` and run it (the ``gridwaves run`` command).
 
     Everything but the output file goes next to it, named after its stem.
@@ -385,6 +386,9 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
         on_unstable: "stop" or "retry" (from the last frame with half the step, up to
             ``max_retries`` times in a row).
         allow_cpu_fallback: run on the CPU, saying so, when a GPU was asked for and there is none.
+        exports: render caches to write as frames come: "usd" (``<stem>.usdc``, one animated
+            stage: surface, particles, solids), "vdb" (``<stem>_vdb/frame_NNNN.nvdb``, the
+            indicator as a NanoVDB level set); see docs/rendering.md.
 
     Returns:
         The solver, in its final state.
@@ -435,6 +439,11 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
 
             on_frame.append(ParticleExport(case, sibling(out_path, "_particles")))
             notes.append(f"particles in {sibling(out_path, '_particles')}")
+        if "usd" in exports:
+            from .output.usd import UsdExport
+
+            on_frame.append(UsdExport(case, sibling(out_path, ".usdc"), backend))
+            notes.append(f"a USD stage {sibling(out_path, '.usdc')}")
         if control is not None:
             from .control import LiveControl
 

@@ -177,6 +177,23 @@ def surface_mesh(indicator, solid, cell, dimensions, device=None):
     return verts.numpy().reshape(-1, 3), tris.numpy().reshape(-1, 3)
 
 
+def nearest_wet_cells(vertices, wet, cell):
+    """For each mesh vertex, the (i, j, k) index arrays of the nearest water cell.
+
+    Args:
+        vertices: (n, 3) positions (m); a 2D case's extruded y must be flattened to 0.
+        wet: (nx, ny, nz) booleans, True in water cells (at least one).
+        cell: cell size (m).
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    # for every cell, the index of the nearest wet cell
+    nearest = distance_transform_edt(~wet, return_distances=False, return_indices=True)
+    shape = np.array(wet.shape)
+    ijk = np.clip(np.floor(vertices / cell).astype(int), 0, shape - 1)
+    return tuple(nearest[a][ijk[:, 0], ijk[:, 1], ijk[:, 2]] for a in range(3))
+
+
 def vertex_speed(vertices, speed, cell):
     """Speed (m/s) at mesh vertices: that of the nearest water cell.
 
@@ -185,17 +202,10 @@ def vertex_speed(vertices, speed, cell):
         speed: (nx, ny, nz) speed at cell centres, NaN off water.
         cell: cell size (m).
     """
-    from scipy.ndimage import distance_transform_edt
-
     wet = np.isfinite(speed)
     if not wet.any():
         return np.zeros(len(vertices), dtype=np.float32)
-    # for every cell, the index of the nearest wet cell
-    nearest = distance_transform_edt(~wet, return_distances=False, return_indices=True)
-    shape = np.array(speed.shape)
-    ijk = np.clip(np.floor(vertices / cell).astype(int), 0, shape - 1)
-    i, j, k = (nearest[a][ijk[:, 0], ijk[:, 1], ijk[:, 2]] for a in range(3))
-    return speed[i, j, k].astype(np.float32)
+    return speed[nearest_wet_cells(vertices, wet, cell)].astype(np.float32)
 
 
 # ---- the on_frame callbacks ------------------------------------------------------------------

@@ -441,9 +441,11 @@ class SphSolver:
         self._pressure_elapsed = 0.0
 
     def particles(self):
-        """Positions and velocities, (N, 3) in the particles' initial order."""
-        order = np.argsort(self.fluid.ident.numpy())
-        return {"position": self.fluid.x.numpy()[order], "velocity": self.fluid.v.numpy()[order]}
+        """Positions and velocities, (N, 3) in the particles' initial order, and their
+        persistent ids (N,): a particle keeps its id for the whole run."""
+        ident = self.fluid.ident.numpy()
+        order = np.argsort(ident)
+        return {"position": self.fluid.x.numpy()[order], "velocity": self.fluid.v.numpy()[order], "id": ident[order]}
 
     def particle_pressure(self):
         """Mean pressure (Pa) of each particle over the frame's steps, in the particles' initial order."""

@@ -1,0 +1,79 @@
+"""``gridwaves run --export usd``: one animated USD stage, opened with pxr (usd-core)."""
+
+import numpy as np
+import pytest
+import xarray as xr
+from pxr import Usd, UsdGeom
+
+from gridwaves.cli import main
+
+
+def run(tmp_path, case, backend, *sets):
+    out = tmp_path / f"{case}_{backend}.nc"
+    args = ["run", case, "--backend", backend, "--device", "cpu", "--out", str(out), "--no-preview", "-q",
+            "--export", "usd", *(a for s in sets for a in ("--set", s))]  # fmt: skip
+    assert main(args) == 0
+    return xr.open_dataset(out), Usd.Stage.Open(str(out.with_suffix(".usdc")))
+
+
+def samples(attr):
+    return [float(t) for t in attr.GetTimeSamples()]
+
+
+def check_stage(ds, stage, interval):
+    frames = ds.sizes["time"]
+    assert stage.GetFramesPerSecond() == pytest.approx(1.0 / interval)
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z and UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetEndTimeCode() == frames - 1
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/root/surface"))
+    for attr in (mesh.GetPointsAttr(), mesh.GetVelocitiesAttr(), mesh.GetFaceVertexIndicesAttr()):
+        assert samples(attr) == list(range(frames))  # one sample per frame of the NetCDF file
+    for k in range(frames):
+        points, vel = np.array(mesh.GetPointsAttr().Get(k)), np.array(mesh.GetVelocitiesAttr().Get(k))
+        colours = np.array(mesh.GetDisplayColorAttr().Get(k))
+        assert len(points) > 100 and vel.shape == points.shape == colours.shape
+        assert np.all(np.isfinite(vel)) and np.linalg.norm(vel, axis=1).max() <= float(ds.max_speed[k]) + 1e-5
+        assert colours.min() >= 0.0 and colours.max() <= 1.0  # 0-1 floats, as renderers read them
+    # at t = 0 the surface is the still water: its top at the still-water level, to a tenth of a cell
+    top = np.array(mesh.GetPointsAttr().Get(0))[:, 2].max()
+    assert abs(top - float(ds.attrs["still_water_level"])) < 0.1 * float(ds.x[1] - ds.x[0])
+    return mesh
+
+
+def test_2d_grid_run(tmp_path):
+    ds, stage = run(tmp_path, "plunging_2d", "grid", "domain.cell_size=0.04", "time.duration=0.3",
+                    "output.interval=0.1")  # fmt: skip
+    check_stage(ds, stage, 0.1)
+    # the wave force has set the water moving by the last frame: motion blur has something to blur
+    last = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/root/surface")).GetVelocitiesAttr().Get(3))
+    assert np.linalg.norm(last, axis=1).max() > 0.05
+    points = UsdGeom.Points(stage.GetPrimAtPath("/root/particles"))
+    assert samples(points.GetPointsAttr()) == [0.0, 1.0, 2.0, 3.0]
+    assert len(points.GetPointsAttr().Get(3)) == int(ds.particle_count[3])
+    assert not points.GetIdsAttr().HasAuthoredValue()  # the grid's FLIP particles have no lasting identity
+    bed = UsdGeom.Mesh(stage.GetPrimAtPath("/root/bed"))
+    assert np.array(bed.GetPointsAttr().Get(0))[:, 0].max() == pytest.approx(6.0)
+
+
+def test_3d_sph_run_with_blocks(tmp_path):
+    ds, stage = run(tmp_path, "blocks_3d", "sph", "domain.cell_size=0.1", "time.duration=0.2",
+                    "output.interval=0.1", "time.max_dt=0.01")  # fmt: skip
+    check_stage(ds, stage, 0.1)
+    points = UsdGeom.Points(stage.GetPrimAtPath("/root/particles"))
+    assert samples(points.GetIdsAttr()) == [0.0, 1.0, 2.0]
+    by_id = []
+    for k in range(3):
+        ids, x = np.array(points.GetIdsAttr().Get(k)), np.array(points.GetPointsAttr().Get(k))
+        v = np.array(points.GetVelocitiesAttr().Get(k))
+        assert len(ids) == len(x) == len(v) == int(ds.particle_count[k]) and len(np.unique(ids)) == len(ids)
+        by_id.append(x[np.argsort(ids)])
+    # ids are persistent: each particle moves less between frames than the fastest speed allows
+    for a, b, k in ((by_id[0], by_id[1], 1), (by_id[1], by_id[2], 2)):
+        step = np.linalg.norm(b - a, axis=1)
+        assert step.max() <= float(max(ds.max_speed[k - 1], ds.max_speed[k])) * 0.1 + 1e-4
+    # the three blocks, as cubes where the case puts them
+    cube = UsdGeom.Cube(stage.GetPrimAtPath("/root/block_0"))
+    box = cube.ComputeWorldBound(0, UsdGeom.Tokens.default_).ComputeAlignedRange()
+    np.testing.assert_allclose(box.GetMin(), [2.6, 0.3, 0.0], atol=1e-6)
+    np.testing.assert_allclose(box.GetMax(), [2.9, 0.8, 0.45], atol=1e-6)
+    assert stage.GetPrimAtPath("/root/block_2").IsValid()
