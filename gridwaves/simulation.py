@@ -444,6 +444,11 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
 
             on_frame.append(UsdExport(case, sibling(out_path, ".usdc"), backend))
             notes.append(f"a USD stage {sibling(out_path, '.usdc')}")
+        if "vdb" in exports:
+            from .output.vdb import VdbExport
+
+            on_frame.append(VdbExport(case, sibling(out_path, "_vdb")))
+            notes.append(f"NanoVDB volumes in {sibling(out_path, '_vdb')}")
         if control is not None:
             from .control import LiveControl
 
