@@ -8,6 +8,7 @@ DataArrays along its time, each with a ``t`` coordinate in seconds:
 - ``breaking_onset``: the first frame with overturned columns (surface_crossings >= 3
   over water on the floor), as a ``BreakingOnset``;
 - ``dam_break_front``: the surge front along the floor;
+- ``spectrum``: the Welch spectrum of eta at a gauge, with Hs, Tp and the mean periods;
 - ``rms_difference``, ``max_abs_difference``, ``at_times``, ``regrid_to_coarser``: two
   files against each other;
 - ``compare_files``: everything above for two runs of one case, with figures
@@ -24,10 +25,11 @@ from .crest import celerity, crest_height, crest_path
 from .dataset import along_wave, case_of, open_output, particle_frame, seconds, wave_of, with_seconds
 from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
 from .events import BreakingOnset, breaking_onset, dam_break_front, floor_wet
+from .spectra import gauge_record, spectrum
 
 __all__ = [
     "BreakingOnset", "along_wave", "at_times", "breaking_onset", "case_differences", "case_of", "celerity",
     "common_times", "compare_files", "crest_height", "crest_path", "dam_break_front", "floor_wet",
-    "max_abs_difference", "open_output", "particle_frame", "regrid_to_coarser", "rms_difference", "seconds",
-    "wave_of", "with_seconds",
+    "gauge_record", "max_abs_difference", "open_output", "particle_frame", "regrid_to_coarser", "rms_difference",
+    "seconds", "spectrum", "wave_of", "with_seconds",
 ]  # fmt: skip

@@ -8,6 +8,7 @@
     ds.gridwaves.crest_path("plunger").plot(x="t")
     ds.gridwaves.celerity().item()           # m/s
     ds.gridwaves.breaking_onset()            # BreakingOnset(time=..., x=..., y=..., columns=...)
+    ds.gridwaves.spectrum("gauge0").Hs.item()  # m, from the Welch spectrum at a gauge
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from functools import cached_property
 import xarray as xr
 
 from ..waves import load_waves
-from . import crest, dataset, events
+from . import crest, dataset, events, spectra
 
 
 @xr.register_dataset_accessor("gridwaves")
@@ -70,3 +71,7 @@ class GridwavesAccessor:
     def particles(self, frame):
         """The particles of one frame; see ``gridwaves.analysis.particle_frame``."""
         return dataset.particle_frame(self._ds, frame)
+
+    def spectrum(self, gauge=0, **kwargs):
+        """Welch spectrum of eta at a gauge with Hs, Tp, Tm01, Tm02; see ``gridwaves.analysis.spectrum``."""
+        return spectra.spectrum(self._ds, gauge, **kwargs)
