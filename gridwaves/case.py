@@ -130,6 +130,16 @@ class Box(_Table):
         return self
 
 
+class Obstacle(_Table):
+    """A solid from a closed triangle mesh (STL, OBJ, PLY or any format trimesh reads), placed
+    by ``scale`` then ``translate``; a 2D case uses its section by the plane y = ``slice_y``."""
+
+    mesh: str = Field(description="mesh file; a relative path is relative to the case file's folder")
+    scale: PositiveFloat = Field(1.0, description="factor from the file's units to m")
+    translate: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = Field((0.0, 0.0, 0.0), description="(x, y, z) offset (m), after scaling")
+    slice_y: FiniteFloat = Field(0.0, description="2D cases: the plane y = slice_y (m, in the mesh's placed frame) that cuts it")
+
+
 class Sponge(_Table):
     """An absorbing zone lining one wall: velocity relaxes to rest at a rate that
     rises from 0 at the zone's inner edge to ``rate`` at the wall (quadratically)."""
@@ -275,6 +285,7 @@ class CaseSpec(_Table):
     water: Water = Field(description="still water and fluid properties")
     bed: Bed = Field(Bed(), description="bathymetry; flat at z = 0 by default")
     block: tuple[Box, ...] = Field((), description="static solid boxes")
+    obstacle: tuple[Obstacle, ...] = Field((), description="static solids from mesh files")
     column: tuple[Box, ...] = Field((), description="extra boxes of water at t = 0 (a dam break)")
     solitary: tuple[Solitary, ...] = Field((), description="solitary waves at t = 0")
     sponge: tuple[Sponge, ...] = Field((), description="absorbing zones along walls")
@@ -507,8 +518,26 @@ def load_case(path, overrides=()) -> Case:
     for text in overrides:
         key_path, value = parse_override(text)
         apply_override(raw, key_path, value, text)
+    _resolve_files(raw, path.parent)
     spec = validate_raw(raw, str(path))
+    _check_files(spec, path)
     return Case(spec, path, raw)
+
+
+def _resolve_files(raw, folder):
+    """Mesh paths relative to the case file's folder made absolute, so that the resolved case
+    (in an output file, a sweep member) names the same files from anywhere."""
+    for entry in raw.get("obstacle", []) if isinstance(raw.get("obstacle"), list) else []:
+        if isinstance(entry, dict) and isinstance(entry.get("mesh"), str):
+            entry["mesh"] = str((folder / entry["mesh"]).resolve())
+
+
+def _check_files(spec, path):
+    """Every mesh file loads as a closed mesh (a run needs them; a case read back from an output file does not)."""
+    from .obstacles import load_triangles
+
+    for i, obstacle in enumerate(spec.obstacle):
+        load_triangles(obstacle.mesh, obstacle.scale, obstacle.translate, f"case file {path}: obstacle[{i}].mesh")
 
 
 def case_from_toml(text: str, source="<embedded case>") -> Case:
@@ -531,6 +560,7 @@ _TABLES = (
     ("[water]", Water, "still water and fluid properties"),
     ("[bed]", Bed, "bathymetry"),
     ("[[block]] and [[column]]", Box, "solid blocks; water boxes at t = 0"),
+    ("[[obstacle]]", Obstacle, "solids from mesh files"),
     ("[[sponge]]", Sponge, "absorbing zones"),
     ("[[solitary]]", Solitary, "solitary waves at t = 0"),
     ("[[wave]]", WaveSpec, "the wave force model, one table per wave"),

@@ -1,4 +1,4 @@
-"""Scene geometry shared by both backends: solids (bed and blocks) and the water at t = 0.
+"""Scene geometry shared by both backends: solids (bed, blocks, mesh obstacles) and the water at t = 0.
 
 Everything here is NumPy on the host and runs once per case; the solvers turn it
 into their own device data (face fractions on the grid, boundary particles in SPH).
@@ -51,11 +51,16 @@ def box_distance(box, coords):
 
 
 def solid_distance(case, x, y, z):
-    """Signed distance (m) to the case's solids (bed and blocks), negative inside."""
+    """Signed distance (m) to the case's solids (bed, blocks and mesh obstacles), negative inside."""
     d = bed_distance(case, x, z)
     coords = [x, z] if case.spec.domain.dimensions == 2 else [x, y, z]
     for box in case.spec.block:
         d = np.minimum(d, box_distance(box, coords))
+    if case.spec.obstacle:
+        from .obstacles import obstacle_distance
+
+        for obstacle in case.spec.obstacle:
+            d = np.minimum(d, obstacle_distance(obstacle, x, y, z, case.spec.domain.dimensions))
     return d
 
 

@@ -1,4 +1,4 @@
-"""Boundary particles for the solids: the domain box, the bed and the static blocks.
+"""Boundary particles for the solids: the domain box, the bed, the static blocks and mesh obstacles.
 
 Interaction (Akinci et al. 2012, "Versatile rigid-fluid coupling for incompressible
 SPH", ACM TOG 31(4)): a boundary sample b adds Psi_b = rho0 V_b to the density of the
@@ -16,7 +16,9 @@ spacing), as many as fill the kernel support R of a fluid particle touching the 
 - a block is sampled on its own lattice, stretched to fit its faces exactly;
 - the bed polyline z_b(x) (uniform across y) is sampled along each segment's inward
   normal at arc-length spacing about s, with arcs around the vertices where the solid is
-  convex, and only where the bed rises above the domain floor.
+  convex, and only where the bed rises above the domain floor;
+- a mesh obstacle is filled with the fluid's lattice as deep as the layers, inside its
+  surface (its signed distance from ``gridwaves.obstacles``).
 
 Volumes: samples on a lattice (the wall ring, a block) carry the volume of their lattice
 cell, V0 for the ring (the fluid's own volume) and V0 (cell / s^d) for a stretched block
@@ -166,12 +168,38 @@ def bed_samples(case, spacing, depths):
     return xz[keep]
 
 
+def obstacle_samples(case, obstacle, spacing, depths):
+    """Samples filling the shell of a mesh obstacle as deep as the layers: the fluid's lattice
+    points inside it within ``len(depths)`` spacings of its surface ((x, z) in 2D)."""
+    from ..obstacles import load_triangles, obstacle_distance
+
+    dom = case.spec.domain
+    verts, _ = load_triangles(obstacle.mesh, obstacle.scale, obstacle.translate)
+    three_d = dom.dimensions == 3
+    extents = (dom.length, dom.width, dom.height) if three_d else (dom.length, dom.height)
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    if not three_d:
+        lo, hi = lo[[0, 2]], hi[[0, 2]]
+    axes = []
+    for a, b, top in zip(lo, hi, extents):  # the lattice (i + 1/2) s of the fluid, within the domain
+        i = np.arange(max(0, math.floor(a / spacing - 0.5)), min(math.ceil(b / spacing + 0.5), round(top / spacing)))
+        axes.append((i + 0.5) * spacing)
+    pts = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    if not len(pts):
+        return pts
+    if three_d:
+        d = obstacle_distance(obstacle, pts[:, 0], pts[:, 1], pts[:, 2], 3)
+    else:
+        d = obstacle_distance(obstacle, pts[:, 0], 0.0, pts[:, 1], 2)
+    return pts[(d < 0.0) & (d > -len(depths) * spacing)]
+
+
 def sample_solids(case, spacing):
     """Every boundary sample of the case.
 
     Returns:
         (points, scale): (n, 3) positions (y = 0 in 2D) and (n,) volume scales, the
-        lattice cell volume in units of s^d, or CORRECTED for the bed samples.
+        lattice cell volume in units of s^d, or CORRECTED for the bed and obstacle samples.
     """
     dom = case.spec.domain
     three_d = dom.dimensions == 3
@@ -184,6 +212,8 @@ def sample_solids(case, spacing):
         ys = (np.arange(int(math.floor(dom.width / spacing + 1e-6))) + 0.5) * spacing
         bed = np.stack([np.repeat(bed[:, 0], len(ys)), np.tile(ys, len(bed)), np.repeat(bed[:, 1], len(ys))], axis=1)
     parts.append((bed, CORRECTED))
+    # off the lattice of the surface they sample, so their volumes come from the correction too
+    parts += [(obstacle_samples(case, o, spacing, depths), CORRECTED) for o in case.spec.obstacle]
     pts = np.concatenate([p.reshape(-1, len(extents)) for p, _ in parts])
     scale = np.concatenate([np.full(len(p), c) for p, c in parts])
     if not three_d:

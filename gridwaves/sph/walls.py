@@ -2,7 +2,7 @@
 
 ``solid_distance_at`` is the Warp twin of ``gridwaves.geometry.solid_distance`` with the
 domain walls added (the box [0, L] x [0, W] x [0, H] is closed): the distance (m) to the
-nearest wall, bed or block, negative inside a solid. A test checks the two agree.
+nearest wall, bed, block or mesh obstacle, negative inside a solid. A test checks the two agree.
 
 Why a kinematic condition besides the boundary particles: the boundary particles push
 on a fluid particle only through its density, once rho_i > rho0. A particle with a full
@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from ..obstacles import device_mesh, mesh_distance
 from .integration import CLOCK_DT, WALL_CONTACTS
 
 wp.set_module_options({"enable_backward": False})
@@ -41,6 +42,8 @@ class Solids:
     bed: wp.array(dtype=wp.vec2)  # bed polyline (x, z), held beyond its ends
     block_lo: wp.array(dtype=wp.vec3)
     block_hi: wp.array(dtype=wp.vec3)
+    meshes: wp.array(dtype=wp.uint64)  # the obstacles' wp.Mesh ids (gridwaves.obstacles)
+    mesh_slice_y: wp.array(dtype=float)  # 2D: the y at which each mesh is cut
 
 
 @wp.func
@@ -94,7 +97,7 @@ def box_distance(lo: wp.vec3, hi: wp.vec3, p: wp.vec3, three_d: int):
 
 @wp.func
 def solid_distance_at(solids: Solids, p: wp.vec3):
-    """Distance (m) to the nearest wall, bed or block; negative inside a solid."""
+    """Distance (m) to the nearest wall, bed, block or mesh obstacle; negative inside a solid."""
     e = solids.extent
     d = wp.min(wp.min(p[0], e[0] - p[0]), wp.min(p[2], e[2] - p[2]))
     if solids.three_d == 1:
@@ -102,6 +105,11 @@ def solid_distance_at(solids: Solids, p: wp.vec3):
     d = wp.min(d, bed_distance(solids.bed, p[0], p[2]))
     for k in range(solids.block_lo.shape[0]):
         d = wp.min(d, box_distance(solids.block_lo[k], solids.block_hi[k], p, solids.three_d))
+    for k in range(solids.meshes.shape[0]):
+        q = p
+        if solids.three_d == 0:
+            q = wp.vec3(p[0], solids.mesh_slice_y[k], p[2])
+        d = wp.min(d, mesh_distance(solids.meshes[k], q))
     return d
 
 
@@ -159,7 +167,7 @@ def distances(points: wp.array(dtype=wp.vec3), solids: Solids, out: wp.array(dty
 
 
 def make_solids(case, device) -> Solids:
-    """The case's walls, bed and blocks on ``device``."""
+    """The case's walls, bed, blocks and mesh obstacles on ``device``."""
     spec = case.spec
     dom = spec.domain
     three_d = dom.dimensions == 3
@@ -180,6 +188,11 @@ def make_solids(case, device) -> Solids:
             hi.append((box.max[0], 0.0, box.max[1]))
     solids.block_lo = wp.array(np.array(lo, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
     solids.block_hi = wp.array(np.array(hi, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
+    # device_mesh keeps each wp.Mesh alive for the process, so the ids stay valid
+    ids = [device_mesh(o, device).id for o in spec.obstacle]
+    solids.meshes = wp.array(np.array(ids, dtype=np.uint64), dtype=wp.uint64, device=device)
+    solids.mesh_slice_y = wp.array(np.array([o.slice_y for o in spec.obstacle], dtype=np.float32), dtype=float,
+                                   device=device)  # fmt: skip
     return solids
 
 
