@@ -49,3 +49,10 @@ def depth_in_rotated_box(points, centre, half, angle_deg):
     q = np.asarray(points, dtype=float) - centre
     local = np.stack([np.cos(a) * q[:, 0] + np.sin(a) * q[:, 1], -np.sin(a) * q[:, 0] + np.cos(a) * q[:, 1], q[:, 2]], 1)
     return np.min(np.asarray(half)[None, :] - np.abs(local), axis=1)
+
+
+def depth_in_convex_mesh(mesh, points):
+    """How far (m) each point lies inside a convex closed trimesh (negative outside), from its face planes."""
+    normals, origins = np.asarray(mesh.face_normals), np.asarray(mesh.triangles[:, 0])
+    offsets = np.sum(normals * origins, axis=1)
+    return np.min(offsets[None, :] - np.asarray(points, dtype=float) @ normals.T, axis=1)

@@ -26,7 +26,8 @@ def wheel(tmp_path_factory):
 
 def test_the_wheel_carries_every_case_and_script(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    for kind, pattern in (("cases", "*.toml"), ("cases/sweeps", "*.toml"), ("postprocess", "*.py")):
+    for kind, pattern in (("cases", "*.toml"), ("cases/sweeps", "*.toml"), ("cases/meshes", "*.stl"),
+                          ("postprocess", "*.py")):
         for f in (ROOT / kind).glob(pattern):
             assert f"gridwaves/{kind}/{f.name}" in names
 
