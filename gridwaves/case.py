@@ -96,9 +96,12 @@ class Water(_Table):
 
 
 class Bed(_Table):
-    """Bathymetry: bed elevation z_b(x) as a polyline, uniform across y."""
+    """Bathymetry: bed elevation z_b(x) as a polyline, uniform across y, or read from a file
+    (a 2D case's file becomes the profile; a 3D case's grid is a solid of its own)."""
 
     profile: Polyline = Field(((0.0, 0.0),), description="(x, z_bed) points (m); held constant beyond the ends")
+    file: str | None = Field(None, description="CSV or NetCDF grid of bed elevation instead of profile: z_b(x) in 2D, z_b(x, y) in 3D (docs/geometry.md); relative to the case file's folder")
+    variable: str | None = Field(None, description="NetCDF: the variable of bed elevation (m); default the only one of the right rank")
 
     @field_validator("profile")
     @classmethod
@@ -327,6 +330,17 @@ class CaseSpec(_Table):
                 raise _LocatedError(("sponge", i, "width"), f"{s.width} m fills the whole domain ({extent} m)")
         if self.output.interval > self.time.duration:
             raise _LocatedError(("output", "interval"), "longer than time.duration: no frame would be written")
+        if self.bed.file is not None:
+            if "profile" in self.bed.model_fields_set:
+                raise _LocatedError(("bed", "file"), "give bed.profile or bed.file, not both")
+            # a 3D grid is a solid of its own, not a profile: the depths the profile would give are unknown
+            for i, w in enumerate(self.wave):
+                if w.depth is None:
+                    raise _LocatedError(("wave", i, "depth"), "give the depth d (m): with a 3D bed.file it is not "
+                                                              "taken from the bed")  # fmt: skip
+            if self.solitary:
+                raise _LocatedError(("solitary",), "solitary waves need a bed profile (their depth comes from it), "
+                                                   "not a 3D bed.file")  # fmt: skip
         for i, w in enumerate(self.wave):
             if nd == 2 and (w.direction % 180.0 != 0.0):
                 raise _LocatedError(("wave", i, "direction"), "a 2D case takes direction 0 or 180 degrees only")
@@ -525,11 +539,20 @@ def load_case(path, overrides=()) -> Case:
 
 
 def _resolve_files(raw, folder):
-    """Mesh paths relative to the case file's folder made absolute, so that the resolved case
-    (in an output file, a sweep member) names the same files from anywhere."""
+    """File paths relative to the case file's folder made absolute, so that the resolved case
+    (in an output file, a sweep member) names the same files from anywhere; a 2D case's
+    bathymetry file read into its profile, so that the resolved case holds the bed itself."""
     for entry in raw.get("obstacle", []) if isinstance(raw.get("obstacle"), list) else []:
         if isinstance(entry, dict) and isinstance(entry.get("mesh"), str):
             entry["mesh"] = str((folder / entry["mesh"]).resolve())
+    bed = raw.get("bed")
+    if isinstance(bed, dict) and isinstance(bed.get("file"), str):
+        bed["file"] = str((folder / bed["file"]).resolve())
+        if raw.get("domain", {}).get("dimensions") == 2 and "profile" not in bed:
+            from .bathymetry import read_bed_grid
+
+            x, z = read_bed_grid(bed.pop("file"), 2, bed.pop("variable", None))
+            bed["profile"] = [[float(a), float(b)] for a, b in zip(x, z)]
 
 
 def _check_files(spec, path):
@@ -538,6 +561,13 @@ def _check_files(spec, path):
 
     for i, obstacle in enumerate(spec.obstacle):
         load_triangles(obstacle.mesh, obstacle.scale, obstacle.translate, f"case file {path}: obstacle[{i}].mesh")
+    if spec.bed.file is not None:
+        from .bathymetry import read_bed_grid
+
+        try:
+            read_bed_grid(spec.bed.file, 3, spec.bed.variable)
+        except UserError as exc:
+            raise UserError(f"case file {path}: {exc}") from None
 
 
 def case_from_toml(text: str, source="<embedded case>") -> Case:

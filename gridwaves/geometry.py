@@ -51,16 +51,17 @@ def box_distance(box, coords):
 
 
 def solid_distance(case, x, y, z):
-    """Signed distance (m) to the case's solids (bed, blocks and mesh obstacles), negative inside."""
+    """Signed distance (m) to the case's solids (bed, blocks, mesh obstacles and a 3D bathymetry
+    grid), negative inside."""
     d = bed_distance(case, x, z)
     coords = [x, z] if case.spec.domain.dimensions == 2 else [x, y, z]
     for box in case.spec.block:
         d = np.minimum(d, box_distance(box, coords))
-    if case.spec.obstacle:
-        from .obstacles import obstacle_distance
+    if case.spec.obstacle or case.spec.bed.file:
+        from .obstacles import mesh_solids, obstacle_distance
 
-        for obstacle in case.spec.obstacle:
-            d = np.minimum(d, obstacle_distance(obstacle, x, y, z, case.spec.domain.dimensions))
+        for solid in mesh_solids(case):
+            d = np.minimum(d, obstacle_distance(solid, x, y, z, case.spec.domain.dimensions))
     return d
 
 

@@ -48,6 +48,7 @@ import numpy as np
 import warp as wp
 
 from ..geometry import bed_distance, solid_distance
+from ..obstacles import mesh_solids
 from .kernels import SUPPORT_SPACINGS, SphKernel, kernel_values, kernel_w
 from .neighbours import CellGrid, cell_of, row_range, search_rows
 
@@ -168,13 +169,14 @@ def bed_samples(case, spacing, depths):
     return xz[keep]
 
 
-def obstacle_samples(case, obstacle, spacing, depths):
-    """Samples filling the shell of a mesh obstacle as deep as the layers: the fluid's lattice
-    points inside it within ``len(depths)`` spacings of its surface ((x, z) in 2D)."""
-    from ..obstacles import load_triangles, obstacle_distance
+def obstacle_samples(case, solid, spacing, depths):
+    """Samples filling the shell of a mesh solid (``gridwaves.obstacles.MeshSolid``) as deep as
+    the layers: the fluid's lattice points inside it within ``len(depths)`` spacings of its
+    surface ((x, z) in 2D)."""
+    from ..obstacles import obstacle_distance
 
     dom = case.spec.domain
-    verts, _ = load_triangles(obstacle.mesh, obstacle.scale, obstacle.translate)
+    verts, _ = solid.triangles()
     three_d = dom.dimensions == 3
     extents = (dom.length, dom.width, dom.height) if three_d else (dom.length, dom.height)
     lo, hi = verts.min(axis=0), verts.max(axis=0)
@@ -188,9 +190,9 @@ def obstacle_samples(case, obstacle, spacing, depths):
     if not len(pts):
         return pts
     if three_d:
-        d = obstacle_distance(obstacle, pts[:, 0], pts[:, 1], pts[:, 2], 3)
+        d = obstacle_distance(solid, pts[:, 0], pts[:, 1], pts[:, 2], 3)
     else:
-        d = obstacle_distance(obstacle, pts[:, 0], 0.0, pts[:, 1], 2)
+        d = obstacle_distance(solid, pts[:, 0], 0.0, pts[:, 1], 2)
     return pts[(d < 0.0) & (d > -len(depths) * spacing)]
 
 
@@ -213,7 +215,7 @@ def sample_solids(case, spacing):
         bed = np.stack([np.repeat(bed[:, 0], len(ys)), np.tile(ys, len(bed)), np.repeat(bed[:, 1], len(ys))], axis=1)
     parts.append((bed, CORRECTED))
     # off the lattice of the surface they sample, so their volumes come from the correction too
-    parts += [(obstacle_samples(case, o, spacing, depths), CORRECTED) for o in case.spec.obstacle]
+    parts += [(obstacle_samples(case, m, spacing, depths), CORRECTED) for m in mesh_solids(case)]
     pts = np.concatenate([p.reshape(-1, len(extents)) for p, _ in parts])
     scale = np.concatenate([np.full(len(p), c) for p, c in parts])
     if not three_d:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..obstacles import device_mesh, mesh_distance
+from ..obstacles import device_mesh, mesh_distance, mesh_solids
 from .integration import CLOCK_DT, WALL_CONTACTS
 
 wp.set_module_options({"enable_backward": False})
@@ -189,9 +189,10 @@ def make_solids(case, device) -> Solids:
     solids.block_lo = wp.array(np.array(lo, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
     solids.block_hi = wp.array(np.array(hi, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device=device)
     # device_mesh keeps each wp.Mesh alive for the process, so the ids stay valid
-    ids = [device_mesh(o, device).id for o in spec.obstacle]
+    meshes = mesh_solids(case)
+    ids = [device_mesh(m, str(device)).id for m in meshes]
     solids.meshes = wp.array(np.array(ids, dtype=np.uint64), dtype=wp.uint64, device=device)
-    solids.mesh_slice_y = wp.array(np.array([o.slice_y for o in spec.obstacle], dtype=np.float32), dtype=float,
+    solids.mesh_slice_y = wp.array(np.array([m.slice_y for m in meshes], dtype=np.float32), dtype=float,
                                    device=device)  # fmt: skip
     return solids
 

@@ -52,10 +52,11 @@ def test_the_resolved_case_names_the_mesh_by_its_full_path(box_case):
 
 
 def test_sph_samples_fill_the_shell_of_the_obstacle(box_case):
+    from gridwaves.obstacles import mesh_solids
     from gridwaves.sph.boundary import layer_depths, obstacle_samples
 
     s = 0.01
-    pts = obstacle_samples(box_case, box_case.spec.obstacle[0], s, layer_depths(3))
+    pts = obstacle_samples(box_case, mesh_solids(box_case)[0], s, layer_depths(3))
     depth = depth_in_rotated_box(pts, CENTRE, HALF, ANGLE)
     assert len(pts) > 500 and depth.min() > 0 and depth.max() < len(layer_depths(3)) * s
     assert np.sum(depth < s) > 0.3 * len(pts)  # a layer next to the surface, where the fluid meets it
