@@ -12,7 +12,8 @@ viewer plays it in simulated time), z up, metres (``metersPerUnit`` = 1):
   ``velocities``, ``widths`` (the particle spacing) and, where the backend keeps
   them, persistent ``ids`` (SPH: yes; grid: no, its FLIP particles are re-sorted and,
   in narrow-band mode, created and deleted every step, so ids are left out);
-- ``/root/block_N``: the blocks, as cubes; ``/root/bed``: the bed as a height field.
+- ``/root/block_N``: the blocks, as cubes; ``/root/bed``: the bed profile as a height
+  field; ``/root/obstacle_N`` (and ``/root/bathymetry_N``, a 3D bed grid): the mesh solids.
 
 The stage is built with Warp's ``warp.render.UsdRenderer`` (stage, lights, up axis,
 meshes, points and cubes); velocities and ids, which it does not write, are set on
@@ -25,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import NotAvailable, UserError
+from ..obstacles import mesh_solids
 from .meshes import EXTRUDED_CELLS, nearest_wet_cells, surface_mesh
 
 
@@ -129,6 +131,9 @@ class UsdExport:
                 lo, hi = np.insert(lo, 1, 0.0), np.insert(hi, 1, EXTRUDED_CELLS * dom.cell_size)
             r.render_box(f"block_{n}", tuple(0.5 * (lo + hi)), (0.0, 0.0, 0.0, 1.0), tuple(0.5 * (hi - lo)),
                          color=(0.6, 0.6, 0.6))  # fmt: skip
+        for n, solid in enumerate(mesh_solids(self.case)):
+            verts, tris = solid.triangles()
+            r.render_mesh(f"{solid.kind}_{n}", verts, tris, colors=(0.6, 0.6, 0.6))
 
     def __call__(self, solver, frame):
         from .meshes import speed_colours

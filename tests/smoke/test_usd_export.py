@@ -6,6 +6,7 @@ import xarray as xr
 from pxr import Usd, UsdGeom
 
 from gridwaves.cli import main
+from tests.conftest import CASES
 
 
 def run(tmp_path, case, backend, *sets):
@@ -55,9 +56,10 @@ def test_2d_grid_run(tmp_path):
     assert np.array(bed.GetPointsAttr().Get(0))[:, 0].max() == pytest.approx(6.0)
 
 
-def test_3d_sph_run_with_blocks(tmp_path):
+def test_3d_sph_run_with_blocks_and_a_mesh_obstacle(tmp_path):
     ds, stage = run(tmp_path, "blocks_3d", "sph", "domain.cell_size=0.1", "time.duration=0.2",
-                    "output.interval=0.1", "time.max_dt=0.01")  # fmt: skip
+                    "output.interval=0.1", "time.max_dt=0.01",
+                    f"obstacle=[{{mesh = \"{CASES / 'meshes' / 'breakwater.stl'}\"}}]")  # fmt: skip
     check_stage(ds, stage, 0.1)
     points = UsdGeom.Points(stage.GetPrimAtPath("/root/particles"))
     assert samples(points.GetIdsAttr()) == [0.0, 1.0, 2.0]
@@ -77,3 +79,5 @@ def test_3d_sph_run_with_blocks(tmp_path):
     np.testing.assert_allclose(box.GetMin(), [2.6, 0.3, 0.0], atol=1e-6)
     np.testing.assert_allclose(box.GetMax(), [2.9, 0.8, 0.45], atol=1e-6)
     assert stage.GetPrimAtPath("/root/block_2").IsValid()
+    breakwater = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/root/obstacle_0")).GetPointsAttr().Get(0))
+    np.testing.assert_allclose(breakwater.min(axis=0), [2.9739, 0.1789, -0.05], atol=1e-4)  # as in the STL
