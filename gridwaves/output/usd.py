@@ -7,7 +7,7 @@ viewer plays it in simulated time), z up, metres (``metersPerUnit`` = 1):
 - ``/root/surface``: the water's closed surface of each frame (the marching-cubes
   mesh of ``gridwaves.output.meshes``, extruded across y in 2D), with per-vertex
   ``velocities`` (m/s, that of the nearest water cell) for motion blur, and
-  ``displayColor`` (the speed in the previews' colour scale, 0-1 floats);
+  ``displayColor`` (the speed in the previews' colour scale, linear 0-1 floats);
 - ``/root/particles``: the solver's particles as ``UsdGeom.Points`` with
   ``velocities``, ``widths`` (the particle spacing) and, where the backend keeps
   them, persistent ``ids`` (SPH: yes; grid: no, its FLIP particles are re-sorted and,
@@ -79,6 +79,15 @@ def surface_velocity(vertices, velocity, cell, dimensions):
     return np.stack([u[ijk], v[ijk], w[ijk]], axis=1).astype(np.float32)
 
 
+def linear_speed_colours(speed, vmax):
+    """(n, 3) float32 colours of speeds in the previews' colour scale, linear (USD's displayColor
+    is linear; the PLY files' 8-bit colours are sRGB)."""
+    from .meshes import speed_colours
+
+    srgb = speed_colours(speed, vmax).astype(np.float32) / np.float32(255.0)
+    return np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
 def particle_spacing(case, backend):
     """Distance between neighbouring particles at rest (m): the points' width."""
     dom = case.spec.domain
@@ -136,8 +145,6 @@ class UsdExport:
             r.render_mesh(f"{solid.kind}_{n}", verts, tris, colors=(0.6, 0.6, 0.6))
 
     def __call__(self, solver, frame):
-        from .meshes import speed_colours
-
         UsdGeom, Vt = _pxr()
         dom = self.case.spec.domain
         r = self.renderer
@@ -145,7 +152,7 @@ class UsdExport:
         verts, tris = surface_mesh(frame.indicator(), self.solid, dom.cell_size, dom.dimensions,
                                    getattr(solver, "device", None))  # fmt: skip
         vel = surface_velocity(verts, frame.velocity(), dom.cell_size, dom.dimensions)
-        colours = speed_colours(np.linalg.norm(vel, axis=1), self.vmax) / np.float32(255.0)
+        colours = linear_speed_colours(np.linalg.norm(vel, axis=1), self.vmax)
         mesh = UsdGeom.Mesh(self.stage.GetPrimAtPath(r.render_mesh("surface", verts, tris, colors=colours,
                                                                     update_topology=True)))  # fmt: skip
         mesh.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(vel), r.time)
@@ -153,7 +160,7 @@ class UsdExport:
             p = frame.particles()
             pos = np.asarray(p["position"], dtype=np.float32).reshape(-1, 3)
             pvel = np.asarray(p["velocity"], dtype=np.float32).reshape(-1, 3)
-            rgb = speed_colours(np.linalg.norm(pvel, axis=1), self.vmax) / np.float32(255.0)
+            rgb = linear_speed_colours(np.linalg.norm(pvel, axis=1), self.vmax)
             points = UsdGeom.Points(self.stage.GetPrimAtPath(r.render_points("particles", pos, self.radius, rgb,
                                                                               as_spheres=False)))  # fmt: skip
             points.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(pvel), r.time)
