@@ -130,14 +130,17 @@ def _to_file_order(a):
     return np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
 
 
-def _time_coordinate(ds, name, long_name):
+def _time_coordinate(ds, name, long_name, axis=True):
+    """A time coordinate; ``axis`` False for the gauges' own clock, which CF identifies by its
+    units alone (CF 4.4), so that the frames' time is the file's one T axis (xgcm, cf-xarray)."""
     t = ds.createVariable(name, "f8", (name,))
-    t.standard_name = "time"
+    if axis:
+        t.standard_name = "time"
+        t.axis = "T"
     t.long_name = long_name
     t.units = TIME_UNITS
     t.units_metadata = TIME_UNITS_METADATA
     t.calendar = CALENDAR
-    t.axis = "T"
     return t
 
 
@@ -337,10 +340,10 @@ class NetCDFWriter:
             for k, name in enumerate((N.STATION_X, N.STATION_Y)):
                 v = ds.createVariable(name, "f8", (N.STATION,))
                 v[:] = [g[k] if k < len(g) else 0.0 for g in gauges]
+                # no standard name: x and y are the file's X and Y axes (cf-xarray's ds.cf["X"])
                 v.units = "m"
-                v.standard_name = HORIZONTAL_STANDARD_NAMES[(N.X, N.Y)[k]]
-                v.long_name = f"gauge {'xy'[k]}"
-            _time_coordinate(ds, N.GAUGE_TIME, "simulated time of each gauge sample (every step)")
+                v.long_name = f"gauge {'xy'[k]} (m, as the x and y coordinates)"
+            _time_coordinate(ds, N.GAUGE_TIME, "simulated time of each gauge sample (every step)", axis=False)
             # the unlimited element dimension must lead (CF 9.3.1)
             ge = ds.createVariable(N.GAUGE_ETA, "f4", (N.GAUGE_TIME, N.STATION), chunksizes=(1024, len(gauges)),
                                    fill_value=netCDF4.default_fillvals["f4"])  # fmt: skip
