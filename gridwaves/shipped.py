@@ -3,7 +3,8 @@
 A wheel carries them inside the package (``gridwaves/cases``, ``gridwaves/postprocess``,
 copied there by setup.py at build time); a source checkout or an editable install has
 them at the top of the repository. ``gridwaves run plunging_2d`` and
-``gridwaves postprocess eta_xt FILE.nc`` look them up here.
+``gridwaves sweep plunging_resolution`` and ``gridwaves postprocess eta_xt FILE.nc`` look
+them up here.
 """
 
 from __future__ import annotations
@@ -13,11 +14,11 @@ from pathlib import Path
 from .errors import UserError
 
 _PACKAGE = Path(__file__).resolve().parent
-KINDS = {"cases": ".toml", "postprocess": ".py"}
+KINDS = {"cases": ".toml", "cases/sweeps": ".toml", "postprocess": ".py"}
 
 
 def shipped_folder(kind):
-    """The folder of the shipped ``kind`` ("cases" or "postprocess"), or None when absent."""
+    """The folder of the shipped ``kind`` ("cases", "cases/sweeps" or "postprocess"), or None when absent."""
     for folder in (_PACKAGE / kind, _PACKAGE.parent / kind):  # installed wheel, then checkout
         if folder.is_dir():
             return folder

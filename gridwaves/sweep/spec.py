@@ -286,7 +286,12 @@ def load_sweep(path, overrides=()) -> SweepSpec:
     """
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"sweep file {path} not found")
+        from ..shipped import shipped_file, shipped_names
+
+        path = shipped_file("cases/sweeps", str(path)) or path
+        if not path.is_file():
+            raise UserError(f"sweep file {path} not found; shipped sweeps, by name: "
+                            f"{', '.join(shipped_names('cases/sweeps'))}")  # fmt: skip
     text = path.read_text()
     try:
         raw = tomllib.loads(text)

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from gridwaves.case import load_case
+from gridwaves.errors import UserError
 from gridwaves.cli import main
 from gridwaves.output.synthetic import solitary_surface, write_run
 
@@ -63,3 +64,13 @@ def test_postprocess_script_by_name(tmp_path, capsys):
     assert "missing.nc not found" in capsys.readouterr().err
     assert main(["postprocess", "eta_zt", str(run)]) == 2
     assert "shipped scripts: compare_backends, dam_break, eta_xt" in capsys.readouterr().err
+
+
+def test_a_sweep_by_name_is_the_shipped_file(tmp_path, monkeypatch):
+    from gridwaves.sweep.spec import load_sweep
+
+    monkeypatch.chdir(tmp_path)
+    spec = load_sweep("dam_break_resolution", ["time.duration=0.1"])
+    assert spec.path == ROOT / "cases" / "sweeps" / "dam_break_resolution.toml" and len(spec.members) > 1
+    with pytest.raises(UserError, match="shipped sweeps, by name: dam_break_resolution, plunging_resolution"):
+        load_sweep("dam_break")
