@@ -39,6 +39,23 @@ def bed_distance(case, x, z):
     return np.where(below, -best, best)
 
 
+def bed_elevation_map(case, xs, ys):
+    """Bed elevation (m) at the columns (xs, ys), an (ny, nx) array: the profile, or a 3D
+    case's bathymetry grid (``[bed] file``, interpolated bilinearly) where it covers them."""
+    bed = np.broadcast_to(case.spec.bed.elevation(np.asarray(xs, dtype=float)), (len(ys), len(xs))).copy()
+    if case.spec.bed.file is not None and case.spec.domain.dimensions == 3:
+        from scipy.interpolate import RegularGridInterpolator
+
+        from .bathymetry import read_bed_grid
+
+        gx, gy, gz = read_bed_grid(case.spec.bed.file, 3, case.spec.bed.variable)
+        Y, X = np.meshgrid(ys, xs, indexing="ij")
+        inside = (X >= gx[0]) & (X <= gx[-1]) & (Y >= gy[0]) & (Y <= gy[-1])
+        grid = RegularGridInterpolator((gy, gx), gz)(np.stack([Y[inside], X[inside]], axis=1))
+        bed[inside] = np.maximum(bed[inside], grid)
+    return bed
+
+
 def box_distance(box, coords):
     """Signed distance (m) to an axis-aligned box; ``coords`` is a list of arrays, one per axis."""
     lo = np.asarray(box.min, dtype=float)

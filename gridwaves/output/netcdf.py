@@ -295,13 +295,13 @@ class NetCDFWriter:
 
         _time_coordinate(ds, N.TIME, "simulated time")
 
-        from ..geometry import solid_distance
+        from ..geometry import bed_elevation_map, solid_distance
 
         xs = (np.arange(self.nx) + 0.5) * h
         ys = (np.arange(self.ny) + 0.5) * h if not two_d else np.zeros(1)
         zs = (np.arange(self.nz) + 0.5) * h
         bed = ds.createVariable(N.BED, "f4", (N.Y, N.X))
-        bed[:] = np.broadcast_to(spec.bed.elevation(xs), (self.ny, self.nx))
+        bed[:] = bed_elevation_map(self.case, xs, ys)
         bed.long_name = "bed elevation above the tank floor"
         bed.units = "m"
         Z, Y, X = np.meshgrid(zs, ys, xs, indexing="ij")

@@ -84,3 +84,17 @@ def test_a_3d_bed_file_asks_for_the_wave_depth(tmp_path):
     sloping_across(tmp_path)
     with pytest.raises(UserError, match=r"wave\[0\]\.depth: give the depth d"):
         load_case(case_file(tmp_path, "blocks_3d.toml", 'file = "bed.nc"'), ["wave=[{height = 0.1, celerity = 1.0}]"])
+
+
+def test_the_output_file_holds_the_3d_bed(tmp_path):
+    from gridwaves.output.synthetic import write_run
+
+    sloping_across(tmp_path)
+    case = load_case(case_file(tmp_path, "blocks_3d.toml", 'file = "bed.nc"'),
+                     ["block=[]", "domain.cell_size=0.1", "time.duration=0.1", "output.interval=0.05",
+                      "time.max_dt=0.05"])  # fmt: skip
+    ds = xr.open_dataset(write_run(tmp_path / "run.nc", case, lambda t, x, y, z: z - 0.25 + 0.0 * x))
+    np.testing.assert_allclose(ds.bed_elevation.values, np.broadcast_to(0.05 + 0.1 * ds.y.values[:, None],
+                                                                        ds.bed_elevation.shape), atol=1e-6)  # fmt: skip
+    below = ds.z.values[:, None, None] < (0.05 + 0.1 * ds.y.values)[None, :, None]  # (z, y, 1)
+    np.testing.assert_array_equal(ds.solid_mask.values == 1, np.broadcast_to(below, ds.solid_mask.shape))
