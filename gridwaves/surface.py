@@ -80,7 +80,7 @@ class Surface:
 
     def __init__(self, case, device="cpu"):
         from .device import init_warp
-        from .geometry import solid_distance
+        from .geometry import bed_elevation_map, solid_distance
 
         init_warp()  # quiet module-load messages: scripts and child processes start here too
         dom = case.spec.domain
@@ -93,7 +93,7 @@ class Surface:
         ys = (np.arange(ny) + 0.5) * self.cell if dom.dimensions == 3 else np.zeros(1)
         X, Y, Z = np.meshgrid(xs, ys, self.z, indexing="ij")
         solid = (solid_distance(case, X, Y, Z) < 0).astype(np.int8)
-        bed = np.broadcast_to(case.spec.bed.elevation(xs)[:, None], (nx, ny)).astype(np.float32)
+        bed = bed_elevation_map(case, xs, ys).T.astype(np.float32)
         self._solid = wp.array(solid, dtype=wp.int8, device=self.device)
         self._bed = wp.array(np.ascontiguousarray(bed), dtype=float, device=self.device)
         self._out = self._outputs((nx, ny))

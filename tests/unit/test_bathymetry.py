@@ -93,7 +93,11 @@ def test_the_output_file_holds_the_3d_bed(tmp_path):
     case = load_case(case_file(tmp_path, "blocks_3d.toml", 'file = "bed.nc"'),
                      ["block=[]", "domain.cell_size=0.1", "time.duration=0.1", "output.interval=0.05",
                       "time.max_dt=0.05"])  # fmt: skip
-    ds = xr.open_dataset(write_run(tmp_path / "run.nc", case, lambda t, x, y, z: z - 0.25 + 0.0 * x))
+    ds = xr.open_dataset(write_run(tmp_path / "run.nc", case, lambda t, x, y, z: z - 0.28 + 0.0 * x))
+    # the water column stands on the sloping bed: h = 0.28 - z_b(y), where a cell centre is wet
+    wet = ds.y.values < 1.9
+    np.testing.assert_allclose(ds.h.isel(time=0).values[wet], np.broadcast_to(0.23 - 0.1 * ds.y.values[wet, None],
+                                                                               (wet.sum(), ds.sizes["x"])), atol=1e-5)  # fmt: skip
     np.testing.assert_allclose(ds.bed_elevation.values, np.broadcast_to(0.05 + 0.1 * ds.y.values[:, None],
                                                                         ds.bed_elevation.shape), atol=1e-6)  # fmt: skip
     below = ds.z.values[:, None, None] < (0.05 + 0.1 * ds.y.values)[None, :, None]  # (z, y, 1)
