@@ -442,7 +442,7 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
         if "usd" in exports:
             from .output.usd import UsdExport
 
-            on_frame.append(UsdExport(case, sibling(out_path, ".usdc"), backend))
+            on_frame.append(UsdExport(case, sibling(out_path, ".usdc"), backend, append=loaded is not None))
             notes.append(f"a USD stage {sibling(out_path, '.usdc')}")
         if "vdb" in exports:
             from .output.vdb import VdbExport

@@ -105,9 +105,12 @@ class UsdExport:
         path: the stage file (``.usdc`` binary, ``.usda`` text or ``.usd``).
         backend: "grid" or "sph" (the particles' spacing).
         particles: also write the particles (they dominate the file's size).
+        append: add to an existing stage (a resumed run) instead of starting a new one; a
+            frame written again replaces its time sample.
     """
 
-    def __init__(self, case, path, backend, particles=True):
+    def __init__(self, case, path, backend, particles=True, append=False):
+        from pxr import Usd
         from warp.render import UsdRenderer
 
         from .previews import solid_cells, speed_scale
@@ -119,11 +122,20 @@ class UsdExport:
         self.solid = solid_cells(case)
         self.vmax = speed_scale(case)
         self.radius = 0.5 * particle_spacing(case, backend)
+        from pathlib import Path
+
         try:
-            self.renderer = UsdRenderer(self.path, up_axis="Z", fps=1.0 / case.spec.output.interval)
+            stage = self.path
+            if append and Path(self.path).is_file():
+                stage = Usd.Stage.Open(self.path)
+                for light in ("/dome_light", "/distant_light"):  # the renderer defines them again
+                    stage.RemovePrim(light)
+            self.renderer = UsdRenderer(stage, up_axis="Z", fps=1.0 / case.spec.output.interval)
         except Exception as exc:  # pxr's Tf errors: an unwritable folder, a taken name
             raise UserError(f"--export usd: cannot create {self.path}: {exc}") from None
         self.stage = self.renderer.stage
+        if not isinstance(stage, str):  # the renderer starts the clock afresh: keep the frames already there
+            self.stage.SetEndTimeCode(max(self.stage.GetRootLayer().ListAllTimeSamples() or [0.0]))
         UsdGeom.SetStageMetersPerUnit(self.stage, 1.0)
         self._solids()
         self.stage.Save()

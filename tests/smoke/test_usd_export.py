@@ -81,3 +81,32 @@ def test_3d_sph_run_with_blocks_and_a_mesh_obstacle(tmp_path):
     assert stage.GetPrimAtPath("/root/block_2").IsValid()
     breakwater = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/root/obstacle_0")).GetPointsAttr().Get(0))
     np.testing.assert_allclose(breakwater.min(axis=0), [2.9739, 0.1789, -0.05], atol=1e-4)  # as in the STL
+
+
+def test_a_resumed_run_adds_to_the_stage(tmp_path):
+    """Ctrl-C, then --resume: the stage keeps the frames before and gains the rest."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "dam.nc"
+    args = ["run", "dam_break_2d", "--device", "cpu", "--out", str(out), "--no-preview", "-q", "--export", "usd",
+            "--set", "domain.cell_size=0.02", "--set", "time.duration=0.3", "--set", "output.interval=0.01"]  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "gridwaves", *args, "--checkpoint-every", "3"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    checkpoint = tmp_path / "dam.checkpoint.npz"
+    deadline = time.time() + 300
+    while not checkpoint.exists():
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=300) == 130
+    stage = Usd.Stage.Open(str(tmp_path / "dam.usdc"))
+    before = samples(UsdGeom.Mesh(stage.GetPrimAtPath("/root/surface")).GetPointsAttr())
+    del stage
+    assert 1 < len(before) < 31
+    assert main([*args, "--resume", str(checkpoint)]) == 0
+    stage = Usd.Stage.Open(str(tmp_path / "dam.usdc"))
+    assert samples(UsdGeom.Mesh(stage.GetPrimAtPath("/root/surface")).GetPointsAttr()) == list(range(31))
+    assert stage.GetEndTimeCode() == 30
