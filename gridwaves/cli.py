@@ -10,7 +10,15 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    NotAvailable,
+    SimulationUnstable,
+    UserError,  # fmt: skip
+)
 from .logs import LOG, configure
 from .shipped import shipped_names
 
@@ -55,7 +63,6 @@ def build_parser():
 
     def command(name, **kwargs):
         return sub.add_parser(name, parents=[chatter], **kwargs)
-
 
     p = command("run", help="simulate a case and write a NetCDF file")
     _case_args(p)

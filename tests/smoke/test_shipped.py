@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from gridwaves.case import load_case
-from gridwaves.errors import UserError
 from gridwaves.cli import main
+from gridwaves.errors import UserError
 from gridwaves.output.synthetic import solitary_surface, write_run
 
 ROOT = Path(__file__).resolve().parents[2]

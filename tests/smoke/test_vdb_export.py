@@ -4,9 +4,9 @@ import numpy as np
 import warp as wp
 import xarray as xr
 
+from gridwaves.case import load_case
 from gridwaves.cli import main
 from gridwaves.output.previews import solid_cells
-from gridwaves.case import load_case
 from gridwaves.shipped import shipped_file
 
 

@@ -6,7 +6,7 @@ import pytest
 import xarray as xr
 from scipy.integrate import trapezoid
 
-import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
+import gridwaves.analysis
 from gridwaves.errors import UserError
 from gridwaves.output.synthetic import write_run
 from tests.conftest import case_with
@@ -59,7 +59,7 @@ def test_sea_state_within_two_percent(record):
     assert float(sp.Tm01) == pytest.approx(m0 / m1, rel=0.02)
     assert sp.density.attrs["units"] == "m2 Hz-1" and sp.sample_rate == pytest.approx(20.0)
     # Parseval: the spectrum's variance is the record's
-    t, eta = gridwaves.analysis.gauge_record(record, 1)
+    _, eta = gridwaves.analysis.gauge_record(record, 1)
     assert float(sp.m0) == pytest.approx(np.var(eta), rel=0.02)
 
 
