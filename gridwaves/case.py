@@ -521,7 +521,8 @@ def load_case(path, overrides=()) -> Case:
         shipped = shipped_file("cases", str(path))
         if shipped is None:
             hint = "" if path.suffix == ".toml" else " (case files end in .toml)"
-            raise UserError(f"case file {path} not found{hint}; shipped cases, by name: {', '.join(shipped_names('cases'))}")
+            names = ", ".join(shipped_names("cases"))
+            raise UserError(f"case file {path} not found{hint}; shipped cases, by name: {names}")
         path = shipped
     try:
         raw = tomllib.loads(path.read_text())

@@ -10,7 +10,15 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from .errors import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    NotAvailable,
+    SimulationUnstable,
+    UserError,
+)
 from .logs import LOG, configure
 from .shipped import shipped_names
 

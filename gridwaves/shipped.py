@@ -44,5 +44,6 @@ def find_postprocess(name):
     """The shipped postprocess script ``name``; a ``UserError`` listing the scripts when there is none."""
     path = shipped_file("postprocess", name)
     if path is None:
-        raise UserError(f"postprocess script {name!r} not found; shipped scripts: {', '.join(shipped_names('postprocess'))}")
+        names = ", ".join(shipped_names("postprocess"))
+        raise UserError(f"postprocess script {name!r} not found; shipped scripts: {names}")
     return path
