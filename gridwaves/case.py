@@ -248,6 +248,7 @@ class Output(_Table):
     interval: PositiveFloat = Field(0.05, description="simulated time between frames (s)")
     fields: tuple[Literal[FIELD_NAMES], ...] = Field(("eta", "h", "velocity"), description="fields written per frame")
     gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m)")
+    probes: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x, z) or (x, y, z) points (m): velocity and pressure every frame, in <out stem>_probes.nc")
     max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1)")
 
 
@@ -322,6 +323,11 @@ class CaseSpec(_Table):
                 raise _LocatedError(("output", "gauges", i), f"a {nd}D case takes gauges as {'(x)' if nd == 2 else '(x, y)'}")
             if not 0.0 <= g[0] <= dom.length or (nd == 3 and not 0.0 <= g[1] <= dom.width):
                 raise _LocatedError(("output", "gauges", i), f"gauge {list(g)} is outside the domain")
+        for i, p in enumerate(self.output.probes):
+            if len(p) != nd:
+                raise _LocatedError(("output", "probes", i), f"a {nd}D case takes probes as {coord}")
+            if any(not 0.0 <= v <= top for v, top in zip(p, hi)):
+                raise _LocatedError(("output", "probes", i), f"probe {list(p)} is outside the domain")
         for i, s in enumerate(self.sponge):
             if nd == 2 and s.side.startswith("y"):
                 raise _LocatedError(("sponge", i, "side"), "a 2D case has no y walls; use x_min or x_max")

@@ -449,6 +449,11 @@ def run_case(case, backend, device=None, out_path=None, progress=True, previews=
 
             on_frame.append(VdbExport(case, sibling(out_path, "_vdb")))
             notes.append(f"NanoVDB volumes in {sibling(out_path, '_vdb')}")
+        if case.spec.output.probes:
+            from .output.probes import ProbeRecorder
+
+            on_frame.append(ProbeRecorder(case, sibling(out_path, "_probes.nc"), append=loaded is not None))
+            notes.append(f"probes in {sibling(out_path, '_probes.nc')}")
         if control is not None:
             from .control import LiveControl
 
