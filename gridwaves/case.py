@@ -103,9 +103,12 @@ class Water(_Table):
 
 
 class Bed(_Table):
-    """Bathymetry: bed elevation z_b(x) as a polyline, uniform across y."""
+    """Bathymetry: bed elevation z_b(x) as a polyline, uniform across y, or read from a file
+    (a 2D case's file becomes the profile; a 3D case's grid is a solid of its own)."""
 
     profile: Polyline = Field(((0.0, 0.0),), description="(x, z_bed) points (m); held constant beyond the ends")
+    file: str | None = Field(None, description="CSV or NetCDF grid of bed elevation instead of profile: z_b(x) in 2D, z_b(x, y) in 3D (docs/geometry.md); relative to the case file's folder")
+    variable: str | None = Field(None, description="NetCDF: the variable of bed elevation (m); default the only one of the right rank")
 
     @field_validator("profile")
     @classmethod
@@ -135,6 +138,16 @@ class Box(_Table):
         if any(b <= a for a, b in zip(self.min, self.max)):
             raise ValueError(f"max must exceed min on every axis (min {list(self.min)}, max {list(self.max)})")
         return self
+
+
+class Obstacle(_Table):
+    """A solid from a closed triangle mesh (STL, OBJ, PLY or any format trimesh reads), placed
+    by ``scale`` then ``translate``; a 2D case uses its section by the plane y = ``slice_y``."""
+
+    mesh: str = Field(description="mesh file; a relative path is relative to the case file's folder")
+    scale: PositiveFloat = Field(1.0, description="factor from the file's units to m")
+    translate: tuple[FiniteFloat, FiniteFloat, FiniteFloat] = Field((0.0, 0.0, 0.0), description="(x, y, z) offset (m), after scaling")
+    slice_y: FiniteFloat = Field(0.0, description="2D cases: the plane y = slice_y (m, in the mesh's placed frame) that cuts it")
 
 
 class Sponge(_Table):
@@ -256,6 +269,7 @@ class Output(_Table):
     interval: PositiveFloat = Field(0.05, description="simulated time between frames (s)")
     fields: tuple[Literal[FIELD_NAMES], ...] = Field(("eta", "h", "velocity"), description="fields written per frame")
     gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m)")
+    probes: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x, z) or (x, y, z) points (m): velocity and pressure every frame, in <out stem>_probes.nc")
     max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1)")
 
 
@@ -296,6 +310,7 @@ class CaseSpec(_Table):
     water: Water = Field(description="still water and fluid properties")
     bed: Bed = Field(Bed(), description="bathymetry; flat at z = 0 by default")
     block: tuple[Box, ...] = Field((), description="static solid boxes")
+    obstacle: tuple[Obstacle, ...] = Field((), description="static solids from mesh files")
     column: tuple[Box, ...] = Field((), description="extra boxes of water at t = 0 (a dam break)")
     solitary: tuple[Solitary, ...] = Field((), description="solitary waves at t = 0")
     sponge: tuple[Sponge, ...] = Field((), description="absorbing zones along walls")
@@ -339,6 +354,11 @@ class CaseSpec(_Table):
                 raise _LocatedError(("output", "gauges", i), f"a {nd}D case takes gauges as {'(x)' if nd == 2 else '(x, y)'}")
             if not 0.0 <= g[0] <= dom.length or (nd == 3 and not 0.0 <= g[1] <= dom.width):
                 raise _LocatedError(("output", "gauges", i), f"gauge {list(g)} is outside the domain")
+        for i, p in enumerate(self.output.probes):
+            if len(p) != nd:
+                raise _LocatedError(("output", "probes", i), f"a {nd}D case takes probes as {coord}")
+            if any(not 0.0 <= v <= top for v, top in zip(p, hi)):
+                raise _LocatedError(("output", "probes", i), f"probe {list(p)} is outside the domain")
         for i, s in enumerate(self.sponge):
             if nd == 2 and s.side.startswith("y"):
                 raise _LocatedError(("sponge", i, "side"), "a 2D case has no y walls; use x_min or x_max")
@@ -347,6 +367,17 @@ class CaseSpec(_Table):
                 raise _LocatedError(("sponge", i, "width"), f"{s.width} m fills the whole domain ({extent} m)")
         if self.output.interval > self.time.duration:
             raise _LocatedError(("output", "interval"), "longer than time.duration: no frame would be written")
+        if self.bed.file is not None:
+            if "profile" in self.bed.model_fields_set:
+                raise _LocatedError(("bed", "file"), "give bed.profile or bed.file, not both")
+            # a 3D grid is a solid of its own, not a profile: the depths the profile would give are unknown
+            for i, w in enumerate(self.wave):
+                if w.depth is None:
+                    raise _LocatedError(("wave", i, "depth"), "give the depth d (m): with a 3D bed.file it is not "
+                                                              "taken from the bed")  # fmt: skip
+            if self.solitary:
+                raise _LocatedError(("solitary",), "solitary waves need a bed profile (their depth comes from it), "
+                                                   "not a 3D bed.file")  # fmt: skip
         for i, w in enumerate(self.wave):
             if nd == 2 and (w.direction % 180.0 != 0.0):
                 raise _LocatedError(("wave", i, "direction"), "a 2D case takes direction 0 or 180 degrees only")
@@ -527,7 +558,7 @@ def load_case(path, overrides=()) -> Case:
     """Read, override and validate a case file.
 
     Args:
-        path: the TOML file.
+        path: the TOML file, or the name of a shipped case (``plunging_2d``).
         overrides: ``KEY=VALUE`` strings applied on top of the file, in order.
 
     Returns:
@@ -540,7 +571,14 @@ def load_case(path, overrides=()) -> Case:
     if path.is_dir():
         raise UserError(f"case file {path} is a folder; give a case file (.toml) in it")
     if not path.is_file():
-        raise UserError(f"case file {path} not found" + ("" if path.suffix == ".toml" else " (case files end in .toml)"))
+        from .shipped import shipped_file, shipped_names
+
+        shipped = shipped_file("cases", str(path))
+        if shipped is None:
+            hint = "" if path.suffix == ".toml" else " (case files end in .toml)"
+            names = ", ".join(shipped_names("cases"))
+            raise UserError(f"case file {path} not found{hint}; shipped cases, by name: {names}")
+        path = shipped
     try:
         raw = tomllib.loads(_case_text(path))
     except tomllib.TOMLDecodeError as exc:
@@ -550,7 +588,9 @@ def load_case(path, overrides=()) -> Case:
     for text in overrides:
         key_path, value = parse_override(text)
         apply_override(raw, key_path, value, text)
+    _resolve_files(raw, path)
     spec = validate_raw(raw, str(path))
+    _check_files(spec, path)
     return Case(spec, path, raw)
 
 
@@ -564,6 +604,47 @@ def _case_text(path):
     except UnicodeDecodeError as exc:
         raise UserError(f"case file {path} is not UTF-8 text (byte {exc.start} is {data[exc.start]:#04x}); "
                         "TOML files are UTF-8") from None  # fmt: skip
+
+
+def _resolve_files(raw, path):
+    """File paths relative to the case file's folder made absolute, so that the resolved case
+    (in an output file, a sweep member) names the same files from anywhere; a 2D case's
+    bathymetry file read into its profile, so that the resolved case holds the bed itself."""
+    for i, entry in enumerate(raw.get("obstacle", []) if isinstance(raw.get("obstacle"), list) else []):
+        if isinstance(entry, dict) and isinstance(entry.get("mesh"), str):
+            entry["mesh"] = _absolute(path, entry["mesh"], f"obstacle[{i}].mesh")
+    bed = raw.get("bed")
+    if isinstance(bed, dict) and isinstance(bed.get("file"), str):
+        bed["file"] = _absolute(path, bed["file"], "bed.file")
+        domain = raw.get("domain")
+        if isinstance(domain, dict) and domain.get("dimensions") == 2 and "profile" not in bed:
+            from .bathymetry import read_bed_grid
+
+            x, z = read_bed_grid(bed.pop("file"), 2, bed.pop("variable", None))
+            bed["profile"] = [[float(a), float(b)] for a, b in zip(x, z)]
+
+
+def _absolute(path, name, key):
+    """``name`` relative to the folder of the case file ``path``, as an absolute path."""
+    try:
+        return str((path.parent / name).resolve())
+    except (ValueError, OSError) as exc:  # a NUL byte, a loop of links
+        raise UserError(f"case file {path}: {key} {name!r} is not a usable file path ({exc})") from None
+
+
+def _check_files(spec, path):
+    """Every mesh file loads as a closed mesh (a run needs them; a case read back from an output file does not)."""
+    from .obstacles import load_triangles
+
+    for i, obstacle in enumerate(spec.obstacle):
+        load_triangles(obstacle.mesh, obstacle.scale, obstacle.translate, f"case file {path}: obstacle[{i}].mesh")
+    if spec.bed.file is not None:
+        from .bathymetry import read_bed_grid
+
+        try:
+            read_bed_grid(spec.bed.file, 3, spec.bed.variable)
+        except UserError as exc:
+            raise UserError(f"case file {path}: {exc}") from None
 
 
 def case_from_toml(text: str, source="<embedded case>") -> Case:
@@ -586,6 +667,7 @@ _TABLES = (
     ("[water]", Water, "still water and fluid properties"),
     ("[bed]", Bed, "bathymetry"),
     ("[[block]] and [[column]]", Box, "solid blocks; water boxes at t = 0"),
+    ("[[obstacle]]", Obstacle, "solids from mesh files"),
     ("[[sponge]]", Sponge, "absorbing zones"),
     ("[[solitary]]", Solitary, "solitary waves at t = 0"),
     ("[[wave]]", WaveSpec, "the wave force model, one table per wave"),
@@ -595,6 +677,16 @@ _TABLES = (
     ("[grid]", GridSettings, "FLIP/level-set backend settings"),
     ("[sph]", SphSettings, "SPH backend settings"),
 )
+
+
+def schema_json() -> dict:
+    """The case format as a JSON Schema (draft 2020-12), for editors that validate TOML or
+    JSON as it is typed (e.g. Taplo, VS Code). The checks across keys (a 3D domain needs a
+    width, boxes inside the domain, ...) are only in ``load_case``."""
+    schema = CaseSpec.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "gridwaves case file"
+    return schema
 
 
 def schema_markdown() -> str:

@@ -8,15 +8,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 from pathlib import Path
 
 from . import __version__
+from .charts import CHARTS
 from .errors import (EXIT_BAD_INPUT, EXIT_BROKEN_PIPE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable,
                      OutputError, SimulationUnstable, UserError)
-
-from .charts import CHARTS
+from .logs import LOG, configure
+from .shipped import shipped_names
 from .solvers import BACKENDS
+
+EXPORTS = ("usd", "vdb")
 
 
 def _writable_output(path, what="--out"):
@@ -34,7 +36,7 @@ def _writable_output(path, what="--out"):
 
 
 def _case_args(p):
-    p.add_argument("case", help="case file (TOML), e.g. cases/plunging_2d.toml")
+    p.add_argument("case", help="case file (TOML), e.g. cases/plunging_2d.toml, or a shipped case's name (plunging_2d)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a case value, e.g. --set domain.cell_size=0.02 --set wave.0.height=0.3")  # fmt: skip
 
@@ -45,9 +47,19 @@ def build_parser():
         description="Controllable swells and breaking waves: a FLIP/level-set grid solver and an SPH solver in Warp.",
     )
     parser.add_argument("--version", action="version", version=f"gridwaves {__version__}")
+    # every command takes -q / -v, after its name as users type them
+    chatter = argparse.ArgumentParser(add_help=False)
+    loud = chatter.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const="quiet", default="normal",
+                      help="only warnings and errors (no progress bar)")  # fmt: skip
+    loud.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const="verbose",
+                      help="debug lines as well")  # fmt: skip
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("run", help="simulate a case and write a NetCDF file")
+    def command(name, **kwargs):
+        return sub.add_parser(name, parents=[chatter], **kwargs)
+
+    p = command("run", help="simulate a case and write a NetCDF file")
     _case_args(p)
     p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver (default: grid)")
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
@@ -60,6 +72,9 @@ def build_parser():
                    help="write the free surface of every frame as a PLY mesh in <out stem>_mesh/")
     p.add_argument("--export-particles", action="store_true",
                    help="write the particles of every frame as PLY in <out stem>_particles/")
+    p.add_argument("--export", action="append", choices=EXPORTS, default=[],
+                   help="render caches, written as frames come: usd (one animated stage <out stem>.usdc: surface "
+                        "with velocities, particles, solids), vdb (<out stem>_vdb/: the level set as NanoVDB)")  # fmt: skip
     p.add_argument("--control", default=None, metavar="FILE",
                    help="live control: re-read the [[wave]] tables of FILE whenever it changes and use them from "
                         "the next step (created from the case when missing); writes <out stem>_replay.toml")  # fmt: skip
@@ -76,15 +91,15 @@ def build_parser():
     p.add_argument("--overwrite", action="store_true",
                    help="replace --out even when it is not an output of this case (default: refuse)")
 
-    p = sub.add_parser("check", help="validate a case and print its resolved and derived parameters")
+    p = command("check", help="validate a case and print its resolved and derived parameters")
     _case_args(p)
 
-    p = sub.add_parser("forces", help="draw a case's wave forces at one time (PNG)")
+    p = command("forces", help="draw a case's wave forces at one time (PNG)")
     _case_args(p)
     p.add_argument("--time", type=float, default=None, help="simulated time to draw (s); default: half the duration")
     p.add_argument("--out", default=None, help="PNG file (default: <case name>_forces.png here)")
 
-    p = sub.add_parser("bench", help="time a backend's phases, or a case's steps, on a device; print them, write JSON")
+    p = command("bench", help="time a backend's phases, or a case's steps, on a device; print them, write JSON")
     p.add_argument("--backend", choices=BACKENDS, default="grid")
     p.add_argument("--size", type=int, default=64, help="grid: cells per side (default 64)")
     p.add_argument("--dim", type=int, choices=(2, 3), default=3, help="grid: 2D or 3D (default 3)")
@@ -105,14 +120,14 @@ def build_parser():
     p.add_argument("--json", default=None,
                    help="JSON file (default: bench_<backend>_<size, particles or case name>.json here)")
 
-    p = sub.add_parser("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
+    p = command("compare", help="compare two runs of one case: metrics (JSON), a summary and figures")
     p.add_argument("a", help="first output file (NetCDF)")
     p.add_argument("b", help="second output file (NetCDF), a run of the same case")
     p.add_argument("--out", required=True, help="folder for metrics.json, summary.md and the figures (created if missing)")
     p.add_argument("--allow-different-cases", action="store_true",
                    help="compare files whose cases differ beyond [grid] and [sph]")  # fmt: skip
 
-    p = sub.add_parser("sweep", help="run a parameter sweep on dask.distributed and write its summary (docs/sweeps.md)")
+    p = command("sweep", help="run a parameter sweep on dask.distributed and write its summary (docs/sweeps.md)")
     p.add_argument("sweep", help="sweep file (TOML), e.g. cases/sweeps/dam_break_resolution.toml")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a running dask scheduler, e.g. tcp://host:8786 (default: a local cluster)")  # fmt: skip
@@ -125,17 +140,17 @@ def build_parser():
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
-    p = sub.add_parser("sweep-workers", help="start this host's dask workers for gridwaves sweep --scheduler, "
-                                             "one per GPU, each pinned to it (docs/sweeps.md)")  # fmt: skip
+    p = command("sweep-workers", help="start this host's dask workers for gridwaves sweep --scheduler, "
+                                      "one per GPU, each pinned to it (docs/sweeps.md)")  # fmt: skip
     p.add_argument("address", metavar="ADDRESS", help="the dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--gpus", default="all", metavar="all|N|LIST",
                    help="which GPUs: all (default), the first N, or a list such as 0,2")
 
-    p = sub.add_parser("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
+    p = command("chart", help="draw a sweep's chart (PNG) and write its data (CSV) into the sweep folder")
     p.add_argument("chart", choices=CHARTS, help="which chart")
     p.add_argument("sweep_dir", metavar="SWEEP_DIR", help="sweep folder written by gridwaves sweep")
 
-    p = sub.add_parser("studio", help="edit the waves of a case in the browser while it runs (docs/studio.md)")
+    p = command("studio", help="edit the waves of a case in the browser while it runs (docs/studio.md)")
     _case_args(p)
     p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver (default: grid)")
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the first GPU, else the CPU)")
@@ -143,14 +158,46 @@ def build_parser():
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1, this machine only; see docs/studio.md for SSH)")
 
-    sub.add_parser("schema", help="print the case file format (markdown)")
+    p = command("schema", help="print the case file format (markdown, or JSON Schema with --json)")
+    p.add_argument("--json", action="store_true", help="JSON Schema (draft 2020-12) for editors' validation")
+
+    p = command("postprocess", help="run a shipped postprocess script by name, e.g. eta_xt FILE.nc")
+    p.add_argument("script", help=f"one of: {', '.join(shipped_names('postprocess'))}")
+    p.add_argument("script_args", nargs=argparse.REMAINDER, metavar="ARGS", help="the script's own arguments")
     return parser
 
 
 def cmd_schema(args):
-    from .case import schema_markdown
+    if args.json:
+        import json
 
-    print(schema_markdown())
+        from .case import schema_json
+
+        print(json.dumps(schema_json(), indent=2))
+    else:
+        from .case import schema_markdown
+
+        print(schema_markdown())
+    return EXIT_OK
+
+
+def cmd_postprocess(args):
+    import runpy
+
+    from .shipped import find_postprocess
+
+    script = find_postprocess(args.script)
+    argv = sys.argv
+    sys.argv = [str(script), *args.script_args]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:  # argparse's exit status, or a script's sys.exit("error: ...") on bad input
+        if isinstance(exc.code, str):
+            LOG.error(f"{args.script}: {exc.code}")
+            return EXIT_BAD_INPUT
+        return exc.code or EXIT_OK
+    finally:
+        sys.argv = argv
     return EXIT_OK
 
 
@@ -173,7 +220,7 @@ def cmd_forces(args):
         raise UserError(f"--time {t}: must be a time >= 0 s")
     out = _writable_output(args.out or f"{case.name}_forces.png")
     draw_forces(case, t, out)
-    print(f"wrote {out} (forces at t = {t:g} s)")
+    LOG.info(f"wrote {out} (forces at t = {t:g} s)")
     return EXIT_OK
 
 
@@ -193,7 +240,7 @@ def cmd_run(args):
     from .case_checks import case_warnings
 
     for note in case_warnings(case):
-        print(f"gridwaves: warning: {note}", file=sys.stderr)
+        LOG.warning(note)
     from .output.guard import OutputLock, check_target
     from .run import Interrupted, run_case
 
@@ -202,18 +249,18 @@ def cmd_run(args):
             check_target(out, case, overwrite=args.overwrite or args.resume is not None)  # a resume appends
             run_case(case, backend=args.backend, device=args.device, out_path=out, previews=args.preview,
                      preview_every=args.preview_every, export_mesh=args.export_mesh,
-                     export_particles=args.export_particles, control=args.control,
+                     export_particles=args.export_particles, exports=args.export, control=args.control,
                      checkpoint_every=args.checkpoint_every, resume=args.resume, on_unstable=args.on_unstable,
-                     max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback)  # fmt: skip
+                     max_retries=args.max_retries, allow_cpu_fallback=args.allow_cpu_fallback,
+                     progress=args.verbosity != "quiet")  # fmt: skip
     except Interrupted as exc:
-        print(f"gridwaves: {exc}; {out} holds every frame so far. {_resume_command(args, out, exc.checkpoint)}",
-              file=sys.stderr)  # fmt: skip
+        LOG.warning(f"{exc}; {out} holds every frame so far. {_resume_command(args, out, exc.checkpoint)}")
         return EXIT_INTERRUPTED
     except OutputError as exc:
         if exc.checkpoint is None:
             raise
-        print(f"gridwaves: error: {exc}\ngridwaves: the state at that frame is saved. Once the cause is fixed, "
-              f"{_resume_command(args, out, exc.checkpoint)}", file=sys.stderr)  # fmt: skip
+        LOG.error(f"error: {exc}\ngridwaves: the state at that frame is saved. Once the cause is fixed, "
+                  f"{_resume_command(args, out, exc.checkpoint)}")  # fmt: skip
         return EXIT_BAD_INPUT
     return EXIT_OK
 
@@ -277,10 +324,10 @@ def cmd_bench(args):
 
             print(format_report(result["profile"]))
         if result["health"] is not None:
-            print(f"warning: the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
-                  "of a healthy run")  # fmt: skip
+            LOG.warning(f"the benchmark's dam break went bad ({result['health']}); its times are not a measurement "
+                        "of a healthy run")  # fmt: skip
     out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    LOG.info(f"wrote {out}")
     return EXIT_OK
 
 
@@ -303,7 +350,7 @@ def cmd_compare(args):
 
     metrics = compare_files(args.a, args.b, args.out, allow_different_cases=args.allow_different_cases)
     print((Path(args.out) / "summary.md").read_text())
-    print(f"wrote {args.out}: metrics.json, summary.md, {', '.join(metrics['figures'])}")
+    LOG.info(f"wrote {args.out}: metrics.json, summary.md, {', '.join(metrics['figures'])}")
     return EXIT_OK
 
 
@@ -323,37 +370,35 @@ def cmd_chart(args):
     from .charts import draw_chart
 
     png = draw_chart(args.chart, args.sweep_dir)
-    print(f"wrote {png} and its data {png.with_suffix('.csv')}")
+    LOG.info(f"wrote {png} and its data {png.with_suffix('.csv')}")
     return EXIT_OK
 
 
 COMMANDS = {
     "studio": cmd_studio, "sweep": cmd_sweep, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart,
     "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces,
-    "schema": cmd_schema,
+    "schema": cmd_schema, "postprocess": cmd_postprocess,
 }
 
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    configure(args.verbosity)
     try:
         return COMMANDS[args.command](args)
     except UserError as exc:
-        print(f"gridwaves: error: {exc}", file=sys.stderr)
+        LOG.error(f"error: {exc}")
         return exc.exit_status
-    except SimulationUnstable as exc:
-        print(f"gridwaves: {exc}", file=sys.stderr)
-        return exc.exit_status
-    except NotAvailable as exc:
-        print(f"gridwaves: {exc}", file=sys.stderr)
+    except (SimulationUnstable, NotAvailable) as exc:
+        LOG.error(str(exc))
         return exc.exit_status
     except KeyboardInterrupt:
-        print("gridwaves: interrupted", file=sys.stderr)
+        LOG.error("interrupted")
         return EXIT_INTERRUPTED
     except MemoryError as exc:
         # a case too big for the host that no estimate caught before it was allocated
-        print(f"gridwaves: error: the host ran out of memory ({exc or 'MemoryError'}); make domain.cell_size or "
-              "sph.spacing larger, or run on a machine with more memory", file=sys.stderr)  # fmt: skip
+        LOG.error(f"error: the host ran out of memory ({exc or 'MemoryError'}); make domain.cell_size or "
+                  "sph.spacing larger, or run on a machine with more memory")  # fmt: skip
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         # the reader of the output went away (`gridwaves check CASE | head`): stop without
@@ -364,8 +409,7 @@ def main(argv=None):
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_BROKEN_PIPE
     except Exception:
-        traceback.print_exc()
-        print("gridwaves: internal error (a bug in gridwaves; please report it with the lines above)", file=sys.stderr)
+        LOG.error("internal error (a bug in gridwaves; please report it with the traceback below)", exc_info=True)
         return EXIT_INTERNAL
 
 

@@ -4,7 +4,9 @@ Each concern is one small callback with its own schedule: the NetCDF output (fra
 at output.interval, gauges after every step), the progress bar (every step),
 checkpoints (every N frames), previews, mesh and particle export (every frame),
 live control (before every step) and stopping on Ctrl-C (at the next frame, with a
-checkpoint). Everything but the output file goes next to it, named after its stem.
+checkpoint), render exports (USD, NanoVDB) and point probes (every frame). Everything but
+the output file goes next to it, named after its stem. Status lines go through the
+``gridwaves`` logger (``gridwaves.logs``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 from .errors import OutputError, SimulationUnstable, UserError
+from .logs import LOG
 
 
 class Interrupted(Exception):
@@ -99,7 +102,7 @@ class StopOnRequest:
     def _ask(self, signum, frame):
         self.asked = True
         signal.signal(signal.SIGINT, signal.default_int_handler)
-        print("\ngridwaves: stopping after this frame (Ctrl-C again to stop at once)", flush=True)
+        LOG.warning("stopping after this frame (Ctrl-C again to stop at once)")
 
     def __enter__(self):
         self._previous = signal.signal(signal.SIGINT, self._ask)
@@ -114,6 +117,12 @@ class StopOnRequest:
             raise Interrupted(sim.time, sim.frame_index, self.checkpoints.path)
 
 
+def log_frame(sim):
+    """A debug line per frame (``-v``)."""
+    LOG.debug(f"frame {sim.frame_index} at t = {sim.time:.6g} s, step {sim.step_index}, "
+              f"water volume {sim.diagnostics().get('water_volume', float('nan')):.6g}")  # fmt: skip
+
+
 def sibling(out_path, suffix):
     """A path next to the output file: ``<out stem><suffix>``, e.g. ``run_preview`` or ``run_replay.toml``."""
     out_path = Path(out_path)
@@ -121,7 +130,7 @@ def sibling(out_path, suffix):
 
 
 def run_case(case, backend, out_path, device=None, progress=True, previews=False, preview_every=None,
-             export_mesh=False, export_particles=False, control=None, checkpoint_every=0, resume=None,
+             export_mesh=False, export_particles=False, exports=(), control=None, checkpoint_every=0, resume=None,
              on_unstable="stop", max_retries=3, allow_cpu_fallback=False):  # fmt: skip
     """Run ``case`` into ``out_path`` with the callbacks of ``gridwaves run``.
 
@@ -137,6 +146,9 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
         preview_every: frames between previews; default about 40 previews a run.
         export_mesh: write the free surface of every frame to ``<stem>_mesh/frame_NNNN.ply``.
         export_particles: write the particles of every frame to ``<stem>_particles/frame_NNNN.ply``.
+        exports: render caches to write as frames come: "usd" (``<stem>.usdc``, one animated
+            stage: surface, particles, solids), "vdb" (``<stem>_vdb/frame_NNNN.nvdb``, the
+            indicator as a NanoVDB level set); see docs/rendering.md.
         control: a live-control file (``gridwaves.control``); the run then writes the
             replay case ``<stem>_replay.toml``.
         checkpoint_every: frames between checkpoints (``<stem>.checkpoint.npz``); 0 writes
@@ -174,7 +186,7 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
     if loaded is not None:
         sim.resume(loaded)
     verb = "appending to" if loaded is not None else "writing"
-    print(f"gridwaves: {backend} backend on {device_description(sim.device)}, {verb} {out_path}")
+    LOG.info(f"{backend} backend on {device_description(sim.device)}, {verb} {out_path}")
     notes, closing = [], []
     bar = None
     if progress:
@@ -186,7 +198,7 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
         preview = Previews(case, sibling(out_path, "_preview"), sibling(out_path, ""), preview_every)
         sim.add_callback(preview, every="frame")
         notes.append(f"previews every {preview.every} frame(s) in {preview.folder}")
-        closing.append(lambda: (movie := preview.close()) is not None and print(f"gridwaves: wrote {movie}"))
+        closing.append(lambda: (movie := preview.close()) is not None and LOG.info(f"wrote {movie}"))
     if export_mesh:
         from .output.meshes import MeshExport
 
@@ -197,16 +209,33 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
 
         sim.add_callback(ParticleExport(case, sibling(out_path, "_particles")), every="frame")
         notes.append(f"particles in {sibling(out_path, '_particles')}")
+    if "usd" in exports:
+        from .output.usd import UsdExport
+
+        sim.add_callback(UsdExport(case, sibling(out_path, ".usdc"), backend, append=loaded is not None), every="frame")
+        notes.append(f"a USD stage {sibling(out_path, '.usdc')}")
+    if "vdb" in exports:
+        from .output.vdb import VdbExport
+
+        sim.add_callback(VdbExport(case, sibling(out_path, "_vdb")), every="frame")
+        notes.append(f"NanoVDB volumes in {sibling(out_path, '_vdb')}")
+    if case.spec.output.probes:
+        from .output.probes import ProbeRecorder
+
+        sim.add_callback(ProbeRecorder(case, sibling(out_path, "_probes.nc"), append=loaded is not None),
+                         every="frame")  # fmt: skip
+        notes.append(f"probes in {sibling(out_path, '_probes.nc')}")
     if control is not None:
         from .control import LiveControl
 
         live = LiveControl(control, case, out_path)
         sim.add_callback(live, before_step=True)
         notes.append(f"watching {control} for wave changes")
-        closing.append(lambda: print(f"gridwaves: wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
-                                     f"({len(live.changes)} change(s))"))  # fmt: skip
+        closing.append(lambda: LOG.info(f"wrote {live.write_replay(sibling(out_path, '_replay.toml'))} "
+                                        f"({len(live.changes)} change(s))"))  # fmt: skip
     if notes:
-        print("gridwaves: " + "; ".join(notes))
+        LOG.info("; ".join(notes))
+    sim.add_callback(log_frame, every="frame")
     checkpoints = Checkpoints(checkpoint_path(out_path), output)
     if checkpoint_every:
         sim.add_callback(checkpoints, every=Frames(checkpoint_every))
@@ -224,7 +253,7 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
         # frames so far, and the changes made to it
         for close in closing:
             close()
-    print(f"gridwaves: done, {sim.step_index} steps, wrote {out_path}")
+    LOG.info(f"done, {sim.step_index} steps, wrote {out_path}")
     return sim
 
 
@@ -237,5 +266,5 @@ def _pick_device(name, allow_cpu_fallback):
     except UserError:
         if not (allow_cpu_fallback and name is not None and name.startswith("cuda")):
             raise
-        print(f"gridwaves: no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
+        LOG.info(f"no CUDA device for --device {name}; running on the CPU (--allow-cpu-fallback)")
         return resolve_device("cpu")

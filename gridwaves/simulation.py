@@ -253,8 +253,13 @@ class Simulation:
         return self._cached("velocity", self.solver.velocity)
 
     def particles(self):
-        """The solver's particles: "position" and "velocity", (N, 3) arrays."""
+        """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,) on SPH."""
         return self._cached("particles", self.solver.particles)
+
+    def pressure(self):
+        """(nx, ny, nz) pressure (Pa), the mean over the steps since the previous frame; read
+        once per frame, before the outputs begin the next frame's mean."""
+        return self._cached("pressure", self.solver.pressure)
 
     def diagnostics(self):
         """water_volume, kinetic_energy, max_speed, particle_count, density_error (a dict)."""

@@ -64,7 +64,8 @@ class Solver(Protocol):
         """Begin the next frame's means (after each frame is written)."""
 
     def particles(self) -> dict:
-        """"position" and "velocity": (N, 3) arrays."""
+        """"position" and "velocity": (N, 3) arrays; "id" (N,) where the backend keeps each
+        particle's identity through the run (SPH)."""
 
     def diagnostics(self) -> dict:
         """water_volume, kinetic_energy, max_speed, particle_count, density_error."""

@@ -27,7 +27,7 @@ def collect_frame(sim, fields):
     if "velocity" in fields:
         frame["u"], frame["v"], frame["w"] = sim.velocity()
     if "pressure" in fields:
-        frame["pressure"] = sim.solver.pressure()
+        frame["pressure"] = sim.pressure()
     return frame
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+from ..logs import LOG
 from .panels import WavePanel
 from .scene import TankScene
 
@@ -238,13 +239,13 @@ def serve(case, backend="grid", device=None, host="127.0.0.1", port=8080):
 
     session = Session(case, backend, device)
     studio = Studio(session, host, port)
-    print(f"gridwaves: studio of {case.path or case.name} ({backend} backend on {session.device_name}) at {studio.url}")
-    print("gridwaves: paused at t = 0; press play in the page. Ctrl-C stops the studio.")
+    LOG.info(f"studio of {case.path or case.name} ({backend} backend on {session.device_name}) at {studio.url}")
+    LOG.info("paused at t = 0; press play in the page. Ctrl-C stops the studio.")
     try:
         while True:
             _time.sleep(3600)
     except KeyboardInterrupt:
-        print("gridwaves: studio stopped")
+        LOG.info("studio stopped")
     finally:
         studio.close()
         session.close()

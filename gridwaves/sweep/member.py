@@ -23,6 +23,7 @@ from datetime import datetime, timezone
 
 from .. import __version__
 from ..errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, NotAvailable, SimulationUnstable, UserError
+from ..logs import LOG, configure
 from . import status as S
 
 PARENT_POLL_S = 2.0
@@ -110,11 +111,12 @@ def main(argv=None):
     parser.add_argument("--out", required=True, help="NetCDF file to write")
     parser.add_argument("--status", required=True, help="JSON status record to write")
     args = parser.parse_args(argv)
+    configure()  # run_case's status lines go to the member's log
     _exit_with_parent()
     try:
         run_member(args.case, args.backend, args.device, args.out, args.status)
     except OSError as exc:  # the record itself could not be written
-        print(f"gridwaves: cannot write {args.status}: {exc}", file=sys.stderr)
+        LOG.error(f"cannot write {args.status}: {exc}")
         return EXIT_INTERNAL
     return EXIT_OK
 

@@ -39,6 +39,7 @@ from pathlib import Path
 
 from ..device import process_kernel_cache
 from ..errors import UserError
+from ..logs import LOG
 from . import status as S
 from .gpus import pin_workers, probe_gpus, refusal, select_gpus
 from .spec import load_sweep
@@ -176,9 +177,9 @@ def _local_cluster(pins):
                                           "silence_logs": logging.ERROR}}  # fmt: skip
 
     specs = {name: worker(name, gpu) for name, gpu in pins.items()}
-    # no dashboard; its HTTP server (metrics) still starts, on any free port rather than 8787
-    scheduler = {"cls": Scheduler, "options": {"host": "127.0.0.1", "port": 0, "dashboard": False,
-                                               "dashboard_address": "127.0.0.1:0"}}  # fmt: skip
+    # the dashboard on dask's usual port (the next free one when taken): run_sweep prints its address
+    scheduler = {"cls": Scheduler, "options": {"host": "127.0.0.1", "port": 0, "dashboard": True,
+                                               "dashboard_address": ":8787"}}  # fmt: skip
     # spawn, not fork: the safe way whatever the parent has initialised (dask's default, made explicit)
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
         cluster = SpecCluster(workers=specs, scheduler=scheduler, silence_logs=logging.ERROR)
@@ -269,7 +270,7 @@ def _run_members(client, todo, spec, out_dir, device, records, summary_path, ech
         echo(_line(done, len(todo), m, record))
 
 
-def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=None, echo=print):
+def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=None, echo=None):
     """Run a sweep file's members on dask.distributed and write its summary.
 
     Args:
@@ -284,7 +285,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=N
             it. None: every GPU found. Not with ``scheduler``.
         out: the sweep folder; default ``./<sweep name>``.
         overrides: ``KEY=VALUE`` texts added to the file's [set] (``--set``).
-        echo: where progress lines go.
+        echo: where progress lines go (default: the ``gridwaves`` logger, at INFO).
 
     Returns:
         Path of the summary (``summary.nc`` in the sweep folder).
@@ -293,6 +294,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=N
         UserError: a bad sweep file, folder, worker count or GPU choice, or an unreachable
             scheduler.
     """
+    echo = echo or LOG.info
     spec = load_sweep(path, overrides)
     if workers is not None and scheduler is not None:
         raise UserError("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
@@ -347,6 +349,7 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=N
         write_summary(build_summary(spec, records, out_dir), summary_path)
         if run_now:
             echo(f"running on {what}")
+            echo(f"dask dashboard: {client.dashboard_link}")
             _run_members(client, run_now, spec, out_dir, device, records, summary_path, echo)
 
     counts = {}

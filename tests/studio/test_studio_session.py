@@ -69,4 +69,7 @@ def test_the_studio_command_reports_a_missing_case_in_one_line():
     proc = subprocess.run([sys.executable, "-m", "gridwaves", "studio", "no_such_case.toml"], check=False,
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "gridwaves: error: case file no_such_case.toml not found"
+    line = proc.stderr.strip()
+    assert "\n" not in line and line.startswith("gridwaves: error: case file no_such_case.toml not found; shipped "
+                                                 "cases, by name: ")  # fmt: skip
+    assert "plunging_2d" in line.split(": ")[-1].split(", ")
