@@ -8,7 +8,7 @@ what=${2:-all}
 mkdir -p "$out"
 g="python -m gridwaves"
 if [ "$what" = profile ]; then
-  for n in 128 256; do timeout 400 $g bench --backend grid --size "$n" --steps 20 --profile --json "$out/grid_3d_${n}_profile.json"; done
+  for n in 128 256; do timeout 400 $g bench --backend grid --size "$n" --steps 20 --set 'grid.narrow_band="off"' --profile --json "$out/grid_3d_${n}_profile.json"; done
   exit 0
 fi
 if [ "$what" = scenes ]; then
