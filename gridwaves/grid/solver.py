@@ -31,6 +31,7 @@ from ..solvers import Problem
 from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from . import amg
+from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
 from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
@@ -381,56 +382,14 @@ class FlipSolver:
     # ---- checkpoints -------------------------------------------------------------
 
     def state(self):
-        """Everything the next step reads, as host arrays: restoring it on the CPU replays
-        the same steps bit for bit (the narrow band's random seeding is keyed on the step)."""
-        pt = self.flip_particles
-        n = pt.count
-        out = {
-            "time": self.time, "step_index": self.step_index, "last_dt": self.last_dt,
-            "pressure_elapsed": self._pressure_elapsed, "pressure_sum": self.pressure_sum.numpy().copy(),
-            "particle_x": pt.x.numpy()[:n].copy(), "particle_v": pt.v.numpy()[:n].copy(),
-            "particle_z0": pt.z0.numpy()[:n].copy(), "phi": self.levelset.phi.numpy().copy(),
-            "q": self.q.numpy().copy(), "q_density": self.q_density.numpy().copy(),
-            "speed": self.speed.numpy().copy(),
-        }  # fmt: skip
-        for c in range(3):
-            out[f"vel{c}"] = self.vel[c].numpy().copy()
-            if self.apic:
-                out[f"affine{c}"] = pt.c[c].numpy()[:n].copy()
-        if self.band is not None:
-            out["band_phi"] = self.band.phi.numpy().copy()
-            out["band_displacement"] = self.band.displacement.numpy().copy()
-            out["band_counters"] = np.array([self.band.spawned, self.band.removed])
-        return out
+        """Everything the next step reads, as host arrays (``state.CARRIED``): restoring it
+        on the CPU replays the same steps bit for bit (the narrow band's random seeding is
+        keyed on the step)."""
+        return carried_state.save(self)
 
     def restore(self, state):
         """Put back a ``state()``."""
-        pt = self.flip_particles
-        n = len(state["particle_x"])
-        pt.reserve(n)
-        pt.count = n
-        cap = pt.capacity
-        pad = lambda a: np.concatenate([a, np.zeros((cap - n,) + a.shape[1:], a.dtype)])  # noqa: E731
-        pt.x.assign(pad(state["particle_x"]))
-        pt.v.assign(pad(state["particle_v"]))
-        pt.z0.assign(pad(state["particle_z0"]))
-        for c in range(3):
-            self.vel[c].assign(state[f"vel{c}"])
-            if self.apic:
-                pt.c[c].assign(pad(state[f"affine{c}"]))
-        self.levelset.phi.assign(state["phi"])
-        self.q.assign(state["q"])
-        self.q_density.assign(state["q_density"])
-        self.speed.assign(state["speed"])
-        if self.band is not None:
-            self.band.phi.assign(state["band_phi"])
-            self.band.displacement.assign(state["band_displacement"])
-            self.band.spawned, self.band.removed = (int(v) for v in state["band_counters"])
-        self.time = float(state["time"])
-        self.step_index = int(state["step_index"])
-        self.last_dt = float(state["last_dt"])
-        self.pressure_sum.assign(state["pressure_sum"])
-        self._pressure_elapsed = float(state["pressure_elapsed"])
+        carried_state.load(self, state)
 
     def set_waves(self, waves):
         """Use ``waves`` (resolved Wave objects) from the next step on."""
