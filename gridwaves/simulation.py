@@ -405,16 +405,22 @@ class Simulation:
 
     # ---- running ----------------------------------------------------------------------
 
-    def step(self, dt=None):
+    def step(self, dt=None, towards=None):
         """Take one step: the largest stable one (and no longer than time.max_dt), or ``dt`` s.
 
-        Outputs and callbacks due after it run; steps taken this way do not land on
-        their times.
+        Outputs and callbacks due after it run. Steps taken this way land on their times
+        only with ``towards``: the step then goes towards that time (s) as ``run`` steps,
+        in equal steps that end on it.
         """
         with self._running():
             self._start()
             self._before_step()
-            self._advance(self._largest_step() if dt is None else float(dt))
+            if dt is not None:
+                self._advance(float(dt))
+            elif towards is not None:
+                self._advance(self._step_towards(towards))
+            else:
+                self._advance(self._largest_step())
 
     def run(self, until=None, load=True):
         """Run to ``until`` s (default the case's time.duration).

@@ -124,6 +124,7 @@ class FlipSolver:
             self.waves = load_waves(case)
             self.wave_table = upload_waves(self.waves, device)
             self.sponges = sponge_table(case, device)
+            self.gravity_vector = gravity_vector(case)
             self.flags = zeros(3, wp.int32)
             self.offender = zeros(3, wp.int32)
             self.speed = zeros(1)
@@ -206,7 +207,7 @@ class FlipSolver:
     def _add_body_forces(self):
         for c in self._components():
             self._launch(add_body_forces, self.vel[c].shape,
-                         [self.grid, c, self.clock, gravity_vector(self.case), self.wave_table, self.sponges,
+                         [self.grid, c, self.clock, self.gravity_vector, self.wave_table, self.sponges,
                           self.mass[c], self.rest[c], self.vel[c]])  # fmt: skip
 
     def _build_pressure_system(self):

@@ -29,7 +29,7 @@ from ..case import Case, validate_raw
 from ..control import LiveControl
 from ..errors import SimulationUnstable, UserError
 from ..schedules import Seconds, tolerance
-from ..simulation import Simulation, landing_step
+from ..simulation import Simulation
 
 
 @dataclass(frozen=True)
@@ -266,7 +266,7 @@ class Session:
             with self._lock:
                 self.control(sim)
             target = min(end, Seconds(spec.output.interval).next_time(sim.time))
-            sim.step(landing_step(min(sim.solver.stable_dt(), spec.time.max_dt), target - sim.time))
+            sim.step(towards=target)
 
     def _finish(self, status):
         with self._lock:
