@@ -19,8 +19,8 @@ import time
 import warp as wp
 
 from . import profiling
-from .errors import SimulationUnstable, UserError
-from .simulation import landing_step
+from .errors import UserError
+from .simulation import Simulation
 from .solvers import BACKENDS, make_solver
 from .waves import load_waves
 
@@ -35,18 +35,6 @@ def default_start(case):
     if breaks:
         return min(breaks), "first wave's breaking time"
     return duration / 2, "half the duration (no wave breaks inside the run)"
-
-
-def _step(solver, max_dt, towards=None):
-    """One step as the driver takes it, landing on ``towards`` when given; returns dt."""
-    dt = min(solver.stable_dt(), max_dt)
-    if towards is not None:
-        dt = landing_step(dt, towards - solver.time)
-    solver.step(dt)
-    problem = solver.health()
-    if problem is not None:
-        raise SimulationUnstable(problem.cause, solver.time, solver.step_index, problem.location)
-    return dt
 
 
 def bench_scene(case, backend, device, start=None, steps=20, profile=False):
@@ -69,27 +57,27 @@ def bench_scene(case, backend, device, start=None, steps=20, profile=False):
         start, why = default_start(case)
     if not 0.0 <= start < duration:
         raise UserError(f"--from {start:g}: must be at least 0 s and before the case's duration, {duration:g} s")
-    max_dt = case.spec.time.max_dt
     with profiling.recorder(profile, device) as recorder:
         solver = make_solver(case, backend, device)
+        sim = Simulation(case, backend, device, solver=solver)
         t0 = time.perf_counter()
         while solver.time < start - 1e-9 * max(1.0, start):
-            _step(solver, max_dt, towards=start)
+            sim.step(towards=start)
         while solver.step_index < WARMUP_STEPS:
-            _step(solver, max_dt)
+            sim.step()
         wp.synchronize_device(device)
         warmup_s = time.perf_counter() - t0
         warmup_steps, timed_from = solver.step_index, solver.time
         walls, dts = [], []
         for _ in range(steps):
             t0 = time.perf_counter()
-            dts.append(_step(solver, max_dt))
+            dts.append(sim.step())
             wp.synchronize_device(device)
             walls.append(time.perf_counter() - t0)
         kernels = None
         if profile:
             uncaptured = importlib.import_module(f"{BACKENDS[backend]}.bench").uncaptured
-            kernels = profiling.profile_steps(lambda: _step(solver, max_dt), steps, recorder,
+            kernels = profiling.profile_steps(lambda: sim.step(), steps, recorder,
                                               lambda: uncaptured(solver), device)  # fmt: skip
     simulated = sum(dts)
     result = {

@@ -410,17 +410,15 @@ class Simulation:
 
         Outputs and callbacks due after it run. Steps taken this way land on their times
         only with ``towards``: the step then goes towards that time (s) as ``run`` steps,
-        in equal steps that end on it.
+        in equal steps that end on it. Returns the step taken (s).
         """
         with self._running():
             self._start()
             self._before_step()
-            if dt is not None:
-                self._advance(float(dt))
-            elif towards is not None:
-                self._advance(self._step_towards(towards))
-            else:
-                self._advance(self._largest_step())
+            if dt is None:
+                dt = self._largest_step() if towards is None else self._step_towards(towards)
+            self._advance(float(dt))
+            return float(dt)
 
     def run(self, until=None, load=True):
         """Run to ``until`` s (default the case's time.duration).
