@@ -8,6 +8,8 @@ DataArrays along its time, each with a ``t`` coordinate in seconds:
 - ``breaking_onset``: the first frame with overturned columns (surface_crossings >= 3
   over water on the floor), as a ``BreakingOnset``;
 - ``dam_break_front``: the surge front along the floor;
+- ``measure_response``: what one wave did (crest speed and height, where and when it
+  broke, its breaker type), as a ``WaveResponse``;
 - ``spectrum``: the Welch spectrum of eta at a gauge, with Hs, Tp and the mean periods;
 - ``rms_difference``, ``max_abs_difference``, ``at_times``, ``regrid_to_coarser``: two
   files against each other;
@@ -16,7 +18,7 @@ DataArrays along its time, each with a ``t`` coordinate in seconds:
 
 Importing this package registers the accessor ``ds.gridwaves`` with the common ones
 (``ds.gridwaves.crest_path()``, ``.celerity()``, ``.breaking_onset()``,
-``.dam_break_front()``, ``.case``). Variable names come from ``gridwaves.output.names``.
+``.dam_break_front()``, ``.response()``, ``.case``). Variable names come from ``gridwaves.output.names``.
 """
 
 from . import accessor as _accessor  # noqa: F401  (registers ds.gridwaves)
@@ -25,11 +27,12 @@ from .crest import celerity, crest_height, crest_path
 from .dataset import along_wave, case_of, open_output, particle_frame, seconds, wave_of, with_seconds
 from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
 from .events import BreakingOnset, breaking_onset, dam_break_front, floor_wet
+from .response import BREAKER_TYPES, WaveResponse, measure_response
 from .spectra import gauge_record, spectrum
 
 __all__ = [
-    "BreakingOnset", "along_wave", "at_times", "breaking_onset", "case_differences", "case_of", "celerity",
+    "BREAKER_TYPES", "BreakingOnset", "WaveResponse", "along_wave", "at_times", "breaking_onset", "case_differences", "case_of", "celerity",
     "common_times", "compare_files", "crest_height", "crest_path", "dam_break_front", "floor_wet",
-    "gauge_record", "max_abs_difference", "open_output", "particle_frame", "regrid_to_coarser", "rms_difference",
+    "gauge_record", "max_abs_difference", "measure_response", "open_output", "particle_frame", "regrid_to_coarser", "rms_difference",
     "seconds", "spectrum", "wave_of", "with_seconds",
 ]  # fmt: skip

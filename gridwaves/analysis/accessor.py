@@ -8,6 +8,7 @@
     ds.gridwaves.crest_path("plunger").plot(x="t")
     ds.gridwaves.celerity().item()           # m/s
     ds.gridwaves.breaking_onset()            # BreakingOnset(time=..., x=..., y=..., columns=...)
+    ds.gridwaves.response().breaker_type     # "plunging", "spilling", "surging" or "none"
     ds.gridwaves.spectrum("gauge0").Hs.item()  # m, from the Welch spectrum at a gauge
 """
 
@@ -18,7 +19,7 @@ from functools import cached_property
 import xarray as xr
 
 from ..waves import load_waves
-from . import crest, dataset, events, spectra
+from . import crest, dataset, events, response, spectra
 
 
 @xr.register_dataset_accessor("gridwaves")
@@ -59,6 +60,10 @@ class GridwavesAccessor:
     def breaking_onset(self, **kwargs):
         """See ``gridwaves.analysis.breaking_onset``."""
         return events.breaking_onset(self._ds, **kwargs)
+
+    def response(self, wave=0, at_x=None):
+        """See ``gridwaves.analysis.measure_response``."""
+        return response.measure_response(self._ds, wave, at_x)
 
     def dam_break_front(self, **kwargs):
         """See ``gridwaves.analysis.dam_break_front``."""
