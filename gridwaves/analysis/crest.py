@@ -40,21 +40,30 @@ def _track(ds, wave, window, min_height):
             guess = last[1] + float(w.crest_position(tk) - w.crest_position(last[0]))
         sel = np.nonzero(np.abs(s - guess) <= half)[0]
         e = eta[k, sel]
-        if sel.size < 3 or not np.isfinite(e).any():
+        found = highest_crest(s[sel], e, floor)
+        if found is None:
             continue
-        j = int(np.nanargmax(e))
-        # a maximum on the window's edge is a slope, not a crest inside the window
-        if j == 0 or j == sel.size - 1 or e[j] < floor:
-            continue
-        em, e0, ep = e[j - 1], e[j], e[j + 1]
-        curvature = em - 2.0 * e0 + ep
-        # vertex of the parabola through the three highest samples (sub-cell position)
-        offset = 0.5 * (em - ep) / curvature if np.isfinite(curvature) and curvature < 0 else 0.0
-        offset = float(np.clip(offset, -0.5, 0.5))
-        position[k] = s[sel[j]] + offset * spacing
-        height[k] = e0 - 0.25 * (em - ep) * offset if offset else e0  # the parabola's vertex
+        position[k], height[k] = found
         last = (tk, position[k])
     return w, position, height
+
+
+def highest_crest(s, e, floor):
+    """(position, eta) of the highest sample of ``e`` along ``s`` (evenly spaced, m), refined
+    to a fraction of a cell; None where that maximum lies on an end of the stretch (a slope,
+    not a crest inside it) or below ``floor``."""
+    if s.size < 3 or not np.isfinite(e).any():
+        return None
+    j = int(np.nanargmax(e))
+    if j == 0 or j == s.size - 1 or e[j] < floor:
+        return None
+    em, e0, ep = e[j - 1], e[j], e[j + 1]
+    curvature = em - 2.0 * e0 + ep
+    # vertex of the parabola through the three highest samples (sub-cell position)
+    offset = 0.5 * (em - ep) / curvature if np.isfinite(curvature) and curvature < 0 else 0.0
+    offset = float(np.clip(offset, -0.5, 0.5))
+    height = e0 - 0.25 * (em - ep) * offset if offset else e0  # the parabola's vertex
+    return float(s[j] + offset * (s[1] - s[0])), float(height)
 
 
 def crest_path(ds, wave=0, window=None, min_height=None):

@@ -5,10 +5,17 @@ writes, or the Dataset ``Simulation.run`` returns; it needs ``eta``, which bring
 ``surface_crossings``) and returns a ``WaveResponse``. The measures, from the output
 alone:
 
-- **crest speed**: the least-squares slope of the tracked crest path
-  (``gridwaves.analysis.crest_path``) up to the breaking onset (the whole track when
-  the wave never breaks, or breaks before three crests were found);
-- **crest height**: the highest tracked crest eta above still water over the run
+- **the wave's crest**, per frame: the highest eta along its line of travel over the
+  stretch it has swept, from x_shoal - 2 / A to 2 / A ahead of the furthest of its
+  forcing crest and of the last crest found moved on at sqrt(g (d + H)) (a free crest
+  travels no faster), refined to a fraction of a cell (``highest_crest``); none where
+  that maximum lies on an end of the stretch or below ``CREST_FLOOR`` H. Unlike
+  ``crest_path``, which looks near the forcing crest, this finds the crest the water
+  made wherever it is: a forcing faster than the water leaves a low, slow hump behind;
+- **crest speed**: the least-squares slope of that crest's path over the frames before
+  the breaking onset (the whole run when it never breaks or breaks before three crests
+  were found); NaN with fewer than three crests;
+- **crest height**: the highest crest eta above still water over the run
   (``peak_crest_height``); with ``at_x``, the crest's eta as it passes x = at_x,
   interpolated linearly between the two frames around the passage (NaN when the crest
   never gets there);
@@ -16,8 +23,9 @@ alone:
   count) and 3 or more crossings: an air tube under a lip, or a drop above the water.
   Only columns near the wave count: from ``REACH_BEHIND`` / A behind its crest to
   ``REACH_AHEAD`` / A ahead of it along its line of travel (A the wave's shape factor,
-  1 / A about the half-width of its hump), so that another wave's breaking is not
-  this one's;
+  1 / A about the half-width of its hump; the crest where none was found: the last one
+  moved on as the forcing moved, or before the first, the forcing crest), so that
+  another wave's breaking is not this one's;
 - **breaking**: the first frame with an overturned column: ``break_t`` (s, the frame's
   time; the true onset lies within one output interval before) and ``break_x`` (m, the
   mean x of those columns); both None when the wave never overturns;
@@ -50,8 +58,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..output import names as N
-from .crest import celerity, crest_path, crest_height as crest_height_series
-from .dataset import case_of, seconds, wave_of
+from .crest import highest_crest
+from .dataset import along_wave, case_of, seconds, wave_of
 from .events import floor_wet
 
 BREAKER_TYPES = ("spilling", "plunging", "surging", "none")
@@ -60,6 +68,8 @@ PLUNGE_CELLS = 3
 PLUNGE_FRACTION = 0.5
 RUNUP_CELLS = 1
 RUNUP_FRACTION = 0.2
+CREST_FLOOR = 0.02  # of the forcing's H: lower maxima are the still surface's ripples
+MARGIN = 2.0  # in units of 1 / A: the stretch a crest is looked for in reaches this far past its ends
 REACH_BEHIND = 2.0  # in units of 1 / A behind the crest
 REACH_AHEAD = 6.0  # in units of 1 / A ahead of it: a plunging jet lands a wave height or two ahead
 
@@ -115,6 +125,44 @@ def _along(ds, w):
     return (x - w.origin[0]) * math.cos(theta) + (y - w.origin[1]) * math.sin(theta)
 
 
+def wave_crest(ds, wave=0):
+    """The wave's crest per frame (module docstring): highest eta over the stretch it has swept.
+
+    Returns:
+        (position along the line of travel (m), crest eta (m)), arrays along time, NaN
+        where no crest was found.
+    """
+    w = wave_of(ds, wave)
+    line = along_wave(ds[N.ETA], w)
+    s = line["along"].values
+    eta = line.transpose(N.TIME, "along").values
+    t = seconds(ds)
+    margin = MARGIN / w.shape_factor
+    free = math.sqrt(w.gravity * (w.depth + w.height))
+    position, height = np.full(t.shape, np.nan), np.full(t.shape, np.nan)
+    last = None  # (time, position) of the last crest found
+    for k, tk in enumerate(t):
+        if tk < w.start_time - 1e-9:  # frame times carry the round-off of summed steps
+            continue
+        front = float(w.crest_position(tk))
+        if last is not None:
+            front = max(front, last[1] + free * (tk - last[0]))
+        sel = (s >= w.x_shoal - margin) & (s <= front + margin)
+        found = highest_crest(s[sel], eta[k, sel], CREST_FLOOR * w.height)
+        if found is not None:
+            position[k], height[k] = found
+            last = (tk, position[k])
+    return position, height
+
+
+def _speed(t, path, end):
+    """Least-squares slope of a crest path (m/s) over its frames up to ``end``; NaN with fewer than three."""
+    use = np.isfinite(path) & (t <= (math.inf if end is None else end))
+    if use.sum() < 3:
+        return math.nan
+    return float(np.polyfit(t[use], path[use], 1)[0])
+
+
 def _expected_crest(path, w, t):
     """Crest position per frame: the tracked one, else the last one advanced as the forcing moved,
     else (before the first) the forcing crest itself."""
@@ -129,8 +177,12 @@ def _expected_crest(path, w, t):
     return out
 
 
-def overturned_near_crest(ds, wave=0):
+def overturned_near_crest(ds, wave=0, path=None):
     """Overturned columns near a wave's crest, per frame.
+
+    Args:
+        ds, wave: as ``measure_response``.
+        path: the crest's position per frame, if known (``wave_crest``).
 
     Returns:
         Boolean array (time, y, x): water on the floor, ``OVERTURNED_CROSSINGS`` or more
@@ -140,7 +192,7 @@ def overturned_near_crest(ds, wave=0):
     crossings = ds[N.CROSSINGS].transpose(N.TIME, N.Y, N.X).values
     over = (crossings >= OVERTURNED_CROSSINGS) & floor_wet(ds).transpose(N.TIME, N.Y, N.X).values
     t = seconds(ds)
-    crest = _expected_crest(crest_path(ds, wave).values, w, t)
+    crest = _expected_crest(wave_crest(ds, wave)[0] if path is None else path, w, t)
     offset = _along(ds, w)[None, :, :] - crest[:, None, None]
     a = w.shape_factor
     return over & (offset >= -REACH_BEHIND / a) & (offset <= REACH_AHEAD / a)
@@ -209,7 +261,8 @@ def measure_response(ds, wave=0, at_x=None) -> WaveResponse:
     case = case_of(ds)
     cell = case.spec.domain.cell_size
     t = seconds(ds)
-    over = overturned_near_crest(ds, wave)
+    path, height = wave_crest(ds, wave)
+    over = overturned_near_crest(ds, wave, path)
     hits = np.nonzero(over.any(axis=(1, 2)))[0]
     break_t = break_x = None
     if hits.size:
@@ -219,13 +272,11 @@ def measure_response(ds, wave=0, at_x=None) -> WaveResponse:
     along = _along(ds, w)
     extent = max((_extent(over[k], along, cell) for k in hits), default=0.0)
 
-    path = crest_path(ds, wave).values
-    height = crest_height_series(ds, wave).values
     peak = float(np.nanmax(height)) if np.isfinite(height).any() else math.nan
     # the frames before the onset: from it on, a lip may carry the highest eta
-    speed = celerity(ds, wave, end=None if break_t is None else break_t - 1e-6)
-    if not math.isfinite(float(speed)):
-        speed = celerity(ds, wave)
+    speed = _speed(t, path, None if break_t is None else break_t - 1e-6)
+    if not math.isfinite(speed):
+        speed = _speed(t, path, None)
     if at_x is None:
         reported = peak
     else:

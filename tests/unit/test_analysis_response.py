@@ -147,3 +147,15 @@ def test_record_is_json_friendly_and_bad_input_is_refused(measured, flat_case, t
         assert ds.gridwaves.response(at_x=1.0) == measure_response(ds, 0, 1.0)
         with pytest.raises(UserError, match="wave 3: the case has 1 wave"):
             measure_response(ds, wave=3)
+
+
+def test_a_hump_left_behind_by_a_faster_forcing_is_the_waves_crest(tmp_path):
+    """Forcing at 4 m/s over water whose hump, 2 cm high, runs at 1 m/s: the crest is the water's, far behind
+    the forcing, and lower than the 0.1 H that crest_path asks of a crest."""
+    case = case_with("plunging_2d.toml", f"domain.cell_size={CELL}", "time.duration=1.0", "time.max_dt=0.01",
+                     'output.fields=["eta"]', "output.gauges=[]", "wave.0.omega=0.004")  # fmt: skip
+    with xr.open_dataset(write_run(tmp_path / "slow.nc", case, solitary_surface(LEVEL, 0.02, LEVEL, 1.0, 0.6))) as ds:
+        r = measure_response(ds)
+        assert np.isnan(ds.gridwaves.celerity().item())
+    assert r.crest_speed == pytest.approx(1.0, rel=0.02) and r.peak_crest_height == pytest.approx(0.02, rel=0.03)
+    assert r.breaker_type == "none"
