@@ -89,7 +89,7 @@ def run_member(case_path, backend, device, out, status_path):
         record.update(reason=f"internal error: {type(exc).__name__}: {exc} (traceback in the member's log)")
     else:
         record["status"] = None  # decided from the file below
-    info = None if duration is None else S.inspect_output(out, duration)
+    info = None if duration is None else S.inspect_output(out, duration, measure=True)
     if info is not None:
         record.update({k: v for k, v in info.items() if k != "complete"})
     if record["status"] is None:

@@ -32,7 +32,8 @@ AXIS_KEYS = ("key", "values", "name", "zip")
 # names the summary dataset uses for its own variables; an axis may not take them
 RESERVED_NAMES = ("status", "status_code", "reason", "member", "file", "device", "gpu", "worker", "host",
                   "wall_clock", "simulated_time", "duration", "steps", "wall_per_simulated_second",
-                  "breaking_onset_time", "breaking_onset_x", "unstable_time")  # fmt: skip
+                  "breaking_onset_time", "breaking_onset_x", "unstable_time", "crest_speed", "crest_height",
+                  "break_t", "break_x", "overturned_extent", "runup", "breaker_type")  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -78,18 +78,21 @@ def wall_per_simulated_second(t, wall):
     return math.nan
 
 
-def inspect_output(path, duration):
+def inspect_output(path, duration, measure=False):
     """What a member's output file shows.
 
     Args:
         path: the NetCDF file of a run.
         duration: the case duration (s) the run was meant to reach.
+        measure: also measure what its first wave did (``response``).
 
     Returns:
         dict with ``complete`` (its last frame reached ``duration``), ``frames``,
         ``simulated_time`` (s, last frame), ``steps``, ``wall_clock`` (s, last frame),
-        ``wall_per_simulated_second`` and ``breaking_onset`` ({time, x, y, columns} or
-        None); None when the file is missing, unreadable or has no frame.
+        ``wall_per_simulated_second``, ``breaking_onset`` ({time, x, y, columns} or
+        None) and, with ``measure``, ``response``: the ``WaveResponse`` of wave 0 as a
+        dict (``gridwaves.analysis.measure_response``), None for a case without waves;
+        None when the file is missing, unreadable or has no frame.
     """
     import xarray as xr
 
@@ -111,6 +114,7 @@ def inspect_output(path, duration):
         wall = ds["wall_clock"].values if "wall_clock" in ds else np.full(t.shape, np.nan)
         steps = ds["steps"].values[-1] if "steps" in ds else np.nan
         onset = breaking_onset(ds) if N.CROSSINGS in ds else None
+        response = _response(ds) if measure else None
     return {
         "complete": bool(t[-1] >= duration * (1.0 - DURATION_TOLERANCE)),
         "frames": int(t.size),
@@ -120,7 +124,21 @@ def inspect_output(path, duration):
         "wall_per_simulated_second": finite_or_none(wall_per_simulated_second(t, wall)),
         "breaking_onset": None if onset is None else
         {"time": onset.time, "x": onset.x, "y": onset.y, "columns": onset.columns},
-    }  # fmt: skip
+    } | ({"response": response} if measure else {})  # fmt: skip
+
+
+def _response(ds):
+    """The response of wave 0 as a JSON-friendly dict, or None when the case has no wave."""
+    from ..analysis.dataset import case_of
+    from ..analysis.response import measure_response
+    from ..errors import UserError
+
+    if not case_of(ds).spec.wave:
+        return None
+    try:
+        return measure_response(ds).as_record()
+    except UserError:  # a file cut short before its surface fields: nothing to measure
+        return None
 
 
 def outcome_of(info):

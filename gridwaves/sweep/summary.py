@@ -12,7 +12,11 @@ axis sets; a zipped group has one more coordinate per key along it), and per mem
   ``CUDA_VISIBLE_DEVICES`` its worker was pinned to, empty when none), ``worker`` and
   ``host`` (where it ran), ``wall_clock`` (s), ``simulated_time`` (s, last frame), ``duration`` (s),
   ``steps``, ``wall_per_simulated_second``, ``breaking_onset_time`` (s),
-  ``breaking_onset_x`` (m), ``unstable_time`` (s); NaN where they do not apply.
+  ``breaking_onset_x`` (m), ``unstable_time`` (s); NaN where they do not apply;
+- what the case's first wave did, measured from the member's output
+  (``gridwaves.analysis.measure_response``): ``crest_speed`` (m/s), ``crest_height``
+  (m, the peak over the run), ``break_t`` (s), ``break_x`` (m), ``overturned_extent``
+  (m), ``runup`` (m) and ``breaker_type`` (string, empty where not measured).
 """
 
 from __future__ import annotations
@@ -45,6 +49,17 @@ NUMBERS = {  # summary variable -> (units, long name, how to read it from a reco
                          lambda r: (r.get("breaking_onset") or {}).get("x")),
     "unstable_time": ("s", "simulated time of the step that blew up", lambda r: (r.get("unstable") or {}).get("time")),
 }  # fmt: skip
+# the response of wave 0 (``WaveResponse`` fields) the member's record holds: variable -> (units, long name)
+RESPONSE = {
+    "crest_speed": ("m s-1", "crest speed of wave 0 before it breaks"),
+    "crest_height": ("m", "highest crest of wave 0 above still water"),
+    "break_t": ("s", "first frame with an overturned column near wave 0"),
+    "break_x": ("m", "x of the overturned columns near wave 0 at its breaking onset"),
+    "overturned_extent": ("m", "largest length of overturned columns near wave 0 in one frame"),
+    "runup": ("m", "highest water over the shore above still water"),
+}
+NUMBERS |= {name: (units, long_name, lambda r, name=name: (r.get("response") or {}).get(name))
+            for name, (units, long_name) in RESPONSE.items()}  # fmt: skip
 
 
 def member_paths(out_dir, member):
@@ -67,9 +82,12 @@ def build_summary(spec, records, out_dir):
     """
     import xarray as xr
 
+    from ..analysis.response import BREAKER_TYPES
+
     dims = [a.name for a in spec.axes]
     shape = spec.shape
-    text = {name: np.full(shape, "", dtype=object) for name in (*TEXT_FROM_RECORD, "status", "reason", "member", "file")}
+    text = {name: np.full(shape, "", dtype=object)
+            for name in (*TEXT_FROM_RECORD, "status", "reason", "member", "file", "breaker_type")}  # fmt: skip
     numbers = {name: np.full(shape, np.nan) for name in NUMBERS}
     for m in spec.members:
         record = records.get(m.id) or {"status": S.PENDING}
@@ -79,6 +97,7 @@ def build_summary(spec, records, out_dir):
         text["file"][m.index] = str(member_paths(out_dir, m)["output"].relative_to(out_dir))
         for name, key in TEXT_FROM_RECORD.items():
             text[name][m.index] = record.get(key) or ""
+        text["breaker_type"][m.index] = (record.get("response") or {}).get("breaker_type") or ""
         numbers["duration"][m.index] = m.case.spec.time.duration
         for name, (_, _, get) in NUMBERS.items():
             if name != "duration":
@@ -96,6 +115,8 @@ def build_summary(spec, records, out_dir):
         "gpu": (dims, text["gpu"], {"long_name": "CUDA_VISIBLE_DEVICES of the member's worker (its GPU)"}),
         "worker": (dims, text["worker"], {"long_name": "dask worker that ran the member"}),
         "host": (dims, text["host"], {"long_name": "host that ran the member"}),
+        "breaker_type": (dims, text["breaker_type"], {"long_name": "breaker type of wave 0",
+                                                      "values": " ".join(BREAKER_TYPES)}),
     }  # fmt: skip
     for name, (units, long_name, _) in NUMBERS.items():
         data[name] = (dims, numbers[name], {"units": units, "long_name": long_name})
