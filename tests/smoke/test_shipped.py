@@ -72,5 +72,5 @@ def test_a_sweep_by_name_is_the_shipped_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     spec = load_sweep("dam_break_resolution", ["time.duration=0.1"])
     assert spec.path == ROOT / "cases" / "sweeps" / "dam_break_resolution.toml" and len(spec.members) > 1
-    with pytest.raises(UserError, match="shipped sweeps, by name: dam_break_resolution, plunging_gpus, plunging_resolution, stability_cfl"):
+    with pytest.raises(UserError, match="shipped sweeps, by name: dam_break_resolution, plunging_gpus, plunging_resolution, response_2d, "):
         load_sweep("dam_break")

@@ -165,6 +165,10 @@ def test_base_case_path_is_relative_to_the_sweep_file(tmp_path):
     ("plunging_resolution", (4, 2), 8),
     ("stability_height_speed", (6, 5, 2), 60),
     ("stability_cfl", (7, 3, 2), 42),
+    ("response_2d", (5, 4, 2), 40),
+    ("response_convergence_2d", (3, 2, 3, 2), 36),
+    ("response_lambda_2d", (4, 3, 2), 24),
+    ("response_omega_2d", (7, 2), 14),
 ])  # fmt: skip
 def test_shipped_sweep_files_expand_to_valid_members(name, shape, members):
     spec = load_sweep(CASES / "sweeps" / f"{name}.toml")
