@@ -63,11 +63,11 @@ from .dataset import along_wave, case_of, seconds, wave_of
 from .events import floor_wet
 
 BREAKER_TYPES = ("spilling", "plunging", "surging", "none")
-OVERTURNED_CROSSINGS = 3
-PLUNGE_CELLS = 3
-PLUNGE_FRACTION = 0.5
-RUNUP_CELLS = 1
-RUNUP_FRACTION = 0.2
+OVERTURNED_CROSSINGS = 3  # surface crossings of a column over a wet floor: lip, air, water below
+PLUNGE_CELLS = 3  # an air tube needs a few cells to be resolved at all
+PLUNGE_FRACTION = 0.5  # of the peak crest height: a lip comparable with the wave, not a patch on its top
+RUNUP_CELLS = 1  # run-up thinner than a cell is not resolved
+RUNUP_FRACTION = 0.2  # of the peak crest height
 CREST_FLOOR = 0.02  # of the forcing's H: lower maxima are the still surface's ripples
 MARGIN = 2.0  # in units of 1 / A: the stretch a crest is looked for in reaches this far past its ends
 REACH_BEHIND = 2.0  # in units of 1 / A behind the crest
