@@ -169,6 +169,7 @@ def test_base_case_path_is_relative_to_the_sweep_file(tmp_path):
     ("response_convergence_2d", (3, 2, 3, 2), 36),
     ("response_lambda_2d", (4, 3, 2), 24),
     ("response_omega_2d", (7, 2), 14),
+    ("response_omega_beach_2d", (7, 2), 14),
 ])  # fmt: skip
 def test_shipped_sweep_files_expand_to_valid_members(name, shape, members):
     spec = load_sweep(CASES / "sweeps" / f"{name}.toml")
