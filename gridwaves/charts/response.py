@@ -295,7 +295,8 @@ def chart_response(sweep_dir):
             if image is not None:
                 fig.colorbar(image, ax=ax, shrink=0.8)
             ax.set_title(f"{backend}: {title}" + (f"\n{where}" if where else ""), fontsize="small")
-    handles = [Patch(facecolor=c, edgecolor="k", label=f"{TYPE_LETTERS[k]}: {k or 'did not run through'}")
+    names = {k: k or "not run through (pending, unstable, failed)" for k in TYPE_COLOURS}
+    handles = [Patch(facecolor=c, edgecolor="k", label=f"{TYPE_LETTERS[k]}: {names[k]}")
                for k, c in TYPE_COLOURS.items()]  # fmt: skip
     if froude_one is not None:
         from matplotlib.lines import Line2D
