@@ -29,6 +29,29 @@ def sweep_axes(ds):
     return [(dim, ds[dim].attrs.get("sweep_keys", dim).split()) for dim in ds["status"].dims]
 
 
+def varied_parameters(ds, chart, example):
+    """The dimensions a map chart draws: those besides ``backend`` with two or more values.
+
+    Args:
+        ds: the summary.
+        chart: the chart's name for the messages (``stability``).
+        example: a key to suggest sweeping (``wave.0.height``).
+
+    Raises:
+        UserError: backend is zipped with other keys, or the sweep varies no parameter.
+    """
+    axes = sweep_axes(ds)
+    for dim, keys in axes:
+        if BACKEND in keys and keys != [BACKEND]:
+            raise UserError(f"{chart} maps need backend as an axis of its own; axis {dim!r} zips it with "
+                            f"{', '.join(k for k in keys if k != BACKEND)}")  # fmt: skip
+    varied = [dim for dim, keys in axes if keys != [BACKEND] and ds.sizes[dim] > 1]
+    if not varied:
+        raise UserError(f"this sweep varies no parameter besides the backend: a {chart} map needs an axis with "
+                        f"two or more values (e.g. {example})")  # fmt: skip
+    return varied
+
+
 def key_values(ds, dim, key):
     """The values a key takes along its axis (the dimension coordinate, or the zipped key's own)."""
     return ds[dim].values if key == dim else ds[key].values

@@ -54,16 +54,8 @@ def map_layout(ds):
     Raises:
         UserError: backend is zipped with other keys, or the sweep varies no parameter.
     """
-    axes = C.sweep_axes(ds)
-    for dim, keys in axes:
-        if C.BACKEND in keys and keys != [C.BACKEND]:
-            raise UserError(f"response maps need backend as an axis of its own; axis {dim!r} zips it with "
-                            f"{', '.join(k for k in keys if k != C.BACKEND)}")  # fmt: skip
-    varied = [dim for dim, keys in axes if keys != [C.BACKEND] and ds.sizes[dim] > 1]
-    if not varied:
-        raise UserError("this sweep varies no parameter besides the backend: a response map needs an axis with "
-                        "two or more values (e.g. wave.0.celerity)")  # fmt: skip
-    keys = dict(axes)
+    varied = C.varied_parameters(ds, "response", "wave.0.celerity")
+    keys = dict(C.sweep_axes(ds))
 
     def first(names):
         return next((d for d in varied if any(_last(k) in names for k in keys[d]) and RESOLUTION_KEY not in keys[d]),

@@ -76,14 +76,7 @@ def map_axes(ds):
             parameter, or more than two.
     """
     axes = C.sweep_axes(ds)
-    for dim, keys in axes:
-        if C.BACKEND in keys and keys != [C.BACKEND]:
-            raise UserError(f"stability maps need backend as an axis of its own; axis {dim!r} zips it with "
-                            f"{', '.join(k for k in keys if k != C.BACKEND)}")  # fmt: skip
-    varied = [dim for dim, keys in axes if keys != [C.BACKEND] and ds.sizes[dim] > 1]
-    if not varied:
-        raise UserError("this sweep varies no parameter besides the backend: a stability map needs an axis with "
-                        "two or more values (e.g. wave.0.height)")  # fmt: skip
+    varied = C.varied_parameters(ds, "stability", "wave.0.height")
     if len(varied) > 2:
         raise UserError(f"a stability map draws one or two parameters; this sweep varies {len(varied)} "
                         f"({', '.join(varied)}): chart a sweep over at most two")  # fmt: skip
