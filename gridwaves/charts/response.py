@@ -206,7 +206,7 @@ def _draw(ax, grid, measure, ticks_x, ticks_y, labels, froude_one):
         ax.set_yticks(range(len(ticks_y)), ticks_y, fontsize="x-small")
         ax.set_ylabel(labels[1], fontsize="small")
     if froude_one is not None:
-        ax.axvline(froude_one, color="r", ls="--", lw=1.2)
+        ax.axvline(froude_one, color="r", ls="--", lw=1.0, alpha=0.7)
     return image
 
 
