@@ -8,8 +8,9 @@ alone:
 - **the wave's crest**, per frame: the highest eta along its line of travel over the
   stretch it has swept, from x_shoal - 2 / A to 2 / A ahead of the furthest of its
   forcing crest and of the last crest found moved on at sqrt(g (d + H)) (a free crest
-  travels no faster), refined to a fraction of a cell (``highest_crest``); none where
-  that maximum lies on an end of the stretch or below ``CREST_FLOOR`` H. Unlike
+  travels no faster), over columns whose bed lies below still water (not a shore),
+  refined to a fraction of a cell (``highest_crest``); none where that maximum lies on
+  an end of the stretch or below ``CREST_FLOOR`` H. Unlike
   ``crest_path``, which looks near the forcing crest, this finds the crest the water
   made wherever it is: a forcing faster than the water leaves a low, slow hump behind;
 - **crest speed**: the least-squares slope of that crest's path over the frames before
@@ -133,7 +134,10 @@ def wave_crest(ds, wave=0):
         where no crest was found.
     """
     w = wave_of(ds, wave)
-    line = along_wave(ds[N.ETA], w)
+    eta = ds[N.ETA]
+    if N.BED in ds:  # water run up a shore stands above still water without being a crest
+        eta = eta.where(ds[N.BED] < case_of(ds).spec.water.level)
+    line = along_wave(eta, w)
     s = line["along"].values
     eta = line.transpose(N.TIME, "along").values
     t = seconds(ds)

@@ -135,6 +135,24 @@ def test_run_up_on_a_shore_is_a_surge(tmp_path, lift, expected):
     assert r.runup == pytest.approx(lift, abs=CELL)
 
 
+def test_water_run_up_a_shore_is_run_up_not_the_crest(tmp_path):
+    """A 2 cm film over the shore from x = 5 to 5.6 m stands 0.14 m above still water at its top,
+    higher than the 0.08 m crest: it is the run-up, and the crest stays the wave's. The forcing runs at
+    6 m/s, so that the stretch the crest is looked for in reaches the shore from t = 0.75 s."""
+    case = case_with("plunging_2d.toml", f"domain.cell_size={CELL}", "time.duration=1.0", "time.max_dt=0.01",
+                     'output.fields=["eta"]', "output.gauges=[]", BEACH, "wave.0.omega=0.006")  # fmt: skip
+    swell = solitary_surface(LEVEL, HEIGHT, LEVEL, SPEED, X0)
+
+    def indicator(t, x, y, z):
+        bed = np.clip(0.2 * (x - 4.0), 0.0, None)
+        return np.minimum(swell(t, x, y, z), box(x, z - bed, (5.0, 5.6), (-1.0, 0.02)))
+
+    with xr.open_dataset(write_run(tmp_path / "film.nc", case, indicator)) as ds:
+        r = measure_response(ds)
+    assert r.peak_crest_height == pytest.approx(HEIGHT, rel=0.02) and r.crest_speed == pytest.approx(SPEED, rel=0.02)
+    assert r.runup == pytest.approx(0.2 * (5.6 - 4.0) + 0.02 - LEVEL, abs=CELL) and r.breaker_type == "surging"
+
+
 def test_record_is_json_friendly_and_bad_input_is_refused(measured, flat_case, tmp_path):
     record = measured["swell"][0].as_record()
     assert record["break_t"] is None and record["breaker_type"] == "none" and set(record) == set(
