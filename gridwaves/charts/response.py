@@ -11,6 +11,7 @@ when it broke, and its breaker type.
   is swept, labelled as H / d and in m; else the next swept parameter.
 - Any further swept parameter (``lambda_x``, ``lambda_z``, the cell size) gives one row of
   maps per value, per backend.
+- Each measure has one colour scale over all rows, so that rows compare by eye.
 - When the cell size (``domain.cell_size``) is swept, the maps at each size are compared
   cell by cell with the next finer one: the largest differences of each measure, and
   how many cells change breaker type, go into the title and ``response_convergence.csv``.
@@ -168,9 +169,9 @@ def _ticks(ds, table, dim):
         else:
             labels.append(f"{value:g}" if isinstance(value, (float, np.floating)) else str(value))
     if any(_last(k) in SPEED_KEYS for k in keys):
-        return labels, "Froude number c / sqrt(g d)  (c in m/s below)"
+        return labels, "F = c / sqrt(g d); c (m/s) below"
     if any(_last(k) == "height" for k in keys):
-        return labels, "H / d  (H in m below)"
+        return labels, "H / d; H (m) below"
     return labels, C.axis_label(keys)
 
 
@@ -181,7 +182,7 @@ def _grid(sub, x, y, values_x, values_y, column):
     return grid
 
 
-def _draw(ax, grid, measure, ticks_x, ticks_y, labels, froude_one):
+def _draw(ax, grid, measure, ticks_x, ticks_y, labels, froude_one, limits):
     from matplotlib.colors import ListedColormap
 
     if measure == "breaker_type":
@@ -193,7 +194,8 @@ def _draw(ax, grid, measure, ticks_x, ticks_y, labels, froude_one):
         image = None
     else:
         values = grid.astype(float)
-        image = ax.imshow(values, cmap="viridis", origin="lower", aspect="auto", interpolation="nearest")
+        image = ax.imshow(values, cmap="viridis", origin="lower", aspect="auto", interpolation="nearest",
+                          vmin=limits[0], vmax=limits[1])  # fmt: skip
         text = np.vectorize(lambda v: "" if not np.isfinite(v) else f"{v:.2f}")(values)
     for (j, i), t in np.ndenumerate(text):
         ax.text(i, j, t, ha="center", va="center", fontsize="x-small",
@@ -272,6 +274,9 @@ def chart_response(sweep_dir):
         froude = [table[table[x] == v]["froude"].max() for v in values_x]
         froude_one = limit_position(froude, 1.0)
     panels = [(b, combo) for b in backends for combo in row_values]
+    # one colour scale per measure over every row, so that rows (backends, cell sizes) compare by eye
+    limits = {m: (table[m].min(), table[m].max()) if m != "breaker_type" and table[m].notna().any() else (None, None)
+              for m in MEASURES}  # fmt: skip
     fig = Figure(figsize=(3.1 * len(MEASURES) + 1.0, (1.6 + 0.35 * max(len(values_y), 1)) * len(panels) + 1.6),
                  layout="constrained")  # fmt: skip
     axes = fig.subplots(len(panels), len(MEASURES), squeeze=False)
@@ -283,7 +288,7 @@ def chart_response(sweep_dir):
                           for d, v in zip(rows, combo))  # fmt: skip
         for ax, (measure, title) in zip(ax_row, MEASURES.items()):
             image = _draw(ax, _grid(sub, x, y, values_x, values_y, measure), measure, ticks_x, ticks_y,
-                          (label_x, label_y), froude_one)  # fmt: skip
+                          (label_x, label_y), froude_one, limits[measure])  # fmt: skip
             if image is not None:
                 fig.colorbar(image, ax=ax, shrink=0.8)
             ax.set_title(f"{backend}: {title}" + (f"\n{where}" if where else ""), fontsize="small")
