@@ -105,8 +105,9 @@ def solitary_profile(case, x):
     return eta, u, dudx
 
 
-def initial_water(case, x, y, z):
-    """True where a point holds water at t = 0 (still water, solitary humps, columns), outside solids."""
+def initial_water(case, x, y, z, solids=True):
+    """True where a point holds water at t = 0 (still water, solitary humps, columns),
+    outside solids (``solids=False``: solids not tested, for a caller that has them)."""
     x, y, z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, z)))
     spec = case.spec
     surface = spec.water.level + solitary_profile(case, x)[0] if spec.water.level > 0 else np.zeros_like(x)
@@ -114,7 +115,7 @@ def initial_water(case, x, y, z):
     coords = [x, z] if spec.domain.dimensions == 2 else [x, y, z]
     for box in spec.column:
         water |= box_distance(box, coords) < 0.0
-    return water & (solid_distance(case, x, y, z) > 0.0)
+    return water & (solid_distance(case, x, y, z) > 0.0) if solids else water
 
 
 def initial_velocity(case, x, y, z):

@@ -24,7 +24,7 @@ from __future__ import annotations
 import warp as wp
 
 from .boundaries import push_out_of_solids
-from .layout import Grid, sample_velocity
+from .layout import Grid, sample, sample_velocity
 from .levelset import mirror_index
 
 wp.set_module_options({"enable_backward": False})
@@ -32,6 +32,7 @@ wp.set_module_options({"enable_backward": False})
 RELAXATION = 0.5
 TOLERATED = 0.1  # density errors up to this are left alone
 MAX_SHIFT = 0.5  # cells a face may move particles per correction: none crosses a wall
+MAX_ANCHOR = TOLERATED  # largest density the volume anchor adds to a cell per correction
 
 
 @wp.kernel
@@ -94,21 +95,65 @@ def touches_solid(g: Grid, wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=flo
     return t
 
 
+@wp.func
+def corrected(active: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float), deepest: float, i: int, j: int, k: int):
+    """The cells whose density the correction reads: water above ``deepest`` (below the
+    narrow band's floor the water has no particles by design)."""
+    return active[i, j, k] == wp.int8(1) and phi[i, j, k] > -deepest
+
+
+@wp.kernel
+def band_unknowns(phi: wp.array3d(dtype=float), floor: float, active: wp.array3d(dtype=wp.int8),
+                  out: wp.array3d(dtype=wp.int8)):  # fmt: skip
+    """The correction's unknowns in narrow-band mode: the water cells above the band's floor.
+    The cells below are closed to it, as a wall is (the pressure system gives an inactive
+    water neighbour no coupling), so the correction moves particles within the band and
+    its surface, and takes none from the floor, where the band would refill them."""
+    i, j, k = wp.tid()
+    out[i, j, k] = wp.where(active[i, j, k] == wp.int8(1) and phi[i, j, k] > -floor, wp.int8(1), wp.int8(0))
+
+
+@wp.kernel
+def water_fraction(g: Grid, phi: wp.array3d(dtype=float), nodes: wp.array3d(dtype=float),
+                   out: wp.array3d(dtype=float)):  # fmt: skip
+    """The water volume's integrand in cells: clamp(1/2 - phi/dx, 0, 1), 0 in solids (as
+    the solver's diagnostics count it)."""
+    i, j, k = wp.tid()
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    f = wp.clamp(0.5 - phi[i, j, k] * g.inv_dx, 0.0, 1.0)
+    out[i, j, k] = wp.where(sample(nodes, g, 4, xc) < 0.0, 0.0, f)
+
+
+@wp.kernel
+def corrected_cells(active: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float), deepest: float,
+                    out: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    out[i, j, k] = wp.where(corrected(active, phi, deepest, i, j, k), 1.0, 0.0)
+
+
 @wp.kernel
 def compression_rhs(g: Grid, relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8),
                     phi: wp.array3d(dtype=float),
                     wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
-                    density: wp.array3d(dtype=float), b: wp.array3d(dtype=float)):  # fmt: skip
+                    density: wp.array3d(dtype=float), anchor: wp.array(dtype=wp.float64),
+                    b: wp.array3d(dtype=float)):  # fmt: skip
+    """b = relaxation dx^2 (rho - E + a): ``anchor`` = [target volume, volume, cells read],
+    in cells, gives a = (target - volume) / cells, the density excess that, pushed out of
+    the cells read, brings the volume back to its target (0 where no cell is counted)."""
     i, j, k = wp.tid()
     e = float(0.0)
-    # below ``deepest`` (the narrow band's floor) the water has no particles by design
-    if active[i, j, k] == wp.int8(1) and phi[i, j, k] > -deepest:
+    if corrected(active, phi, deepest, i, j, k):
         e = density[i, j, k] - expected_density(-phi[i, j, k] * g.inv_dx)
         if touches_solid(g, wu, wv, ww, i, j, k):
             e = wp.max(e, 0.0)  # the kernel reaches into the solid, where no particle can be
         # leave the seeding's jitter alone (a few percent per cell): stirring it up would
         # set still water moving
         e = wp.sign(e) * wp.max(wp.abs(e) - TOLERATED, 0.0)
+        if anchor[2] > wp.float64(0.0):
+            a = float((anchor[0] - anchor[1]) / anchor[2])
+            e += wp.clamp(a, -MAX_ANCHOR, MAX_ANCHOR)
     b[i, j, k] = relaxation * g.dx * g.dx * e
 
 

@@ -13,16 +13,26 @@ force needs) are advected on the grid by semi-Lagrangian steps. Each step
 4. after the projection, dz on the grid advects by D(dz)/Dt = w, taking the
    particles' own dz where they are.
 
-Two rules keep the water's volume (docs/grid_solver.md, "Narrow band"):
+The particles are seeded only in the band (``particles.band_seed_cells``); the grid's
+level set starts as water in the deep cells. Four rules keep the water's volume
+(docs/grid_solver.md, "Narrow band"):
 - The union in 3. The particles' level set alone has a second surface at the band's
   floor, where the particles end; wherever upwelling thins the floor faster than
   refilling, that surface reads as air inside the water, and redistancing from it
   eats the deep water below (a scene with blocks lost 60 % of its water in 3 s). The
   grid's level set covers the floor; shrinking it by a cell lets water the grid alone
   carries at the surface, where the particles say air, fade within steps.
-- New particles go only into empty cells. Topping up cells that merely ran low adds
-  particles where the flow has its usual unevenness, and the density correction then
-  spreads that surplus upwards as new water (+9 % in 2 s).
+- New particles go only into empty cells of the band's lower half, where the deep
+  water rises into the band. Topping up cells that merely ran low adds particles where
+  the flow has its usual unevenness, and the density correction then spreads that
+  surplus upwards as new water (+9 % in 2 s); an emptied cell near the surface is the
+  FLIP unevenness the density correction evens out, as in full-particle mode.
+- The density correction reads the band's upper half and is closed at the band's
+  floor (density.band_unknowns): it moves particles within the band and its surface,
+  and draws none from the floor, which the refill would then make up.
+- The density correction keeps the volume (``anchor``): the band's particle count is
+  not the water's volume, as the whole column's is in full-particle mode, so the
+  correction's right-hand side carries the volume's drift from its start.
 
 Removal and insertion keep the particle arrays dense (a prefix sum gives each kept or
 new particle its slot), so the rest of the solver does not know which mode it runs in.
@@ -33,7 +43,11 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .. import reduce
+from ..geometry import initial_velocity
+from .density import corrected_cells, water_fraction
 from .layout import Grid, axis_offset, cell_key, cell_of, sample, sample_velocity
+from .levelset import FAR
 
 wp.set_module_options({"enable_backward": False})
 
@@ -139,7 +153,7 @@ def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=w
 @wp.kernel
 def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
                      per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
-    """per_cell for each empty water cell of the band, else 0."""
+    """per_cell for each empty water cell of the band's lower half, else 0."""
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     need = int(0)
@@ -147,7 +161,7 @@ def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: 
     xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
     if g.dim == 2:
         xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
-    if ph < -0.5 * g.dx and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
+    if ph < -0.5 * deep and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
         if counts[key] == 0:
             need = per_cell
     missing[key] = need
@@ -217,6 +231,8 @@ class NarrowBand:
         self.counts = wp.zeros(n, dtype=wp.int32, device=device)
         self.missing = wp.zeros(n, dtype=wp.int32, device=device)
         self.offset = wp.zeros(n, dtype=wp.int32, device=device)
+        # the density correction's volume anchor, in cells: [target, volume, cells it reads]
+        self.anchor = wp.zeros(3, dtype=wp.float64, device=device)
         self.spawned = 0
         self.removed = 0
 
@@ -226,6 +242,39 @@ class NarrowBand:
     def advect_level_set(self, dt, vel, phi):
         """Start the step's advected level set from the last step's final one."""
         self._launch(advect_centres, phi.shape, [self.grid, dt, vel[0], vel[1], vel[2], phi, self.phi])
+
+    def start(self, case, deep, advected):
+        """The deep water at t = 0: the advected level set says water in the ``deep`` cells
+        (host bool mask) and air elsewhere, so the particles' level set decides there, and
+        the deep faces take the case's initial velocity."""
+        g = self.grid
+        self.phi.assign(np.where(deep, -self.deep - 2.0 * g.dx, FAR).astype(np.float32))
+        if not case.spec.solitary:
+            return  # still water
+        for c, arr in enumerate(advected):
+            if g.dim == 2 and c == 1:
+                continue
+            idx = np.indices(arr.shape, dtype=np.float64)
+            pos = [(idx[a] + (0.0 if a == c else 0.5)) * g.dx for a in range(3)]
+            if g.dim == 2:
+                pos[1] = np.full(arr.shape, 0.5 * g.dx)
+            arr.assign(initial_velocity(case, *pos)[c].astype(np.float32))
+
+    def _volume(self, phi, nodes, scratch, out):
+        out.zero_()
+        self._launch(water_fraction, phi.shape, [self.grid, phi, nodes, scratch])
+        reduce.total(scratch.flatten(), out)
+
+    def keep_volume(self, phi, nodes, scratch):
+        """Take the water's volume now as the one the density correction keeps."""
+        self._volume(phi, nodes, scratch, self.anchor[0:1])
+
+    def measure_volume(self, phi, nodes, active, deepest, scratch):
+        """The volume now, and the cells the density correction reads, into the anchor."""
+        self._volume(phi, nodes, scratch, self.anchor[1:2])
+        self.anchor[2:3].zero_()
+        self._launch(corrected_cells, phi.shape, [active, phi, deepest, scratch])
+        reduce.total(scratch.flatten(), self.anchor[2:3])
 
     def advect_displacement(self, dt, vel):
         self._launch(advect_centres, self._scalar.shape, [self.grid, dt, vel[0], vel[1], vel[2], self.displacement,

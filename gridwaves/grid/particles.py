@@ -20,16 +20,74 @@ from .layout import Grid, cell_key, cell_of
 
 wp.set_module_options({"enable_backward": False})
 
+AIR, WATER, SOLID = 0, 1, 2  # what a cell holds at t = 0 (initial_cells)
 
-def seed_particles(case, grid: Grid, per_cell, band=None):
+
+def initial_cells(case, grid: Grid, nodes):
+    """What each cell holds at t = 0, by its centre: WATER, SOLID or AIR (int8, (nx, ny, nz)).
+
+    Args:
+        case: the Case.
+        grid: the MAC grid.
+        nodes: the solid signed distance at the nodes (host array): a centre is inside a
+            solid where the mean of its cell's corners is negative, as the solver samples it.
+    """
+    nz, dx = grid.nz, grid.dx
+    out = np.full((grid.nx, grid.ny, grid.nz), AIR, np.int8)
+    y = (np.arange(grid.ny) + 0.5) * dx if grid.dim == 3 else np.array([0.5 * dx])
+    z = (np.arange(nz) + 0.5) * dx
+    Y, Z = np.meshgrid(y, z, indexing="ij")
+    for i in range(grid.nx):  # one slab at a time
+        corners = nodes[i : i + 2]
+        corners = corners[:, :-1] + corners[:, 1:]  # 8 times the mean of the cell's corners
+        centre = (corners[0] + corners[1])[:, :-1] + (corners[0] + corners[1])[:, 1:]
+        water = initial_water(case, np.full(Y.shape, (i + 0.5) * dx), Y, Z, solids=False)
+        out[i] = np.where(centre < 0.0, SOLID, np.where(water, WATER, AIR))
+    return out
+
+
+def band_seed_cells(cells, band_cells):
+    """(seeded, deep): the cells that get particles in narrow-band mode and the water cells
+    the grid alone carries. A water cell is deep when every cell within ``band_cells`` + 1
+    of it along each axis holds water or a solid (beyond a tank wall, its mirror: water);
+    only cells within one cell of water that are not deep get particles."""
+    wet = cells != AIR
+    deep = cells == WATER
+    reach = band_cells + 1
+    for axis in range(3):
+        n = cells.shape[axis]
+        if n == 1:
+            continue
+        for s in range(1, reach + 1):
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[axis], hi[axis] = slice(0, n - s), slice(s, n)
+            up = np.ones_like(wet)
+            down = np.ones_like(wet)
+            up[tuple(lo)] = wet[tuple(hi)]  # the cell s above (+axis) ...
+            down[tuple(hi)] = wet[tuple(lo)]  # ... and s below; beyond the walls count as wet
+            if axis == 2:
+                up[tuple([slice(None), slice(None), slice(n - s, n)])] = False  # above the box: air
+            deep &= up & down
+    water = cells == WATER
+    near = water.copy()
+    for axis in range(3):
+        if cells.shape[axis] > 1:
+            near[tuple(slice(1, None) if a == axis else slice(None) for a in range(3))] |= water[
+                tuple(slice(None, -1) if a == axis else slice(None) for a in range(3))]
+            near[tuple(slice(None, -1) if a == axis else slice(None) for a in range(3))] |= water[
+                tuple(slice(1, None) if a == axis else slice(None) for a in range(3))]
+    return near & ~deep, deep
+
+
+def seed_particles(case, grid: Grid, per_cell, cells=None):
     """Jittered particle positions (N, 3), velocities (N, 3) and rest heights (N,).
 
     Args:
         case: the Case.
         grid: the MAC grid.
         per_cell: particles per cell (``case.particles_per_cell``); rounded to a whole number per axis.
-        band: if given, keep only particles within this height (m) below the initial
-            surface (narrow-band mode).
+        cells: if given, a (nx, ny, nz) bool mask: only these cells get particles (narrow band).
     """
     rng = np.random.default_rng(case.spec.seed)
     dim = grid.dim
@@ -45,14 +103,12 @@ def seed_particles(case, grid: Grid, per_cell, band=None):
     jitter = 0.25 / per_axis
     out_x, out_v, out_z0 = [], [], []
     jk = np.stack(np.meshgrid(np.arange(grid.ny), np.arange(grid.nz), indexing="ij"), axis=-1).reshape(-1, 2)
-    surface = None
-    if band is not None:
-        from ..geometry import solitary_profile
-
-        surface = case.spec.water.level + solitary_profile(case, (np.arange(grid.nx) + 0.5) * dx)[0]
     for i in range(grid.nx):  # one slab of cells at a time
-        cells = np.column_stack([np.full(len(jk), i), jk])
-        lattice = (cells[:, None, :] + offsets[None, :, :]).reshape(-1, 3) * dx
+        slab = jk if cells is None else jk[cells[i].reshape(-1)]
+        if len(slab) == 0:
+            continue
+        lattice = (np.column_stack([np.full(len(slab), i), slab])[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
+        lattice *= dx
         shake = rng.uniform(-jitter, jitter, size=lattice.shape) * dx
         if dim == 2:
             shake[:, 1] = 0.0
@@ -62,10 +118,7 @@ def seed_particles(case, grid: Grid, per_cell, band=None):
         below_top = initial_water(case, lattice[:, 0], lattice[:, 1], lattice[:, 2] + 2.0 * dx)
         shake[:, 2] *= below_top
         pos = lattice + shake
-        keep = initial_water(case, lattice[:, 0], lattice[:, 1], lattice[:, 2])
-        if surface is not None:
-            keep &= pos[:, 2] > surface[i] - band
-        pos = pos[keep]
+        pos = pos[initial_water(case, lattice[:, 0], lattice[:, 1], lattice[:, 2])]
         if len(pos) == 0:
             continue
         u, v, w = initial_velocity(case, pos[:, 0], pos[:, 1], pos[:, 2])

@@ -34,14 +34,14 @@ from . import amg
 from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
+from .density import RELAXATION, band_unknowns, compression_rhs, displace_particles, limit_shift, splat_density
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
-from .particles import ParticleSet, seed_particles
+from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
 from .transfer import grid_to_particles, particles_to_faces
@@ -100,7 +100,10 @@ class FlipSolver:
 
         with wp.ScopedDevice(device):
             self.nodes, self.weights = upload_solids(case, g, device)
-            x, v, z0 = seed_particles(case, g, case.particles_per_cell)
+            seeded = deep = None
+            if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
+                seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
+            x, v, z0 = seed_particles(case, g, case.particles_per_cell, seeded)
             self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
             ppc = case.particles_per_cell
             self.particle_volume = g.dx**self.dim / ppc
@@ -140,22 +143,26 @@ class FlipSolver:
             self._waves_generation = 0
             self._out = None
             self._columns = None
-            # the state at t = 0: faces and level set from the seeded particles
+            # the state at t = 0: faces and level set from the seeded particles (and in
+            # narrow-band mode the deep water, from the case)
             self.band = None
-            self.flip_particles.sort_by_cell()
-            self._particles_to_faces()
-            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes)
             if self.narrow_band:
                 self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
                 self._advected = [zeros(s) for s in face_shapes]
-                # the deep water keeps the initial velocity that all particles gave the faces
+                self.density_active = zeros(self.shape, wp.int8)  # the density correction's unknowns
+                self.band.start(case, deep, self._advected)
+            self.flip_particles.sort_by_cell()
+            self._particles_to_faces()
+            merge = self._merge_deep_level_set if self.band is not None else None
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
+            if self.band is not None:
                 wp.copy(self.band.phi, self.levelset.phi)
-                for c in self._components():
-                    wp.copy(self._advected[c], self.vel[c])
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
                 self.flip_particles.fit()
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
+                self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
+            self._no_anchor = zeros(3, wp.float64)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -231,11 +238,13 @@ class FlipSolver:
         x.assign(q)
         return its, rel
 
-    def _subtract_gradient(self, q, faces, valid):
-        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces."""
+    def _subtract_gradient(self, q, faces, valid, active=None):
+        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces;
+        ``active``: the unknowns of q (default: the pressure's)."""
+        active = self.active if active is None else active
         for c in self._components():
             self._launch(subtract_gradient, faces[c].shape,
-                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], q, faces[c], valid[c]])
+                         [self.grid, c, self.levelset.phi, active, self.weights[c], q, faces[c], valid[c]])
 
     def _solve_pressure(self):
         self.last_iterations, self.last_residual = self._solve(self.q)
@@ -274,20 +283,33 @@ class FlipSolver:
                       pt.x, pt.v, self.flags, self.offender])  # fmt: skip
 
     def _correct_density(self):
-        """Spread packed particles apart (see density.py): a second solve with this step's matrix."""
+        """Spread packed particles apart (see density.py): a second solve with this step's
+        matrix, in narrow-band mode closed at the band's floor and keeping the volume."""
         pt = self.flip_particles
         if pt.count == 0:
             return
         self.density.zero_()
         self._launch(splat_density, pt.count, [self.grid, self.per_cell, pt.x, self.density])
-        deepest = self.band.deep - 2.0 * self.dx if self.band is not None else 1.0e30
+        phi, active, anchor, deepest = self.levelset.phi, self.active, self._no_anchor, 1.0e30
+        if self.band is not None:
+            band = self.band
+            active = self.density_active
+            self._launch(band_unknowns, self.shape, [phi, band.deep, self.active, active])
+            self._launch(build_system, self.shape, [self.grid, phi, active, *self.weights, self.diag, self.cx, self.cy,
+                                                    self.cz])  # fmt: skip
+            if self.mg is not None:
+                self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
+            # the band's particle count is not the water's volume (the band gains and loses
+            # particles), so the correction keeps the volume itself
+            deepest, anchor = 0.5 * band.deep, band.anchor
+            band.measure_volume(phi, self.nodes, active, deepest, self.rhs)
         self._launch(compression_rhs, self.shape,
-                     [self.grid, RELAXATION, deepest, self.active, self.levelset.phi, *self.weights, self.density,
+                     [self.grid, RELAXATION, deepest, active, phi, *self.weights, self.density, anchor,
                       self.rhs])  # fmt: skip
         self._solve(self.q_density)
         for c in self._components():
             self._scratch[c].zero_()
-        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch)
+        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch, active)
         for c in self._components():
             self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,

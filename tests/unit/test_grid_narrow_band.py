@@ -47,9 +47,10 @@ def test_water_below_a_thinned_band_floor_stays_water(cpu):
 
 
 def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
-    # New particles add water wherever they go: an emptied band cell holds water the grid
-    # carries and gets its share, a cell the flow merely thinned keeps what it has (the
-    # density correction evens it out without adding any)
+    # New particles add water wherever they go: an emptied cell of the band's lower half
+    # holds water the grid carries and gets its share; a cell the flow merely thinned keeps
+    # what it has, and so does an emptied cell of the upper half (the density correction
+    # evens them out without adding any)
     solver = band_pool(cpu)
     dx, level, band = solver.dx, 0.35, solver.band
     x = solver.state()["particle_x"]
@@ -66,7 +67,7 @@ def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
     band.resample(solver.flip_particles, solver.levelset.phi, solver.nodes, solver.vel, 1)
     after = solver.flip_particles.count
     zc = (np.arange(solver.grid.nz) + 0.5) * dx
-    water_band_cells = int(((zc < level - 0.5 * dx) & (zc >= level - band.deep)).sum())
+    water_band_cells = int(((zc < level - 0.5 * band.deep) & (zc >= level - band.deep)).sum())
     assert after - before == 8 * water_band_cells, (after - before, water_band_cells)
     new = np.floor(solver.flip_particles.x.numpy()[before:after] / dx).astype(int)
     assert (new[:, 0] == 5).all() and (new[:, 1] == 5).all()
