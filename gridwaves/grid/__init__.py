@@ -18,15 +18,21 @@ def check_notes(case):
 
 
 def estimate_memory(case):
-    """Device memory (bytes) the grid solver will allocate for ``case``, before allocating it:
-    its peak, at the start, when the particles are seeded through the whole water also in
-    narrow-band mode (the first resampling then keeps the band's and frees the rest)."""
+    """Device memory (bytes) the grid solver will allocate for ``case``, before allocating it.
+
+    The cell and face fields cover the box. The particles fill the water, or in narrow-band
+    mode only the band: ``band_cells`` + 2 cells under each water column (the seeded band
+    and the cells around it), with the half again of capacity that the refill may grow."""
     from ..geometry import water_volume_estimate
+    from .narrow_band import narrow_band_choice
 
     dom = case.spec.domain
     nx, ny, nz = dom.shape
     cells = nx * ny * nz
     water_cells = water_volume_estimate(case, samples_per_cell=1) / dom.cell_size**dom.dimensions
+    if narrow_band_choice(case)[0]:
+        columns = nx * (ny if dom.dimensions == 3 else 1)
+        water_cells = 1.5 * min(water_cells, columns * (case.spec.grid.band_cells + 2))
     particles = water_cells * case.particles_per_cell
     per_particle = BYTES_PER_APIC_PARTICLE if case.spec.grid.transfer == "apic" else BYTES_PER_PARTICLE
     return int(cells * BYTES_PER_CELL + particles * per_particle)

@@ -71,3 +71,18 @@ def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
     assert after - before == 8 * water_band_cells, (after - before, water_band_cells)
     new = np.floor(solver.flip_particles.x.numpy()[before:after] / dx).astype(int)
     assert (new[:, 0] == 5).all() and (new[:, 1] == 5).all()
+
+
+def test_memory_estimate_counts_the_band_not_the_depth():
+    # with the band, twice the depth of water adds no particles (the cells are the box's);
+    # with full particles it adds one particle set per cell of the added water
+    from gridwaves.grid import BYTES_PER_PARTICLE, estimate_memory
+
+    def estimate(level, band):
+        return estimate_memory(case_with("bench_3d.toml", "domain.cell_size=0.03125", f"water.level={level}",
+                                         f'grid.narrow_band="{band}"'))  # fmt: skip
+
+    added_cells = 32 * 32 * round(0.35 / 0.03125)
+    assert estimate(0.7, "on") == estimate(0.35, "on")
+    assert estimate(0.7, "off") - estimate(0.35, "off") >= 0.9 * added_cells * 8 * BYTES_PER_PARTICLE
+    assert estimate(0.35, "on") < estimate(0.35, "off")
