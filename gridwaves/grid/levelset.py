@@ -13,7 +13,9 @@ the particles every step and redistanced.
 2. Redistancing: cells next to a sign change keep their value; every other cell gets
    the distance through its same-sign neighbours by Jacobi iterations of the Godunov
    upwind solution of |grad phi| = 1 (as fast sweeping does, in parallel), out to a band
-   of ``band`` cells; beyond it phi is clamped to +-band dx.
+   of ``band`` cells; beyond it phi is clamped to +-band dx. The iterations run over the
+   active tiles (tiles.py), flagged from the last step's level set (``flag_tiles``): the cells outside
+   them were clamped then and, a tile away from the surface, are clamped again.
 3. Into the solids: a cell inside a solid and within half a cell of the water is
    marked wet (phi = -dx / 2), so the walls and the bed are not mistaken for a free
    surface (Batty's variational free-surface solver does the same).
@@ -24,6 +26,7 @@ from __future__ import annotations
 import warp as wp
 
 from .layout import Grid, cell_key, sample
+from .tiles import Tiling, tile_cell
 
 wp.set_module_options({"enable_backward": False})
 
@@ -219,9 +222,13 @@ def eikonal_update(n: wp.vec3, h: float, dim: int, far: float):
 
 
 @wp.kernel
-def redistance_sweep(g: Grid, phi: wp.array3d(dtype=float), fixed: wp.array3d(dtype=wp.int8),
+def redistance_sweep(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                     phi: wp.array3d(dtype=float), fixed: wp.array3d(dtype=wp.int8),
                      src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float), far: float):  # fmt: skip
-    i, j, k = wp.tid()
+    """One Jacobi sweep over the active tiles' cells; the others stay ``far`` in both buffers."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     if fixed[i, j, k] == wp.int8(1):
         dst[i, j, k] = src[i, j, k]
         return
@@ -254,15 +261,21 @@ def wet_solid_cells(g: Grid, nodes: wp.array3d(dtype=float), phi: wp.array3d(dty
 class LevelSet:
     """The level set and its scratch arrays."""
 
-    def __init__(self, grid: Grid, band_cells, device):
+    def __init__(self, grid: Grid, band_cells, device, tiles):
         shape = (grid.nx, grid.ny, grid.nz)
         self.grid = grid
+        self.tiles = tiles
         self.device = device
         self.band_cells = band_cells
         self.phi = wp.zeros(shape, dtype=float, device=device)
         self._fixed = wp.zeros(shape, dtype=wp.int8, device=device)
         self._d0 = wp.zeros(shape, dtype=float, device=device)
         self._d1 = wp.zeros(shape, dtype=float, device=device)
+
+    def flag_tiles(self):
+        """Flag the active tiles from the level set as it is (the last step's): the cells
+        within the redistancing band, where |phi| is below its clamp, and a tile around."""
+        self.tiles.update(self.phi, self.band_cells * self.grid.dx)
 
     def build(self, particles, radius, per_cell, nodes, merge=None):
         """Rebuild phi from the particles (``per_cell`` of them fill a cell); ``merge(phi)``
@@ -280,10 +293,13 @@ class LevelSet:
     def redistance(self):
         g = self.grid
         shape = self.phi.shape
+        t = self.tiles
         wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, FAR, self._fixed, self._d0], device=self.device)
+        self._d1.fill_(FAR)
         src, dst = self._d0, self._d1
         for _ in range(self.band_cells):
-            wp.launch(redistance_sweep, dim=shape, inputs=[g, self.phi, self._fixed, src, dst, FAR],
+            wp.launch(redistance_sweep, dim=t.cells(),
+                      inputs=[g, t.tiling, t.list, t.count, self.phi, self._fixed, src, dst, FAR],
                       device=self.device)  # fmt: skip
             src, dst = dst, src
         wp.launch(finish_redistance, dim=shape, inputs=[g, self.band_cells * g.dx, src, self.phi],

@@ -39,6 +39,7 @@ from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
 from .levelset import LevelSet
+from .tiles import ActiveTiles
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
 from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
@@ -117,7 +118,8 @@ class FlipSolver:
             self.valid = [zeros(s, wp.int8) for s in face_shapes]
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
-            self.levelset = LevelSet(g, gs.band_cells + 2, device)
+            self.tiles = ActiveTiles(g, device)  # the cells near the surface, rebuilt by the level set
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
             self.density, self.q_density = zeros(self.shape), zeros(self.shape)
@@ -254,8 +256,8 @@ class FlipSolver:
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
         u, v, w = self.vel
         for c in self._components():
             wp.copy(self._scratch[c], self.vel[c])
@@ -327,12 +329,16 @@ class FlipSolver:
         # so u_old is the particle velocity extrapolated as u_new will be
         for c in self._components():
             self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
             wp.copy(self.vel_old[c], self.vel[c])
 
     def _before_pressure(self):
         """Transfers, forces, level set and the pressure system: fixed work on fixed arrays."""
+        with self._phase("level_set"):
+            # from the last step's level set, which a checkpoint carries: a resumed run
+            # flags the same tiles
+            self.levelset.flag_tiles()
         with self._phase("transfer"):
             self._particles_to_faces()
         with self._phase("extrapolate"):

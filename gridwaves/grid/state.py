@@ -30,6 +30,7 @@ SCALARS = {"time": "time", "step_index": "step_index", "last_dt": "last_dt", "pr
 REBUILT = (
     "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "_advected", "active", "density_active", "diag", "cx", "cy", "cz",
     "rhs", "density", "_no_anchor", "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1",
+    "tiles",
     "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys", "flip_particles.order",
     "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
     "flip_particles._scratch_float", "mg",
