@@ -105,6 +105,10 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "particles": solver.flip_particles.count,
         "pressure_solver": solver.pressure_solver,
         "narrow_band": solver.narrow_band,
+        # the share of the box's tiles that the level set and the extrapolation work on
+        "active_tiles": solver.tiles.active_fraction(),
+        "device_memory_high_gb": (wp.get_mempool_used_mem_high(device) / 1e9
+                                  if device.is_cuda and wp.is_mempool_enabled(device) else None),
         "dt": dt,
         "steps": steps,
         "setup_s": setup,
@@ -123,7 +127,9 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
 def format_report(r):
     lines = [
         f"grid backend, {r['dimensions']}D, {r['size']} cells per side ({r['cells']:,} cells, "
-        f"{r['water_cells']:,} water, {r['particles']:,} particles) on {r['device_name']}",
+        f"{r['water_cells']:,} water, {r['particles']:,} particles, {100 * r['active_tiles']:.0f} % of the tiles "
+        f"active) on {r['device_name']}"
+        + (f", {r['device_memory_high_gb']:.1f} GB device memory at most" if r.get("device_memory_high_gb") else ""),
         f"  {r['ms_per_step']:.2f} ms per step (median phases below, each synchronised; sum "
         f"{r['phases_sum_ms']:.2f} ms)",
     ]
