@@ -86,3 +86,35 @@ def test_memory_estimate_counts_the_band_not_the_depth():
     assert estimate(0.7, "on") == estimate(0.35, "on")
     assert estimate(0.7, "off") - estimate(0.35, "off") >= 0.9 * added_cells * 8 * BYTES_PER_PARTICLE
     assert estimate(0.35, "on") < estimate(0.35, "off")
+
+
+def largest_drift(solver, until, every=0.1):
+    """The largest relative drift of the water volume from the start, read every ``every`` s."""
+    from tests.conftest import advance
+
+    v0 = solver.diagnostics()["water_volume"]
+    worst = 0.0
+    for t in np.arange(every, until + 1e-9, every):
+        advance(solver, t)
+        worst = max(worst, abs(solver.diagnostics()["water_volume"] / v0 - 1.0))
+    return worst
+
+
+def test_the_band_keeps_the_volume_of_a_plunging_breaker_in_2d(cpu):
+    # the shipped plunging breaker at 2 cm cells, 10 per depth, a band of 4, through its
+    # breaking (full particles drift by 0.33 %, main's band gained 2.9 %)
+    from gridwaves.grid.solver import FlipSolver
+
+    solver = FlipSolver(case_with("plunging_2d.toml", "domain.cell_size=0.02", 'grid.narrow_band="on"'), cpu)
+    drift = largest_drift(solver, 3.0)
+    assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
+
+
+def test_the_band_keeps_the_volume_of_the_oblique_wave_in_3d(cpu):
+    # the benchmark tank at 32 cells per side (11 per depth, a band of 4): the oblique wave
+    # runs into the walls and back (full particles drift by 0.30 %, main's band by 0.39 %)
+    from gridwaves.grid.solver import FlipSolver
+
+    solver = FlipSolver(case_with("bench_3d.toml", "domain.cell_size=0.03125", 'grid.narrow_band="on"'), cpu)
+    drift = largest_drift(solver, 1.0)
+    assert drift < 0.002, f"volume drift {100 * drift:.2f} %"
