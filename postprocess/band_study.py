@@ -58,9 +58,10 @@ def markdown(rows):
              "| --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in rows:
         f, b = r["full"], r["band"]
-        lines.append(f"| `{r['scene']}` | {f['particles'][1] / 1e6:.2f}M / {b['particles'][0] / 1e6:.2f}-"
-                     f"{b['particles'][1] / 1e6:.2f}M | {f['volume_drift_pct']:+.2f} / {b['volume_drift_pct']:+.2f} % | "
-                     f"{r['eta_rms_mm']['max']:.1f} / {r['eta_rms_mm']['mean']:.1f} mm | {f['wall_s']} / {b['wall_s']} |")  # fmt: skip
+        particles = f"{f['particles'][1] / 1e6:.2f}M / {b['particles'][0] / 1e6:.2f}-{b['particles'][1] / 1e6:.2f}M"
+        volume = f"{f['volume_drift_pct']:+.2f} / {b['volume_drift_pct']:+.2f} %"
+        eta = f"{r['eta_rms_mm']['max']:.1f} / {r['eta_rms_mm']['mean']:.1f} mm"
+        lines.append(f"| `{r['scene']}` | {particles} | {volume} | {eta} | {f['wall_s']} / {b['wall_s']} |")
     return "\n".join(lines) + "\n"
 
 

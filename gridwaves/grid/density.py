@@ -172,3 +172,41 @@ def displace_particles(g: Grid, du: wp.array3d(dtype=float), dv: wp.array3d(dtyp
                        x: wp.array(dtype=wp.vec3)):  # fmt: skip
     p = wp.tid()
     x[p] = push_out_of_solids(g, nodes, x[p] + sample_velocity(du, dv, dw, g, x[p]), lo, hi)
+
+
+NO_FLOOR = 1.0e30  # full-particle mode: the correction reads the whole water column
+
+
+class DensityCorrection:
+    """The density correction's arrays: the particles' density and the displacement
+    potential q (carried: it warm-starts the next correction's solve); in narrow-band mode
+    also its own unknowns, the water above the band's floor.
+
+    The driver runs it as: ``splat``; in narrow-band mode ``close_at_floor`` and a matrix
+    built over those unknowns; ``right_hand_side``; a solve for ``q``; the gradient of q on
+    the faces, ``limit_shift``; ``displace_particles``."""
+
+    def __init__(self, grid: Grid, per_cell, device, band=False):
+        shape = (grid.nx, grid.ny, grid.nz)
+        self.grid = grid
+        self.device = device
+        self.per_cell = float(per_cell)
+        self.density = wp.zeros(shape, dtype=float, device=device)
+        self.q = wp.zeros(shape, dtype=float, device=device)
+        self.unknowns = wp.zeros(shape, dtype=wp.int8, device=device) if band else None
+        self.no_anchor = wp.zeros(3, dtype=wp.float64, device=device)  # [0, 0, 0]: no volume target
+
+    def splat(self, particles):
+        self.density.zero_()
+        wp.launch(splat_density, dim=particles.count, inputs=[self.grid, self.per_cell, particles.x, self.density],
+                  device=self.device)  # fmt: skip
+
+    def close_at_floor(self, phi, floor, active):
+        """The unknowns in narrow-band mode: ``active`` cells above the band's floor."""
+        wp.launch(band_unknowns, dim=phi.shape, inputs=[phi, floor, active, self.unknowns], device=self.device)
+        return self.unknowns
+
+    def right_hand_side(self, phi, unknowns, weights, deepest, anchor, b):
+        wp.launch(compression_rhs, dim=phi.shape,
+                  inputs=[self.grid, RELAXATION, deepest, unknowns, phi, *weights, self.density, anchor, b],
+                  device=self.device)  # fmt: skip

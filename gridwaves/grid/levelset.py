@@ -283,8 +283,8 @@ class LevelSet:
         g = self.grid
         shape = self.phi.shape
         wp.launch(particle_level_set, dim=shape,
-                  inputs=[g, radius, int(per_cell), particles.x, particles.cell_start, particles.cell_end, FAR, self.phi],
-                  device=self.device)  # fmt: skip
+                  inputs=[g, radius, int(per_cell), particles.x, particles.cell_start, particles.cell_end, FAR,
+                          self.phi], device=self.device)  # fmt: skip
         if merge is not None:
             merge(self.phi)
         self.redistance()

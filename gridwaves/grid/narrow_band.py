@@ -226,6 +226,10 @@ class NarrowBand:
         self.per_cell = per_cell
         self.seed = seed
         self.phi = wp.zeros(shape, dtype=float, device=device)  # advected level set
+        # the face velocities advected on the grid, for the faces no particle reaches
+        nx, ny, nz = shape
+        self.faces = [wp.zeros(s, dtype=float, device=device) for s in ((nx + 1, ny, nz), (nx, ny + 1, nz),
+                                                                         (nx, ny, nz + 1))]  # fmt: skip
         self.displacement = wp.zeros(shape, dtype=float, device=device)
         self._scalar = wp.zeros(shape, dtype=float, device=device)
         self.counts = wp.zeros(n, dtype=wp.int32, device=device)
@@ -243,7 +247,7 @@ class NarrowBand:
         """Start the step's advected level set from the last step's final one."""
         self._launch(advect_centres, phi.shape, [self.grid, dt, vel[0], vel[1], vel[2], phi, self.phi])
 
-    def start(self, case, deep, advected):
+    def start(self, case, deep):
         """The deep water at t = 0: the advected level set says water in the ``deep`` cells
         (host bool mask) and air elsewhere, so the particles' level set decides there, and
         the deep faces take the case's initial velocity."""
@@ -251,7 +255,7 @@ class NarrowBand:
         self.phi.assign(np.where(deep, -self.deep - 2.0 * g.dx, FAR).astype(np.float32))
         if not case.spec.solitary:
             return  # still water
-        for c, arr in enumerate(advected):
+        for c, arr in enumerate(self.faces):
             if g.dim == 2 and c == 1:
                 continue
             idx = np.indices(arr.shape, dtype=np.float64)

@@ -34,17 +34,17 @@ from . import amg
 from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import RELAXATION, band_unknowns, compression_rhs, displace_particles, limit_shift, splat_density
+from .density import NO_FLOOR, DensityCorrection, displace_particles, limit_shift
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
 from .levelset import LevelSet
-from .tiles import ActiveTiles
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
 from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
+from .tiles import ActiveTiles
 from .transfer import grid_to_particles, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
@@ -118,11 +118,11 @@ class FlipSolver:
             self.valid = [zeros(s, wp.int8) for s in face_shapes]
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
-            self.tiles = ActiveTiles(g, device)  # the cells near the surface, rebuilt by the level set
+            self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
             self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
-            self.density, self.q_density = zeros(self.shape), zeros(self.shape)
+            self.density_correction = DensityCorrection(g, ppc, device, band=self.narrow_band)
             self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
             self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
@@ -150,9 +150,7 @@ class FlipSolver:
             self.band = None
             if self.narrow_band:
                 self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
-                self._advected = [zeros(s) for s in face_shapes]
-                self.density_active = zeros(self.shape, wp.int8)  # the density correction's unknowns
-                self.band.start(case, deep, self._advected)
+                self.band.start(case, deep)
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
             merge = self._merge_deep_level_set if self.band is not None else None
@@ -164,7 +162,6 @@ class FlipSolver:
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
                 self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
-            self._no_anchor = zeros(3, wp.float64)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -194,7 +191,7 @@ class FlipSolver:
                           self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
             if self.band is not None:
                 self._launch(fill_faces_without_particles, self.vel[c].shape,
-                             [self.grid, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
+                             [self.grid, c, self.band.phi, self.mass[c], self.band.faces[c], self.band.displacement,
                               self.vel[c], self.rest[c]])  # fmt: skip
 
     def _advance_deep_water(self):
@@ -205,7 +202,7 @@ class FlipSolver:
         band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, self.step_index)
         self.flip_particles.sort_by_cell()
         for c in self._components():
-            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], self._advected[c]])
+            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], band.faces[c]])
         band.advect_level_set(dt, self.vel, self.levelset.phi)
         band.advect_displacement(dt, self.vel)
         band.finish_displacement(dt, self.vel, self.flip_particles)
@@ -290,28 +287,25 @@ class FlipSolver:
         pt = self.flip_particles
         if pt.count == 0:
             return
-        self.density.zero_()
-        self._launch(splat_density, pt.count, [self.grid, self.per_cell, pt.x, self.density])
-        phi, active, anchor, deepest = self.levelset.phi, self.active, self._no_anchor, 1.0e30
+        dc = self.density_correction
+        dc.splat(pt)
+        phi, unknowns, anchor, deepest = self.levelset.phi, self.active, dc.no_anchor, NO_FLOOR
         if self.band is not None:
             band = self.band
-            active = self.density_active
-            self._launch(band_unknowns, self.shape, [phi, band.deep, self.active, active])
-            self._launch(build_system, self.shape, [self.grid, phi, active, *self.weights, self.diag, self.cx, self.cy,
-                                                    self.cz])  # fmt: skip
+            unknowns = dc.close_at_floor(phi, band.deep, self.active)
+            self._launch(build_system, self.shape, [self.grid, phi, unknowns, *self.weights, self.diag, self.cx,
+                                                    self.cy, self.cz])  # fmt: skip
             if self.mg is not None:
                 self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
             # the band's particle count is not the water's volume (the band gains and loses
             # particles), so the correction keeps the volume itself
             deepest, anchor = 0.5 * band.deep, band.anchor
-            band.measure_volume(phi, self.nodes, active, deepest, self.rhs)
-        self._launch(compression_rhs, self.shape,
-                     [self.grid, RELAXATION, deepest, active, phi, *self.weights, self.density, anchor,
-                      self.rhs])  # fmt: skip
-        self._solve(self.q_density)
+            band.measure_volume(phi, self.nodes, unknowns, deepest, self.rhs)
+        dc.right_hand_side(phi, unknowns, self.weights, deepest, anchor, self.rhs)
+        self._solve(dc.q)
         for c in self._components():
             self._scratch[c].zero_()
-        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch, active)
+        self._subtract_gradient(dc.q, self._scratch, self._valid_scratch, unknowns)
         for c in self._components():
             self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,

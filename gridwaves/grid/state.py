@@ -20,7 +20,7 @@ import numpy as np
 
 CARRIED = {  # state() key: path
     "vel0": "vel.0", "vel1": "vel.1", "vel2": "vel.2", "phi": "levelset.phi", "q": "q",
-    "q_density": "q_density", "speed": "speed", "pressure_sum": "pressure_sum",
+    "q_density": "density_correction.q", "speed": "speed", "pressure_sum": "pressure_sum",
 }  # fmt: skip
 CARRIED_BAND = {"band_phi": "band.phi", "band_displacement": "band.displacement", "band_anchor": "band.anchor"}
 PARTICLES = {"particle_x": "flip_particles.x", "particle_v": "flip_particles.v", "particle_z0": "flip_particles.z0"}
@@ -28,11 +28,11 @@ AFFINE = {"affine0": "flip_particles.c.0", "affine1": "flip_particles.c.1", "aff
 SCALARS = {"time": "time", "step_index": "step_index", "last_dt": "last_dt", "pressure_elapsed": "_pressure_elapsed"}
 
 REBUILT = (
-    "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "_advected", "active", "density_active", "diag", "cx", "cy", "cz",
-    "rhs", "density", "_no_anchor", "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1",
-    "tiles",
-    "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys", "flip_particles.order",
-    "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
+    "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "active", "diag", "cx", "cy", "cz", "rhs",
+    "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1", "tiles",
+    "density_correction.density", "density_correction.unknowns", "density_correction.no_anchor",
+    "band.faces", "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys",
+    "flip_particles.order", "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
     "flip_particles._scratch_float", "mg",
 )  # fmt: skip
 FIXED = ("nodes", "weights", "wave_table", "sponges")
