@@ -27,7 +27,7 @@ level set starts as water in the deep cells. Four rules keep the water's volume
   the flow has its usual unevenness, and the density correction then spreads that
   surplus upwards as new water (+9 % in 2 s); an emptied cell near the surface is the
   FLIP unevenness the density correction evens out, as in full-particle mode.
-- The density correction reads the band but its last cell and is closed at the band's
+- The density correction reads the band's upper half and is closed at the band's
   floor (density.band_unknowns): it moves particles within the band and its surface,
   and draws none from the floor, which the refill would then make up.
 - The density correction keeps the volume (``anchor``): the band's particle count is

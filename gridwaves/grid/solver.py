@@ -298,9 +298,8 @@ class FlipSolver:
             if self.mg is not None:
                 self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
             # the band's particle count is not the water's volume (the band gains and loses
-            # particles), so the correction keeps the volume itself; it reads the band but its
-            # last cell, whose density falls off where the particles end
-            deepest, anchor = band.deep - self.dx, band.anchor
+            # particles), so the correction keeps the volume itself
+            deepest, anchor = 0.5 * band.deep, band.anchor
             band.measure_volume(phi, self.nodes, unknowns, deepest, self.rhs)
         dc.right_hand_side(phi, unknowns, self.weights, deepest, anchor, self.rhs)
         self._solve(dc.q)
