@@ -4,7 +4,8 @@ Each concern is one small callback with its own schedule: the NetCDF output (fra
 at output.interval, gauges after every step), the progress bar (every step),
 checkpoints (every N frames), previews, mesh and particle export (every frame),
 live control (before every step) and stopping on Ctrl-C (at the next frame, with a
-checkpoint), render exports (USD, NanoVDB) and point probes (every frame). Everything but
+checkpoint) and render exports (USD, NanoVDB); gauges and probes are part of the output
+(its group ``series``, sampled after every step). Everything but
 the output file goes next to it, named after its stem. Status lines go through the
 ``gridwaves`` logger (``gridwaves.logs``).
 """
@@ -219,12 +220,6 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
 
         sim.add_callback(VdbExport(case, sibling(out_path, "_vdb")), every="frame")
         notes.append(f"NanoVDB volumes in {sibling(out_path, '_vdb')}")
-    if case.spec.output.probes:
-        from .output.probes import ProbeRecorder
-
-        sim.add_callback(ProbeRecorder(case, sibling(out_path, "_probes.nc"), append=loaded is not None),
-                         every="frame")  # fmt: skip
-        notes.append(f"probes in {sibling(out_path, '_probes.nc')}")
     if control is not None:
         from .control import LiveControl
 

@@ -189,6 +189,7 @@ class Simulation:
         self._dt_scale = 1.0
         self._in_a_row = 0
         self._unwritten = None  # a frame an output failed to write: written first when the run goes on
+        self.frame_started = 0.0  # time of the solver's last start_frame(): its pressure means begin there
 
     def _build_solver(self):
         from .solvers import make_solver
@@ -463,13 +464,14 @@ class Simulation:
         return self.dataset() if load else None
 
     def dataset(self):
-        """The first output's frames so far, as an in-memory ``xarray.Dataset`` (None before any)."""
-        import xarray as xr
+        """The first output's frames so far, and its gauges and probes along ``series_time``
+        (``gridwaves.analysis.open_merged``), as an in-memory ``xarray.Dataset`` (None before any)."""
+        from .analysis.dataset import open_merged
 
         outputs = self._all_outputs()
         if not outputs:
             return None
-        return xr.load_dataset(outputs[0].path)
+        return open_merged(outputs[0].path)
 
     @contextlib.contextmanager
     def _running(self):
@@ -532,7 +534,7 @@ class Simulation:
         outputs = self._all_outputs()
         if initial:
             for output in outputs:
-                output.sample_gauges(self)
+                output.sample_series(self)
         self._frame_out([k for k, o in enumerate(outputs) if initial or o.schedule.due(self, previous)], previous,
                         initial)  # fmt: skip
 
@@ -565,6 +567,7 @@ class Simulation:
                 raise
         if due:
             self.solver.start_frame()
+            self.frame_started = self.time
 
     def _final_frame(self):
         """The end of a run is a frame of every output, and of the frame clock, if it was not one already."""
@@ -595,6 +598,7 @@ class Simulation:
         self._tables = tables
         self.frame_index = frame_index
         self.at_frame = True
+        self.frame_started = self.time
         self._cache.clear()
         note = (f"retry {self.retries}: back to t = {self.time:.6g} s with the step scaled by {self._dt_scale:g} "
                 f"after: {exc}")  # fmt: skip
@@ -625,6 +629,7 @@ class Simulation:
         self._cache.clear()
         self._started = True
         self.at_frame = True
+        self.frame_started = self.time
         if self.max_retries > 0:
             self._good = self._snapshot()
 

@@ -9,6 +9,8 @@ DataArrays along its time, each with a ``t`` coordinate in seconds:
   over water on the floor), as a ``BreakingOnset``;
 - ``dam_break_front``: the surge front along the floor;
 - ``spectrum``: the Welch spectrum of eta at a gauge, with Hs, Tp and the mean periods;
+- ``series_of``, ``open_merged``: the gauges and probes (the file's group ``series``),
+  alone or merged with the frames;
 - ``rms_difference``, ``max_abs_difference``, ``at_times``, ``regrid_to_coarser``: two
   files against each other;
 - ``compare_files``: everything above for two runs of one case, with figures
@@ -22,7 +24,8 @@ Importing this package registers the accessor ``ds.gridwaves`` with the common o
 from . import accessor as _accessor  # noqa: F401  (registers ds.gridwaves)
 from .compare import case_differences, compare_files
 from .crest import celerity, crest_height, crest_path
-from .dataset import along_wave, case_of, open_output, particle_frame, seconds, wave_of, with_seconds
+from .dataset import (along_wave, case_of, open_merged, open_output, particle_frame, seconds, series_of, wave_of,
+                      with_seconds)  # fmt: skip
 from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
 from .events import BreakingOnset, breaking_onset, dam_break_front, floor_wet
 from .spectra import gauge_record, spectrum
@@ -30,6 +33,6 @@ from .spectra import gauge_record, spectrum
 __all__ = [
     "BreakingOnset", "along_wave", "at_times", "breaking_onset", "case_differences", "case_of", "celerity",
     "common_times", "compare_files", "crest_height", "crest_path", "dam_break_front", "floor_wet",
-    "gauge_record", "max_abs_difference", "open_output", "particle_frame", "regrid_to_coarser", "rms_difference",
-    "seconds", "spectrum", "wave_of", "with_seconds",
+    "gauge_record", "max_abs_difference", "open_merged", "open_output", "particle_frame", "regrid_to_coarser",
+    "rms_difference", "seconds", "series_of", "spectrum", "wave_of", "with_seconds",
 ]  # fmt: skip

@@ -72,6 +72,10 @@ class GridwavesAccessor:
         """The particles of one frame; see ``gridwaves.analysis.particle_frame``."""
         return dataset.particle_frame(self._ds, frame)
 
+    def series(self):
+        """The gauges and probes, sampled every step; see ``gridwaves.analysis.series_of``."""
+        return dataset.series_of(self._ds)
+
     def spectrum(self, gauge=0, **kwargs):
         """Welch spectrum of eta at a gauge with Hs, Tp, Tm01, Tm02; see ``gridwaves.analysis.spectrum``."""
         return spectra.spectrum(self._ds, gauge, **kwargs)

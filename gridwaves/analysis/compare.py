@@ -104,7 +104,7 @@ def compare_files(a, b, out_dir, allow_different_cases=False):
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
-    with open_output(a) as ds_a, open_output(b) as ds_b:
+    with open_output(a, series=True) as ds_a, open_output(b, series=True) as ds_b:
         for path, ds in ((a, ds_a), (b, ds_b)):
             if N.ETA not in ds:
                 raise UserError(f"{path} has no eta: compare needs 'eta' in output.fields of the case")
@@ -147,7 +147,7 @@ def common_window(*files):
     cut = []
     for _, ds in files:
         keep = {}
-        for dim in (N.TIME, N.GAUGE_TIME):
+        for dim in (N.TIME, N.MERGED_SERIES_TIME):
             if dim in ds.dims:
                 t = seconds(ds, dim)
                 keep[dim] = np.nonzero((t >= lo - SAME_TIME) & (t <= hi + SAME_TIME))[0]
@@ -293,8 +293,8 @@ def _gauges(ds_a, ds_b):
         np.allclose(ds_a[c].values, ds_b[c].values) for c in (N.STATION_X, N.STATION_Y)
     ):
         return [], []
-    times = common_times(ds_a, ds_b, dim=N.GAUGE_TIME)
-    ga, gb = (at_times(ds[N.GAUGE_ETA], times, dim=N.GAUGE_TIME) for ds in (ds_a, ds_b))
+    times = common_times(ds_a, ds_b, dim=N.MERGED_SERIES_TIME)
+    ga, gb = (at_times(ds[N.GAUGE_ETA], times, dim=N.MERGED_SERIES_TIME) for ds in (ds_a, ds_b))
     out, panels = [], []
     for k in range(ds_a.sizes[N.STATION]):
         va, vb = ga.isel({N.STATION: k}), gb.isel({N.STATION: k})

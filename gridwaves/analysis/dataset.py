@@ -24,19 +24,67 @@ SECONDS_ATTRS = {"units": "s", "long_name": "simulated time"}
 ALONG_ATTRS = {"units": "m", "long_name": "distance from the wave's origin along its direction of travel"}
 
 
-def open_output(path):
-    """Open a gridwaves output file with xarray, or raise one clear ``UserError``."""
+def open_output(path, series=False):
+    """Open a gridwaves output file with xarray, or raise one clear ``UserError``.
+
+    Args:
+        path: the field file.
+        series: merge its gauges and probes in (``open_merged``; the Dataset is then loaded).
+    """
     path = Path(path)
     if not path.is_file():
         raise UserError(f"output file {path} not found")
     try:
-        ds = xr.open_dataset(path)
+        ds = open_merged(path) if series else xr.open_dataset(path)
     except (OSError, ValueError) as exc:
         raise UserError(f"{path} is not a readable NetCDF file: {exc}") from None
     if "case" not in ds.attrs:
         ds.close()
         raise UserError(f"{path} is not a gridwaves output file (it has no 'case' attribute)")
     return ds
+
+
+def series_of(ds):
+    """The run's time series (gauges, probes), sampled every step, as a Dataset along its own ``time``.
+
+    They are the field file's group ``series``, read through the file ``ds`` was opened
+    from; a Dataset from ``open_merged`` already holds them (along ``series_time``).
+
+    Raises:
+        UserError: the run has no series (no gauges or probes), or ``ds`` was not opened from a file.
+    """
+    if N.MERGED_SERIES_TIME in ds.dims:
+        keep = [v for v in ds.variables if N.MERGED_SERIES_TIME in ds[v].dims or _series_only(ds[v])]
+        return ds[keep].rename({N.MERGED_SERIES_TIME: N.SERIES_TIME})
+    source = ds.encoding.get("source")
+    if source is None:
+        raise UserError("this dataset was not opened from a file: its gauges and probes are in that file's group "
+                        f"'{N.SERIES}' (or open it with gridwaves.analysis.open_merged)")  # fmt: skip
+    try:
+        return xr.open_dataset(source, group=N.SERIES)
+    except OSError:
+        raise UserError(f"{source} has no gauges or probes (give output.gauges or output.probes in the case)") from None
+
+
+def _series_only(da):
+    return bool(set(da.dims) & {N.STATION, N.PROBE})
+
+
+def open_merged(path):
+    """The field file and its series in one Dataset, loaded into memory: the series' time
+    axis is renamed ``series_time`` beside the frames' ``time``. (The file itself has one
+    time axis, which xgcm and cf-xarray expect; this Dataset has two.)"""
+    ds = xr.load_dataset(path)
+    ds.encoding["source"] = str(path)
+    try:
+        series = xr.load_dataset(path, group=N.SERIES)
+    except OSError:
+        return ds  # no gauges or probes
+    series = series.rename({N.SERIES_TIME: N.MERGED_SERIES_TIME})
+    merged = xr.merge([ds, series], combine_attrs="drop_conflicts", compat="no_conflicts", join="outer")
+    merged.attrs = ds.attrs
+    merged.encoding["source"] = str(path)
+    return merged
 
 
 def case_of(ds):

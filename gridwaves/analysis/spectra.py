@@ -21,7 +21,7 @@ import xarray as xr
 
 from ..errors import UserError
 from ..output import names as N
-from .dataset import seconds
+from .dataset import seconds, series_of
 
 
 def gauge_record(ds, gauge):
@@ -31,6 +31,7 @@ def gauge_record(ds, gauge):
         ds: the Dataset of an output file.
         gauge: the gauge's index in the case's output.gauges, or its name ("gauge0").
     """
+    ds = series_of(ds)
     if N.GAUGE_ETA not in ds:
         raise UserError("this file has no gauges: give output.gauges in the case")
     names = [str(s) for s in ds[N.STATION_NAME].values] if N.STATION_NAME in ds else []
@@ -41,7 +42,7 @@ def gauge_record(ds, gauge):
     count = ds.sizes[N.STATION]
     if not 0 <= gauge < count:
         raise UserError(f"gauge {gauge}: the file has gauges 0 to {count - 1}")
-    t = seconds(ds, N.GAUGE_TIME)
+    t = seconds(ds, N.SERIES_TIME)
     eta = np.asarray(ds[N.GAUGE_ETA].isel({N.STATION: gauge}).values, dtype=float)
     keep = np.isfinite(eta) & np.isfinite(t)
     return t[keep], eta[keep]

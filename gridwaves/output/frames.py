@@ -1,4 +1,4 @@
-"""A simulation's NetCDF output: frames on a time schedule, gauge samples after every step.
+"""A simulation's NetCDF output: frames on a time schedule, gauge and probe samples after every step.
 
 ``FileOutput`` is what ``Simulation.add_output`` attaches. It reads the simulation's
 fields (which the simulation reads from the solver once per state, however many
@@ -15,6 +15,7 @@ import numpy as np
 
 from ..schedules import Seconds
 from .netcdf import NetCDFWriter
+from .series import SeriesSampler, series_variables
 
 
 def collect_frame(sim, fields):
@@ -41,14 +42,17 @@ class FileOutput:
         interval: simulated seconds between frames; steps land on them.
         resume: a writer ``position()`` from a checkpoint, to continue that file.
         command: the command line for the file's ``history``.
+        series: sample the case's gauges and probes after every step (``gridwaves.output.series``).
     """
 
-    def __init__(self, sim, path, fields, interval, resume=None, command=None):
+    def __init__(self, sim, path, fields, interval, resume=None, command=None, series=True):
         self.path = Path(path)
         self.fields = tuple(fields)
         self.interval = interval
         self.schedule = Seconds(interval)
         self._command = command
+        self._series = series
+        self.sampler = SeriesSampler(sim.case) if series and series_variables(sim.case) else None
         self.writer = self._writer(sim, resume)
         self.frames_written = 0 if resume is None else resume["frame"]
         self.last_time = math.nan
@@ -61,21 +65,22 @@ class FileOutput:
 
         device = sim.device if isinstance(sim.device, str) else device_description(sim.device)
         return NetCDFWriter(self.path, sim.case, sim.backend, device, self.fields, warp_version=wp.config.version,
-                            command=self._command, resume=resume)  # fmt: skip
+                            command=self._command, resume=resume, series=self._series)  # fmt: skip
 
     def restart(self, sim):
         """The same output begun again at t = 0 (the file is replaced)."""
-        return FileOutput(sim, self.path, self.fields, self.interval, command=self._command)
+        return FileOutput(sim, self.path, self.fields, self.interval, command=self._command, series=self._series)
 
     def after_step(self, sim, dt, stats):
         self._dts.append(dt)
         if "iterations" in stats:
             self._iterations.append(stats["iterations"])
-        self.sample_gauges(sim)
+        self.sample_series(sim)
 
-    def sample_gauges(self, sim):
-        if len(sim.surface.gauge_xy):
-            self.writer.sample_gauges(sim.time, sim.gauge_eta())
+    def sample_series(self, sim):
+        """Buffer the gauges' and probes' values now (after every step, and at t = 0)."""
+        if self.sampler is not None:
+            self.writer.sample_series(sim.time, self.sampler(sim))
 
     def write(self, sim):
         """Append the simulation's current state as a frame."""

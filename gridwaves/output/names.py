@@ -27,13 +27,22 @@ W = "w"
 PHI = "phi"
 PRESSURE = "pressure"
 
-# wave gauges: a CF timeSeries sampled every step
+# time series sampled every step (gauges, probes), in the group SERIES of the field file,
+# along its own time axis SERIES_TIME; a merged Dataset (analysis.open_merged) renames
+# that axis to MERGED_SERIES_TIME, beside the frames' time
+SERIES = "series"
+SERIES_TIME = "time"
+MERGED_SERIES_TIME = "series_time"
 STATION = "station"
 STATION_NAME = "station_name"
 STATION_X = "station_x"
 STATION_Y = "station_y"
-GAUGE_TIME = "gauge_time"
 GAUGE_ETA = "gauge_eta"
+PROBE = "probe"
+PROBE_NAME = "probe_name"
+PROBE_POSITION = ("probe_x", "probe_y", "probe_z")
+PROBE_VELOCITY = ("probe_u", "probe_v", "probe_w")
+PROBE_PRESSURE = "probe_pressure"
 
 # particles: a file per frame beside the output, along obs; the output file counts them
 OBS = "obs"

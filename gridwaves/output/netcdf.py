@@ -6,8 +6,9 @@ leaves a file that xarray opens with every frame written before, and a reader th
 holds the file open (xarray in a notebook) never stands in the way of the next frame:
 HDF5 file locking is off in gridwaves processes (see ``gridwaves/__init__.py``) and an
 open that fails anyway is retried for a few seconds. One run writes a file at a time
-(``gridwaves.output.guard`` holds a lock file beside it). Gauge samples, taken every
-step, are buffered and written with each frame.
+(``gridwaves.output.guard`` holds a lock file beside it). The series of gauges and
+probes (``gridwaves.output.series``), sampled every step, are buffered and written with
+each frame into the file's group ``series``.
 
 Particles go to a file of their own per frame, ``<stem>_particle_frames/frame_NNNNNN.nc``,
 written under a temporary name and renamed into place before the frame enters the main
@@ -19,13 +20,14 @@ as it was and the last one complete or absent.
 
 Layout (2D cases have y of length 1, at y = 0, so both dimensionalities read the same):
 
-    dimensions  time (unlimited), z, y, x, nv = 2, station, gauge_time (unlimited), obs (unlimited)
-    coordinates time, x, y, z (cell centres, with *_bnds), gauge_time, station_x, station_y
+    dimensions  time (unlimited), z, y, x, nv = 2
+    coordinates time, x, y, z (cell centres, with *_bnds)
     static      bed_elevation(y, x), solid_mask(z, y, x)
     per frame   eta, h, surface_crossings (time, y, x); u, v, w, phi, pressure (time, z, y, x);
                 diagnostics (time); frame_count (time), the particles in each frame's
                 own file (dimension obs; particle_x ... particle_w)
-    gauges      gauge_eta(gauge_time, station), a CF timeSeries (orthogonal multidimensional)
+    group series  its own time (unlimited), station, probe: gauge_eta(time, station),
+                probe_u ... probe_pressure(time, probe), a CF timeSeries (orthogonal multidimensional)
 
 Missing values (dry columns in eta, air and solid cells in u, v, w, diagnostics a
 backend does not have) are stored as ``_FillValue`` and read back as NaN.
@@ -46,6 +48,7 @@ import numpy as np
 from .. import __version__
 from ..errors import OutputError, UserError
 from . import names as N
+from .series import PROBE_MEANING, probe_points, series_variables
 
 TIME_UNITS = "seconds since 2000-01-01 00:00:00"
 CALENDAR = "proleptic_gregorian"
@@ -244,18 +247,74 @@ def _to_file_order(a):
     return np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
 
 
-def _time_coordinate(ds, name, long_name, axis=True):
-    """A time coordinate; ``axis`` False for the gauges' own clock, which CF identifies by its
-    units alone (CF 4.4), so that the frames' time is the file's one T axis (xgcm, cf-xarray)."""
+def time_coordinate(ds, name, long_name):
+    """A CF time coordinate ``name`` along its own dimension in ``ds`` (a file or a group)."""
     t = ds.createVariable(name, "f8", (name,))
-    if axis:
-        t.standard_name = "time"
-        t.axis = "T"
+    t.standard_name = "time"
+    t.axis = "T"
     t.long_name = long_name
     t.units = TIME_UNITS
     t.units_metadata = TIME_UNITS_METADATA
     t.calendar = CALENDAR
     return t
+
+
+def define_series(ds, case):
+    """Create the group ``series`` in the open field file ``ds`` for ``case`` (none without gauges or probes)."""
+    names = series_variables(case)
+    if not names:
+        return
+    out = case.spec.output
+    g = ds.createGroup(N.SERIES)
+    g.featureType = "timeSeries"
+    g.title = f"time series of {case.name}, sampled after every step"
+    g.createDimension(N.SERIES_TIME, None)
+    time_coordinate(g, N.SERIES_TIME, "simulated time of each sample (after every step)")
+    if out.gauges:
+        g.createDimension(N.STATION, len(out.gauges))
+        _series_names(g, N.STATION_NAME, N.STATION, "gauge", len(out.gauges))
+        for k, name in enumerate((N.STATION_X, N.STATION_Y)):
+            v = g.createVariable(name, "f8", (N.STATION,))
+            v[:] = [p[k] if k < len(p) else 0.0 for p in out.gauges]
+            v.units = "m"
+            v.long_name = f"gauge {'xy'[k]}"
+        ge = _series_variable(g, N.GAUGE_ETA, N.STATION, len(out.gauges))
+        ge.standard_name = "sea_surface_height_above_mean_sea_level"
+        ge.long_name = "free-surface elevation at the gauges"
+        ge.units = "m"
+        ge.coordinates = f"{N.STATION_X} {N.STATION_Y} {N.STATION_NAME}"
+    if out.probes:
+        points = probe_points(case)
+        g.createDimension(N.PROBE, len(points))
+        _series_names(g, N.PROBE_NAME, N.PROBE, "probe", len(points))
+        for k, name in enumerate(N.PROBE_POSITION):
+            v = g.createVariable(name, "f8", (N.PROBE,))
+            v[:] = points[:, k]
+            v.units = "m"
+            v.long_name = f"probe {'xyz'[k]}" + (" (height above the tank floor)" if k == 2 else "")
+            if k == 2:
+                v.positive = "up"
+        for name in names[1 if out.gauges else 0 :]:
+            v = _series_variable(g, name, N.PROBE, len(points))
+            v.standard_name, v.units = PROBE_MEANING[name]
+            v.long_name = f"{PROBE_MEANING[name][0].replace('_', ' ')} at the probes (NaN: dry)"
+            v.coordinates = " ".join((*N.PROBE_POSITION, N.PROBE_NAME))
+            if name == N.PROBE_PRESSURE:
+                v.cell_methods = "time: mean (over the step ending at the sample)"
+
+
+def _series_names(g, variable, dim, prefix, count):
+    sid = g.createVariable(variable, str, (dim,))
+    for i in range(count):
+        sid[i] = f"{prefix}{i}"
+    sid.cf_role = "timeseries_id"
+    sid.long_name = f"{prefix} name"
+
+
+def _series_variable(g, name, dim, count):
+    # the unlimited element dimension leads (CF 9.3.1)
+    return g.createVariable(name, "f4", (N.SERIES_TIME, dim), chunksizes=(1024, count),
+                            fill_value=netCDF4.default_fillvals["f4"])  # fmt: skip
 
 
 class NetCDFWriter:
@@ -269,20 +328,24 @@ class NetCDFWriter:
         fields: names from the case's output.fields.
         warp_version: version string of warp-lang.
         command: the command line, for ``history``.
+        resume: a ``position()`` from a checkpoint: continue the file from there.
+        series: keep the case's gauges and probes (``gridwaves.output.series``) in the group ``series``.
     """
 
-    def __init__(self, path, case, backend, device, fields, warp_version="", command=None, resume=None):
+    def __init__(self, path, case, backend, device, fields, warp_version="", command=None, resume=None,
+                 series=True):  # fmt: skip
         self.path = Path(path)
         self.case = case
         self.fields = tuple(fields)
         self.variables = [v for f in self.fields for v in FIELD_GROUPS.get(f, ())]
-        self._gauge_t = []
-        self._gauge_eta = []
+        self.series = series_variables(case) if series else []
+        self._series_t = []  # samples taken since the last frame: times and {name: values}
+        self._series_values = []
         dom = case.spec.domain
         self.nx, self.ny, self.nz = dom.shape
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-        self._next = {"frame": 0, "gauge": 0}
+        self._next = {"frame": 0, "series": 0}
         if resume is not None:
             self._reopen(resume, f"{now} {command} (resumed)")
             return
@@ -318,10 +381,10 @@ class NetCDFWriter:
 
     def _restore(self, position):
         position = dict(position)
-        pending = position.pop("pending_gauges", ())
-        self._gauge_t[:] = [t for t, _ in pending]
-        self._gauge_eta[:] = [np.asarray(e, dtype=np.float32) for _, e in pending]
-        self._next = {"frame": position["frame"], "gauge": position["gauge"]}
+        pending = position.pop("pending_series", ())
+        self._series_t[:] = [t for t, _ in pending]
+        self._series_values[:] = [{k: np.asarray(v, dtype=np.float32) for k, v in row.items()} for _, row in pending]
+        self._next = {"frame": position["frame"], "series": position["series"]}
 
     def _check_room(self, frame, particles):
         """Stop before a frame that might not fit: HDF5 leaves a file it failed to extend
@@ -330,7 +393,7 @@ class NetCDFWriter:
         import shutil
 
         need = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
-        need += sum(np.asarray(e).nbytes + 8 for e in self._gauge_eta)
+        need += sum(v.nbytes + 8 for row in self._series_values for v in row.values())
         if particles is not None and "particles" in self.fields:
             need += particles["position"].nbytes + particles["velocity"].nbytes
         need = int(1.1 * need) + 2**15  # uncompressed and a tenth, plus room for HDF5 metadata
@@ -348,7 +411,7 @@ class NetCDFWriter:
                           "written so far (free some space, or write fewer fields with output.fields)")
 
     def rewind(self, position, note):
-        """Go back to a ``position()`` (a retry after an instability): buffered gauge samples
+        """Go back to a ``position()`` (a retry after an instability): buffered series samples
         are dropped, later frames will be written over, and ``note`` goes into the history."""
         self._restore(position)
         ds = open_for_append(self.path)
@@ -359,10 +422,11 @@ class NetCDFWriter:
             ds.close()
 
     def position(self):
-        """Where the next frame and gauge sample go, and the gauge samples not yet written
+        """Where the next frame and series sample go, and the series samples not yet written
         (for checkpoints: JSON-ready)."""
-        pending = [(t, [float(v) for v in e]) for t, e in zip(self._gauge_t, self._gauge_eta)]
-        return {**self._next, "pending_gauges": pending}
+        pending = [(t, {k: [float(x) for x in v] for k, v in row.items()})
+                   for t, row in zip(self._series_t, self._series_values)]  # fmt: skip
+        return {**self._next, "pending_series": pending}
 
     # ---- file layout -------------------------------------------------------------
 
@@ -411,7 +475,7 @@ class NetCDFWriter:
             for k, v in extra.items():
                 setattr(c, k, v)
 
-        _time_coordinate(ds, N.TIME, "simulated time")
+        time_coordinate(ds, N.TIME, "simulated time")
 
         from ..geometry import bed_elevation_map, solid_distance
 
@@ -446,32 +510,8 @@ class NetCDFWriter:
             var.units = units2 if two_d else units3
             var.long_name = long_name
 
-        gauges = spec.output.gauges
-        if gauges:
-            ds.createDimension(N.STATION, len(gauges))
-            ds.createDimension(N.GAUGE_TIME, None)
-            sid = ds.createVariable(N.STATION_NAME, str, (N.STATION,))
-            for i in range(len(gauges)):
-                sid[i] = f"gauge{i}"
-            sid.cf_role = "timeseries_id"
-            sid.long_name = "gauge name"
-            for k, name in enumerate((N.STATION_X, N.STATION_Y)):
-                v = ds.createVariable(name, "f8", (N.STATION,))
-                v[:] = [g[k] if k < len(g) else 0.0 for g in gauges]
-                # no standard name: x and y are the file's X and Y axes (cf-xarray's ds.cf["X"])
-                v.units = "m"
-                v.long_name = f"gauge {'xy'[k]} (m, as the x and y coordinates)"
-            _time_coordinate(ds, N.GAUGE_TIME, "simulated time of each gauge sample (every step)", axis=False)
-            # the unlimited element dimension must lead (CF 9.3.1)
-            ge = ds.createVariable(N.GAUGE_ETA, "f4", (N.GAUGE_TIME, N.STATION), chunksizes=(1024, len(gauges)),
-                                   fill_value=netCDF4.default_fillvals["f4"])  # fmt: skip
-            ge.standard_name = "sea_surface_height_above_mean_sea_level"
-            ge.long_name = "free-surface elevation at the gauges, every time step"
-            ge.units = "m"
-            ge.coordinates = f"{N.STATION_X} {N.STATION_Y} {N.STATION_NAME}"
-            # featureType is a file-wide attribute in CF and this file also holds gridded
-            # fields, so the gauges name their feature type in an attribute of their own
-            ds.gauge_feature_type = f"timeSeries ({N.STATION}, {N.GAUGE_TIME})"
+        if self.series:
+            define_series(ds, self.case)
 
         if "particles" in self.fields:
             count = ds.createVariable(N.FRAME_COUNT, "i8", (N.TIME,))
@@ -485,11 +525,11 @@ class NetCDFWriter:
 
     # ---- appending -----------------------------------------------------------------
 
-    def sample_gauges(self, time, eta):
-        """Buffer one gauge sample (every step); written out with the next frame."""
-        if self.case.spec.output.gauges:
-            self._gauge_t.append(float(time))
-            self._gauge_eta.append(np.asarray(eta, dtype=np.float32))
+    def sample_series(self, time, values):
+        """Buffer one sample of the series (every step): {name: values}; written out with the next frame."""
+        if self.series:
+            self._series_t.append(float(time))
+            self._series_values.append({k: np.asarray(v, dtype=np.float32) for k, v in values.items()})
 
     def write_frame(self, time, frame, diagnostics, particles=None):
         """Append one frame and close the file again.
@@ -521,11 +561,11 @@ class NetCDFWriter:
                 value = diagnostics.get(name)
                 if value is not None and np.isfinite(value):
                     ds[name][n] = value
-            if self._gauge_t:
-                m = self._next["gauge"]
-                k = len(self._gauge_t)
-                ds[N.GAUGE_TIME][m : m + k] = self._gauge_t
-                ds[N.GAUGE_ETA][m : m + k, :] = np.ma.masked_invalid(np.stack(self._gauge_eta))
+            if self._series_t:
+                g, m, k = ds.groups[N.SERIES], self._next["series"], len(self._series_t)
+                g[N.SERIES_TIME][m : m + k] = self._series_t
+                for name in self.series:
+                    g[name][m : m + k, :] = np.ma.masked_invalid(np.stack([row[name] for row in self._series_values]))
             if count is not None:
                 ds[N.FRAME_COUNT][n] = count
             ds.sync()
@@ -534,7 +574,7 @@ class NetCDFWriter:
             raise OutputError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
                               f"the file keeps the {n} frame(s) written before") from None
         _close(ds, self.path)
-        self._next["gauge"] += len(self._gauge_t)
-        self._gauge_t.clear()
-        self._gauge_eta.clear()
+        self._next["series"] += len(self._series_t)
+        self._series_t.clear()
+        self._series_values.clear()
         self._next["frame"] = n + 1

@@ -27,5 +27,5 @@ def test_no_water_in_the_breakwater_and_the_wave_arrives(backend, tmp_path):
         depth = depth_in_convex_mesh(breakwater, np.stack([p.particle_x, p.particle_y, p.particle_z], axis=1))
         assert depth.max() <= allowed, f"frame {k}: a particle {depth.max():.3f} m inside the breakwater"
     # the swell has reached the offshore gauge by t = 1 s
-    offshore = ds.gauge_eta.isel(station=0)
+    offshore = ds.gridwaves.series().gauge_eta.isel(station=0)
     assert float(offshore.max()) > 0.02

@@ -1,12 +1,13 @@
-"""Point probes in still water on both backends: hydrostatic pressure, no velocity, NaN in the air,
-in a CF timeSeries file of their own read with xarray."""
+"""Point probes in still water on both backends, sampled after every step: hydrostatic pressure,
+no velocity, NaN in the air, in the CF timeSeries group "series" of the output file."""
 
 import numpy as np
 import pytest
 import xarray as xr
 
 from gridwaves.cli import main
-from gridwaves.output.probes import sample_at
+import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
+from gridwaves.output.series import sample_at
 
 G, RHO, LEVEL = 9.81, 1000.0, 0.2
 
@@ -19,12 +20,16 @@ def test_still_water_probes(backend, tmp_path):
                  "--set", "wave=[]", "--set", "domain.cell_size=0.02", "--set", "time.duration=0.3",
                  "--set", "output.interval=0.1", "--set", 'output.fields=["eta", "velocity", "pressure"]',
                  "--set", f"output.probes={probes}"]) == 0  # fmt: skip
-    ds = xr.open_dataset(tmp_path / f"still_{backend}_probes.nc")
-    assert ds.featureType == "timeSeries" and ds.sizes == {"time": 4, "probe": 3}
+    fields = xr.open_dataset(out)
+    ds = fields.gridwaves.series()
+    steps = int(fields.steps.values[-1])
+    assert ds.featureType == "timeSeries" and ds.sizes["time"] == steps + 1 and ds.sizes["probe"] == 3 and steps > 3
     np.testing.assert_allclose(ds.probe_z.values, [0.05, 0.1, 0.45])
     depth = LEVEL - ds.probe_z.values[:2]
-    later = ds.isel(time=slice(1, None))  # frame means, after the first frame
-    np.testing.assert_allclose(later.probe_pressure.values[:, :2], np.broadcast_to(RHO * G * depth, (3, 2)), rtol=0.05)
+    # each step's pressure, after the start-up of the first frame: SPH's varies from step to
+    # step by about a tenth (its density solve), so the steps' mean is what is hydrostatic
+    later = ds.sel(time=ds.time > ds.time[0] + np.timedelta64(100, "ms"))
+    np.testing.assert_allclose(later.probe_pressure.values[:, :2].mean(axis=0), RHO * G * depth, rtol=0.02)
     assert np.abs(later[["probe_u", "probe_w"]].to_array().values[..., :2]).max() < 0.02  # at rest, m/s
     # in the air: no velocity; no pressure (the grid gives NaN there, SPH zero)
     assert np.isnan(ds.probe_u.values[:, 2]).all() and np.all(np.nan_to_num(ds.probe_pressure.values[:, 2]) == 0)

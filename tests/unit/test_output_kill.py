@@ -64,7 +64,8 @@ def test_sigkill_leaves_a_readable_file_with_the_frames_written(tmp_path):
     expected = 0.08 / np.cosh(a * (x[None, :] - 1.2 - 1.3 * t[:, None])) ** 2
     np.testing.assert_allclose(ds[N.ETA].isel({N.Y: 0}).values, expected, atol=2e-6)
     # the gauge samples went out with their frames: every step up to the last frame
-    np.testing.assert_allclose(seconds(ds, N.GAUGE_TIME), np.arange(2 * t.size - 1) * 0.01, atol=1e-9)
+    series = xr.open_dataset(path, group=N.SERIES)
+    np.testing.assert_allclose(seconds(series, N.SERIES_TIME), np.arange(2 * t.size - 1) * 0.01, atol=1e-9)
 
 
 # ---- kills timed inside frame writes --------------------------------------------------

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from gridwaves.analysis import particle_frame, seconds
+from gridwaves.analysis import open_merged, particle_frame, seconds
 from gridwaves.case import case_from_toml, load_case
 from gridwaves.errors import UserError
 from gridwaves.output import names as N
@@ -162,12 +162,14 @@ def test_3d_layout_has_y_cell_centres_bed_and_solid_mask(tmp_path):
 
 def test_gauges_are_a_time_series_sampled_every_step(plunging):
     case, path = plunging
-    ds = open_strict(path)
+    assert N.GAUGE_ETA not in open_strict(path)  # the field file keeps one time axis
+    ds = xr.open_dataset(path, group=N.SERIES)
+    assert ds.featureType == "timeSeries"
     g = ds[N.GAUGE_ETA]
-    assert g.dims == (N.GAUGE_TIME, N.STATION)
+    assert g.dims == (N.SERIES_TIME, N.STATION)
     assert ds[N.STATION_NAME].attrs["cf_role"] == "timeseries_id"
     np.testing.assert_allclose(ds[N.STATION_X].values, [p[0] for p in case.spec.output.gauges])
-    t = seconds(ds, N.GAUGE_TIME)
+    t = seconds(ds, N.SERIES_TIME)
     steps = round(0.3 / 0.01)
     np.testing.assert_allclose(t, np.arange(steps + 1) * 0.01, atol=1e-9)
     a = math.sqrt(3 * SOLITARY["height"] / (4 * SOLITARY["depth"] ** 3))
@@ -265,8 +267,8 @@ def test_a_failed_frame_write_checkpoints_and_the_resume_completes_the_file(tmp_
         assert ds.sizes[N.TIME] == 3
     monkeypatch.undo()
     write_run(path, case, surface, resume=load_checkpoint(checkpoint_path(path)))
-    with xr.open_dataset(whole) as a, xr.open_dataset(path) as b:
-        for name in (N.TIME, N.ETA, N.GAUGE_TIME, N.GAUGE_ETA, N.FRAME_COUNT):
+    with open_merged(whole) as a, open_merged(path) as b:
+        for name in (N.TIME, N.ETA, N.MERGED_SERIES_TIME, N.GAUGE_ETA, N.FRAME_COUNT):
             np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
         for k in range(a.sizes[N.TIME]):
             np.testing.assert_array_equal(particle_frame(a, k).particle_x.values, particle_frame(b, k).particle_x.values)
@@ -291,8 +293,8 @@ def test_a_simulation_whose_frame_write_failed_writes_it_first_when_run_again(tm
     monkeypatch.undo()  # the cause fixed
     ds = sim.run()
     assert sim.driver_state()["frame_unwritten"] is None
-    with xr.open_dataset(whole) as a:
-        for name in (N.TIME, N.ETA, N.GAUGE_TIME, N.GAUGE_ETA, "steps"):
+    with open_merged(whole) as a:
+        for name in (N.TIME, N.ETA, N.MERGED_SERIES_TIME, N.GAUGE_ETA, "steps"):
             np.testing.assert_array_equal(a[name].values, ds[name].values, err_msg=name)
 
 

@@ -1,5 +1,5 @@
-"""The field file works with xgcm and cf-xarray out of the box: one X, Y, Z and T axis each,
-the gauges' own clock and positions identified by their units and names, not as axes."""
+"""The field file works with xgcm and cf-xarray out of the box: one X, Y, Z and T axis each;
+the gauges, with their own clock, are in the file's group "series", which cf-xarray reads too."""
 
 import cf_xarray  # noqa: F401  (registers ds.cf)
 import pytest
@@ -30,6 +30,12 @@ def test_cf_xarray_lookups(ds):
     assert ds.cf.axes == {"X": ["x"], "Y": ["y"], "Z": ["z"], "T": ["time"]}
     assert ds.cf["X"].name == "x" and ds.cf["T"].name == "time" and ds.cf["Z"].name == "z"
     assert ds.cf["sea_water_x_velocity"].name == "u"
-    # the gauges keep their meaning: their clock decodes as time, their eta is still sea surface height
-    assert ds.gauge_time.dtype.kind == "M" and ds.sizes["gauge_time"] > ds.sizes["time"]
-    assert set(ds.cf.standard_names["sea_surface_height_above_mean_sea_level"]) == {"eta", "gauge_eta"}
+    assert ds.cf["sea_surface_height_above_mean_sea_level"].name == "eta"
+    assert ds.cf.standard_names["sea_surface_height_above_mean_sea_level"] == ["eta"]
+
+
+def test_the_gauges_are_a_cf_time_series_of_their_own(ds):
+    series = xr.open_dataset(ds.encoding["source"], group="series")
+    assert series.cf.axes == {"T": ["time"]} and series.sizes["time"] > ds.sizes["time"]
+    assert series.cf["sea_surface_height_above_mean_sea_level"].dims == ("time", "station")
+    assert series.cf.cf_roles == {"timeseries_id": ["station_name"]}
