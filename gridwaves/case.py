@@ -14,13 +14,14 @@ water surface lies at z = water.level. 2D cases have no y.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import typing
 from pathlib import Path
 from typing import Annotated, Literal
 
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator, model_serializer, model_validator
 
 from .errors import UserError
 
@@ -263,14 +264,96 @@ class Time(_Table):
 FIELD_NAMES = ("eta", "h", "velocity", "phi", "pressure", "particles")
 
 
+class Plane(_Table):
+    """A plane of cells: one of x, y, z given (m); the layer of cells whose centres are nearest to it."""
+
+    x: FiniteFloat | None = Field(None, description="the plane x = const (m)")
+    y: FiniteFloat | None = Field(None, description="the plane y = const (m); 3D only")
+    z: FiniteFloat | None = Field(None, description="the plane z = const (m)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        given = [a for a in "xyz" if getattr(self, a) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give one of x, y, z (got {', '.join(given) or 'none'})")
+        return self
+
+    @property
+    def axis(self):
+        """The axis the plane is normal to, and its coordinate (m)."""
+        return next((a, getattr(self, a)) for a in "xyz" if getattr(self, a) is not None)
+
+
+# keys of the case's output that concern the whole run (its main file), not one output
+RUN_OUTPUT_KEYS = ("gauges", "probes", "max_speed")
+# keys only a later [[output]] table takes: the main file covers the whole tank, instantaneously
+SCHEDULE_KEYS = ("name", "region", "slice", "average")
+AVERAGED_FIELDS = ("eta", "h", "velocity", "phi", "pressure")
+
+
 class Output(_Table):
-    """What is written, and when."""
+    """What is written, and when: the run's file (`[output]`, or the first of several
+    `[[output]]` tables); each later `[[output]]` table is another file, `<out
+    stem>_<name>.nc`, with its own fields, interval, region or slice, and time average
+    (docs/output_format.md)."""
 
     interval: PositiveFloat = Field(0.05, description="simulated time between frames (s)")
     fields: tuple[Literal[FIELD_NAMES], ...] = Field(("eta", "h", "velocity"), description="fields written per frame")
-    gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m)")
-    probes: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x, z) or (x, y, z) points (m): velocity and pressure every frame, in <out stem>_probes.nc")
-    max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1)")
+    gauges: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x) or (x, y) points (m): eta after every step, in the output's group 'series'; first output only")
+    probes: tuple[tuple[FiniteFloat, ...], ...] = Field((), description="(x, z) or (x, y, z) points (m): velocity and pressure after every step, in the output's group 'series'; first output only")
+    max_speed: PositiveFloat = Field(50.0, description="a speed above this is reported as an instability (m s-1); first output only")
+    name: str | None = Field(None, description="later [[output]] tables: the file <out stem>_<name>.nc (letters, digits, _ and -)")
+    region: Box | None = Field(None, description="later [[output]] tables: only the cells whose centres lie in this box (min, max corners, m)")
+    slice: Plane | None = Field(None, description="later [[output]] tables: only the plane of cells nearest to x, y or z = const, e.g. {y = 0.5} (m)")
+    average: Annotated[bool, Strict()] = Field(False, description="later [[output]] tables: each frame is the mean over the steps of its interval (weighted by their lengths)")
+
+
+def _is_set(table, key):
+    """Whether a table's key holds other than its default (a resolved case writes defaults out)."""
+    return getattr(table, key) != type(table).model_fields[key].default
+
+
+class _WindowError(ValueError):
+    def __init__(self, key, msg):
+        self.key = key
+        super().__init__(msg)
+
+
+def check_output_window(domain, output):
+    """An output's region, slice, fields and average fit together and the domain.
+
+    Raises:
+        ValueError: what is wrong, with ``key`` the offending key path inside the output table.
+    """
+    nd = domain.dimensions
+    axes = ("x", "z") if nd == 2 else ("x", "y", "z")
+    extents = {a: getattr(domain, {"x": "length", "y": "width", "z": "height"}[a]) for a in axes}
+    if output.region is not None and output.slice is not None:
+        raise _WindowError(("slice",), "give region or slice, not both (a slice is a region one cell thick)")
+    if output.region is not None:
+        box = output.region
+        if len(box.min) != nd:
+            raise _WindowError(("region", "min"), f"a {nd}D case takes {'(x, z)' if nd == 2 else '(x, y, z)'} corners")
+        h = domain.cell_size
+        for a, lo, hi in zip(axes, box.min, box.max):
+            n = round(extents[a] / h)
+            if not any(lo <= (i + 0.5) * h <= hi for i in range(n)):
+                raise _WindowError(("region",), f"no cell centre lies within [{lo}, {hi}] along {a} "
+                                   f"(centres at {0.5 * h:g}, {1.5 * h:g}, ... {(n - 0.5) * h:g} m)")  # fmt: skip
+    if output.slice is not None:
+        axis, at = output.slice.axis
+        if axis not in axes:
+            raise _WindowError(("slice", axis), "a 2D case has no y: slice along x or z")
+        if not 0.0 <= at <= extents[axis]:
+            raise _WindowError(("slice", axis), f"{at} m is outside the domain [0, {extents[axis]}]")
+    if "particles" in output.fields and (output.region is not None or output.slice is not None or output.average):
+        raise _WindowError(("fields",), "particles are written whole and as they are: leave them out of an output "
+                           "with a region, a slice or an average")  # fmt: skip
+    if output.average:
+        for name in output.fields:
+            if name not in AVERAGED_FIELDS:
+                raise _WindowError(("fields",), f"{name!r} cannot be averaged; averaged outputs take "
+                                   f"{', '.join(AVERAGED_FIELDS)}")  # fmt: skip
 
 
 class GridSettings(_Table):
@@ -316,9 +399,59 @@ class CaseSpec(_Table):
     sponge: tuple[Sponge, ...] = Field((), description="absorbing zones along walls")
     wave: tuple[WaveSpec, ...] = Field((), description="waves of the force model")
     time: Time = Field(description="duration and time stepping")
-    output: Output = Field(Output(), description="frames, fields and gauges")
+    output: Output = Field(Output(), description="frames, fields and gauges: a table, or several [[output]] tables")
+    outputs: tuple[Output, ...] = Field((), description="the [[output]] tables after the first (written as [[output]])")
     grid: GridSettings = Field(GridSettings(), description="grid backend settings")
     sph: SphSettings = Field(SphSettings(), description="SPH backend settings")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _split_outputs(cls, data):
+        """``[[output]]`` tables: the first is ``output``, the rest ``outputs``."""
+        if isinstance(data, dict):
+            if "outputs" in data:
+                raise _LocatedError(("outputs",), "unknown key; several outputs are [[output]] tables")
+            tables = data.get("output")
+            if isinstance(tables, list):
+                if not tables:
+                    raise _LocatedError(("output",), "an empty list: give [output] or [[output]] tables")
+                data = {**data, "output": tables[0], "outputs": tuple(tables[1:])}
+        return data
+
+    @model_serializer(mode="wrap")
+    def _join_outputs(self, handler):
+        data = handler(self)
+        more = data.pop("outputs", ())
+        # each table with the keys it takes (the defaults of the others would read as set)
+        data["output"] = {k: v for k, v in data["output"].items() if k not in SCHEDULE_KEYS}
+        if more:
+            data["output"] = [data["output"], *({k: v for k, v in o.items() if k not in RUN_OUTPUT_KEYS} for o in more)]
+        return data
+
+    @model_validator(mode="after")
+    def _check_outputs(self):
+        for key in SCHEDULE_KEYS:
+            if _is_set(self.output, key):
+                raise _LocatedError(("output", key), "only a later [[output]] table takes it: the first output is the "
+                                    "run's file, of the whole tank; add a second [[output]] table with a name")  # fmt: skip
+        names = set()
+        for k, o in enumerate(self.outputs, start=1):
+            for key in RUN_OUTPUT_KEYS:
+                if _is_set(o, key):
+                    raise _LocatedError(("output", k, key), "belongs in the first [[output]] table (the run's file)")
+            if o.name is None or not o.name.replace("_", "a").replace("-", "a").isalnum() or not o.name.isascii():
+                raise _LocatedError(("output", k, "name"), f"give each later [[output]] table a name of letters, "
+                                    f"digits, _ and -, for its file <out stem>_<name>.nc (got {o.name!r})")  # fmt: skip
+            if o.name in names:
+                raise _LocatedError(("output", k, "name"), f"{o.name!r} names two outputs")
+            names.add(o.name)
+            try:
+                check_output_window(self.domain, o)
+            except ValueError as exc:
+                raise _LocatedError(("output", k, *getattr(exc, "key", ())), str(exc)) from None
+            if o.interval > self.time.duration:
+                raise _LocatedError(("output", k, "interval"), "longer than time.duration: no frame would be written")
+        return self
 
     @model_validator(mode="after")
     def _check_geometry(self):
@@ -462,6 +595,8 @@ def _format_validation(path, exc):
             lines.append(f"  {_format_loc(ctx_err.loc)}: {ctx_err}")
             continue
         where, msg = _describe(err)
+        # the [[output]] tables after the first are held as outputs[0], ...: say them as written
+        where = re.sub(r"^outputs\[(\d+)\]", lambda m: f"output[{int(m[1]) + 1}]", where)
         lines.append(f"  {where}: {msg}")
     return f"case file {path} is invalid:\n" + "\n".join(lines)
 
@@ -673,7 +808,8 @@ _TABLES = (
     ("[[wave]]", WaveSpec, "the wave force model, one table per wave"),
     ("[wave.curves]", Curves, "time curves of a wave"),
     ("[time]", Time, "duration and time stepping"),
-    ("[output]", Output, "what is written and when"),
+    ("[output] or [[output]]", Output, "what is written and when"),
+    ("[output.slice]", Plane, "a plane of cells of a later [[output]]"),
     ("[grid]", GridSettings, "FLIP/level-set backend settings"),
     ("[sph]", SphSettings, "SPH backend settings"),
 )
@@ -684,6 +820,11 @@ def schema_json() -> dict:
     JSON as it is typed (e.g. Taplo, VS Code). The checks across keys (a 3D domain needs a
     width, boxes inside the domain, ...) are only in ``load_case``."""
     schema = CaseSpec.model_json_schema()
+    # [output] is one table or several [[output]] tables; "outputs" is only how they are held
+    del schema["properties"]["outputs"]
+    one = schema["properties"]["output"]
+    schema["properties"]["output"] = {"description": one["description"], "anyOf": [
+        {"$ref": "#/$defs/Output"}, {"type": "array", "items": {"$ref": "#/$defs/Output"}, "minItems": 1}]}  # fmt: skip
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "gridwaves case file"
     return schema
@@ -704,6 +845,8 @@ def schema_markdown() -> str:
         out += [f"## {title}", "", doc, ""]
         out += ["| key | type | default | meaning |", "| --- | --- | --- | --- |"]
         for name, field in model.model_fields.items():
+            if model is CaseSpec and name == "outputs":
+                continue  # the [[output]] tables after the first: [output] describes them
             if field.is_required():
                 default = "required"
             else:
@@ -717,7 +860,7 @@ def schema_markdown() -> str:
 
 def _type_name(field):
     ann = field.annotation
-    names = {float: "number", int: "integer", str: "string"}
+    names = {float: "number", int: "integer", str: "string", bool: "true or false"}
     if ann in names:
         return names[ann]
     if typing.get_origin(ann) is Literal:
@@ -736,6 +879,8 @@ def _type_name(field):
         base = [a for a in args if a is not type(None)]
         if base and typing.get_origin(base[0]) is tuple:
             return "list of points (optional)"
+        if base and isinstance(base[0], type) and issubclass(base[0], BaseModel):
+            return "table (optional)"
         if base and base[0] in names:
             return names[base[0]] + (" (optional)" if type(None) in args else "")
         if base and typing.get_origin(base[0]) is Annotated:

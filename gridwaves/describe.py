@@ -57,6 +57,10 @@ def describe_case(case) -> str:
                  f"{len(spec.sponge)} sponge(s)")  # fmt: skip
     lines.append(f"  time        {spec.time.duration} s, CFL {spec.time.cfl}, max dt {spec.time.max_dt} s; "
                  f"frames every {spec.output.interval} s, {len(spec.output.gauges)} gauge(s)")  # fmt: skip
+    for o in spec.outputs:
+        where = "region" if o.region else f"slice {o.slice.axis[0]} = {o.slice.axis[1]} m" if o.slice else "whole tank"
+        lines.append(f"  output      <out stem>_{o.name}.nc: {', '.join(o.fields)} every {o.interval} s, {where}"
+                     + (", time means" if o.average else ""))  # fmt: skip
     from .solvers import backend_notes
 
     lines += [f"  {note}" for note in backend_notes(case)]

@@ -184,6 +184,10 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
     sim = Simulation(case, backend, _pick_device(device, allow_cpu_fallback))
     sim.max_retries = max_retries if on_unstable == "retry" else 0
     output = sim.add_output(out_path, resume=None if loaded is None else loaded["meta"]["writer"])
+    for k, spec in enumerate(case.spec.outputs, start=1):  # the case's later [[output]] tables
+        sim.add_output(sibling(out_path, f"_{spec.name}.nc"), spec.fields, spec.interval,
+                       None if loaded is None else loaded["meta"]["driver"]["outputs"][k]["position"],
+                       region=spec.region, slice=spec.slice, average=spec.average)  # fmt: skip
     if loaded is not None:
         sim.resume(loaded)
     verb = "appending to" if loaded is not None else "writing"

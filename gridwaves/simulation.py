@@ -29,6 +29,7 @@ import time as _time
 from pathlib import Path
 
 import numpy as np
+import pydantic
 
 from .errors import OutputError, SimulationUnstable, UserError
 from .schedules import Frames, Seconds, as_schedule, tolerance
@@ -350,8 +351,12 @@ class Simulation:
 
     # ---- outputs and callbacks --------------------------------------------------------
 
-    def add_output(self, path=None, fields=None, interval=None, resume=None, command=None):
+    def add_output(self, path=None, fields=None, interval=None, resume=None, command=None, region=None, slice=None,
+                   average=False):  # fmt: skip
         """Write frames to a NetCDF file (docs/output_format.md) as they are produced.
+
+        The first output of the whole tank at instants also holds the gauges and probes
+        (its group ``series``).
 
         Args:
             path: the file (replaced if it exists); None: a temporary file, read into
@@ -360,14 +365,31 @@ class Simulation:
             interval: simulated seconds between frames; default the case's output.interval.
             resume: a writer ``position()`` from a checkpoint: continue that file.
             command: the command line for the file's ``history``.
+            region: only the cells whose centres lie in this box: ``{"min": [...], "max": [...]}`` (m).
+            slice: only the plane of cells nearest to ``{"x" | "y" | "z": value}`` (m).
+            average: each frame is the mean over the steps of its interval.
 
         Returns:
             The ``gridwaves.output.frames.FileOutput``.
+
+        Raises:
+            UserError: the fields, region or slice do not fit the case (the message names which).
         """
+        from .case import Output, check_output_window
         from .output.frames import FileOutput
+        from .output.windows import cell_window
 
         spec = self.case.spec.output
-        output = FileOutput(self, path, tuple(fields or spec.fields), interval or spec.interval, resume, command)
+        try:
+            table = Output.model_validate({"fields": tuple(fields or spec.fields), "interval": interval or spec.interval,
+                                           "region": region, "slice": slice, "average": average})  # fmt: skip
+            check_output_window(self.case.spec.domain, table)
+        except (ValueError, pydantic.ValidationError) as exc:
+            raise UserError(f"add_output: {_one_line(exc)}") from None
+        whole = region is None and slice is None and not average
+        series = whole and not any(o.sampler is not None for o in self._outputs)
+        output = FileOutput(self, path, table.fields, table.interval, resume, command, series=series,
+                            window=cell_window(self.case, table), average=average)  # fmt: skip
         self._outputs.append(output)
         return output
 

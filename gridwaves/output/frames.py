@@ -1,9 +1,11 @@
 """A simulation's NetCDF output: frames on a time schedule, gauge and probe samples after every step.
 
-``FileOutput`` is what ``Simulation.add_output`` attaches. It reads the simulation's
-fields (which the simulation reads from the solver once per state, however many
-outputs and callbacks ask) and hands them to ``NetCDFWriter``, with the diagnostics of
-the steps since its previous frame.
+``FileOutput`` is what ``Simulation.add_output`` attaches, once per output of the case
+(``[[output]]``). It reads the simulation's fields (which the simulation reads from the
+solver once per state, however many outputs and callbacks ask) and hands them to
+``NetCDFWriter``, with the diagnostics of the steps since its previous frame. An output
+with ``average`` sums its fields over every step (weighted by the step's length, where
+they are defined) and writes their means over its interval.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import numpy as np
 
 from ..schedules import Seconds
 from .netcdf import NetCDFWriter
-from .series import SeriesSampler, series_variables
+from .series import SeriesSampler, StepPressure, series_variables
+from .windows import cut
 
 
 def collect_frame(sim, fields):
@@ -43,16 +46,24 @@ class FileOutput:
         resume: a writer ``position()`` from a checkpoint, to continue that file.
         command: the command line for the file's ``history``.
         series: sample the case's gauges and probes after every step (``gridwaves.output.series``).
+        window: the (x, y, z) index ranges of the cells written (``gridwaves.output.windows``); None: all.
+        average: write each frame's means over the steps of its interval.
     """
 
-    def __init__(self, sim, path, fields, interval, resume=None, command=None, series=True):
+    def __init__(self, sim, path, fields, interval, resume=None, command=None, series=True, window=None,
+                 average=False):  # fmt: skip
         self.path = Path(path)
         self.fields = tuple(fields)
         self.interval = interval
         self.schedule = Seconds(interval)
         self._command = command
         self._series = series
+        self.window = window
+        self.average = average
         self.sampler = SeriesSampler(sim.case) if series and series_variables(sim.case) else None
+        self._sums = {}  # an averaged output's integrals over its interval so far: name -> (sum of a dt, sum of dt)
+        self._since = sim.time
+        self._step_pressure = StepPressure()
         self.writer = self._writer(sim, resume)
         self.frames_written = 0 if resume is None else resume["frame"]
         self.last_time = math.nan
@@ -65,17 +76,45 @@ class FileOutput:
 
         device = sim.device if isinstance(sim.device, str) else device_description(sim.device)
         return NetCDFWriter(self.path, sim.case, sim.backend, device, self.fields, warp_version=wp.config.version,
-                            command=self._command, resume=resume, series=self._series)  # fmt: skip
+                            command=self._command, resume=resume, series=self._series, window=self.window,
+                            average=self.average)  # fmt: skip
 
     def restart(self, sim):
         """The same output begun again at t = 0 (the file is replaced)."""
-        return FileOutput(sim, self.path, self.fields, self.interval, command=self._command, series=self._series)
+        return FileOutput(sim, self.path, self.fields, self.interval, command=self._command, series=self._series,
+                          window=self.window, average=self.average)  # fmt: skip
 
     def after_step(self, sim, dt, stats):
         self._dts.append(dt)
         if "iterations" in stats:
             self._iterations.append(stats["iterations"])
         self.sample_series(sim)
+        if self.average:
+            self._accumulate(sim, dt)
+
+    def _accumulate(self, sim, dt):
+        if self._since is None:
+            self._since = sim.time - dt
+        frame = collect_frame(sim, self.fields)
+        if "pressure" in frame:
+            frame["pressure"] = self._step_pressure(sim, frame["pressure"])
+        for name in self.writer.variables:
+            a = cut(frame[name], self.writer.window).astype(float)
+            defined = np.isfinite(a)
+            total, weight = self._sums.get(name, (0.0, 0.0))
+            self._sums[name] = (total + np.where(defined, a * dt, 0.0), weight + np.where(defined, dt, 0.0))
+
+    def _means(self, sim):
+        """The averaged frame: each field's mean over the interval (NaN where never defined);
+        the current state where no step was taken (frame 0)."""
+        if not self._sums:
+            return collect_frame(sim, self.fields), None
+        frame = {}
+        for name, (total, weight) in self._sums.items():
+            with np.errstate(invalid="ignore", divide="ignore"):
+                frame[name] = np.where(weight > 0, total / np.where(weight > 0, weight, 1.0), np.nan)
+        # the means are already cut to the window: a window of all of them passes them through
+        return frame, self._since
 
     def sample_series(self, sim):
         """Buffer the gauges' and probes' values now (after every step, and at t = 0)."""
@@ -96,7 +135,12 @@ class FileOutput:
             retries=sim.retries,
         )
         particles = sim.particles() if "particles" in self.fields else None
-        self.writer.write_frame(sim.time, collect_frame(sim, self.fields), diagnostics, particles)
+        if self.average:
+            frame, since = self._means(sim)
+            self.writer.write_frame(sim.time, frame, diagnostics, since=since, cut_already=since is not None)
+        else:
+            self.writer.write_frame(sim.time, collect_frame(sim, self.fields), diagnostics, particles)
+        self._sums, self._since = {}, sim.time
         self._dts, self._iterations = [], []
         self.frames_written += 1
         self.last_time = sim.time
@@ -110,6 +154,8 @@ class FileOutput:
         """Take the counters of a ``state()`` (the file position is the writer's own, from ``resume``)."""
         self.frames_written = state["frames_written"]
         self.last_time = state["last_time"]
+        # an average begins again with the next step: the steps summed before are not in the state
+        self._sums, self._since = {}, None
         self._dts, self._iterations = list(state["dts"]), list(state["iterations"])
 
     def restore(self, state, note):

@@ -10,6 +10,7 @@ X = "x"
 Y = "y"
 Z = "z"
 BOUNDS = "nv"
+TIME_BOUNDS = "time_bnds"  # an averaged output's interval of each frame
 
 # static fields
 BED = "bed_elevation"

@@ -49,6 +49,7 @@ from .. import __version__
 from ..errors import OutputError, UserError
 from . import names as N
 from .series import PROBE_MEANING, probe_points, series_variables
+from .windows import cut
 
 TIME_UNITS = "seconds since 2000-01-01 00:00:00"
 CALENDAR = "proleptic_gregorian"
@@ -330,19 +331,24 @@ class NetCDFWriter:
         command: the command line, for ``history``.
         resume: a ``position()`` from a checkpoint: continue the file from there.
         series: keep the case's gauges and probes (``gridwaves.output.series``) in the group ``series``.
+        window: the (x, y, z) index ranges of the cells written (``gridwaves.output.windows``);
+            None: every cell.
+        average: each frame holds the mean over its interval (``time_bnds``), not an instant.
     """
 
     def __init__(self, path, case, backend, device, fields, warp_version="", command=None, resume=None,
-                 series=True):  # fmt: skip
+                 series=True, window=None, average=False):  # fmt: skip
         self.path = Path(path)
         self.case = case
         self.fields = tuple(fields)
-        self.variables = [v for f in self.fields for v in FIELD_GROUPS.get(f, ())]
+        self.average = average
+        # a crossing count has no mean
+        self.variables = [v for f in self.fields for v in FIELD_GROUPS.get(f, ()) if not (average and v == N.CROSSINGS)]
+        self.window = window if window is not None else tuple(slice(0, n) for n in case.spec.domain.shape)
         self.series = series_variables(case) if series else []
         self._series_t = []  # samples taken since the last frame: times and {name: values}
         self._series_values = []
-        dom = case.spec.domain
-        self.nx, self.ny, self.nz = dom.shape
+        self.nx, self.ny, self.nz = (w.stop - w.start for w in self.window)
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
         self._next = {"frame": 0, "series": 0}
@@ -453,20 +459,21 @@ class NetCDFWriter:
         ds.createDimension(N.TIME, None)
         ds.createDimension(N.BOUNDS, 2)
         h = dom.cell_size
-        for name, n, axis, extra in (
-            (N.X, self.nx, "X", dict(long_name="x at cell centres (along the tank)")),
-            (N.Y, self.ny, "Y", dict(long_name="y at cell centres (across the tank)")),
-            (N.Z, self.nz, "Z", dict(long_name="height above the tank floor at cell centres", positive="up")),
+        for name, w, axis, extra in (
+            (N.X, self.window[0], "X", dict(long_name="x at cell centres (along the tank)")),
+            (N.Y, self.window[1], "Y", dict(long_name="y at cell centres (across the tank)")),
+            (N.Z, self.window[2], "Z", dict(long_name="height above the tank floor at cell centres", positive="up")),
         ):
-            ds.createDimension(name, n)
+            cells = np.arange(w.start, w.stop)
+            ds.createDimension(name, cells.size)
             c = ds.createVariable(name, "f8", (name,))
             b = ds.createVariable(f"{name}_bnds", "f8", (name, N.BOUNDS))
             if name == N.Y and two_d:
                 c[:] = [0.0]
                 b[:] = [[-0.5 * h, 0.5 * h]]
             else:
-                c[:] = (np.arange(n) + 0.5) * h
-                b[:] = np.stack([np.arange(n) * h, (np.arange(n) + 1) * h], axis=1)
+                c[:] = (cells + 0.5) * h
+                b[:] = np.stack([cells * h, (cells + 1) * h], axis=1)
             c.units = "m"
             c.axis = axis
             c.bounds = f"{name}_bnds"
@@ -475,13 +482,14 @@ class NetCDFWriter:
             for k, v in extra.items():
                 setattr(c, k, v)
 
-        time_coordinate(ds, N.TIME, "simulated time")
+        t = time_coordinate(ds, N.TIME, "simulated time" + (" at the end of each frame's interval" if self.average else ""))
+        if self.average:
+            t.bounds = N.TIME_BOUNDS
+            ds.createVariable(N.TIME_BOUNDS, "f8", (N.TIME, N.BOUNDS))
 
         from ..geometry import bed_elevation_map, solid_distance
 
-        xs = (np.arange(self.nx) + 0.5) * h
-        ys = (np.arange(self.ny) + 0.5) * h if not two_d else np.zeros(1)
-        zs = (np.arange(self.nz) + 0.5) * h
+        xs, ys, zs = (np.asarray(ds[a][:]) for a in (N.X, N.Y, N.Z))
         bed = ds.createVariable(N.BED, "f4", (N.Y, N.X))
         bed[:] = bed_elevation_map(self.case, xs, ys)
         bed.long_name = "bed elevation above the tank floor"
@@ -502,6 +510,10 @@ class NetCDFWriter:
                                     chunksizes=chunks, fill_value=fill)  # fmt: skip
             for k, v in attrs.items():
                 setattr(var, k, v)
+            if self.average:
+                var.cell_methods = "time: mean"
+                var.comment = ("mean over the steps of the frame's interval (time_bnds), weighted by their lengths, "
+                               "where the value is defined; frame 0 holds the initial state")  # fmt: skip
             if name == N.PHI:
                 var.units = PHI_UNITS.get(backend, "1")
 
@@ -531,7 +543,7 @@ class NetCDFWriter:
             self._series_t.append(float(time))
             self._series_values.append({k: np.asarray(v, dtype=np.float32) for k, v in values.items()})
 
-    def write_frame(self, time, frame, diagnostics, particles=None):
+    def write_frame(self, time, frame, diagnostics, particles=None, since=None, cut_already=False):
         """Append one frame and close the file again.
 
         Args:
@@ -542,6 +554,8 @@ class NetCDFWriter:
             diagnostics: dict with keys of ``DIAGNOSTICS`` (missing ones are filled).
             particles: dict with "position" and "velocity", (N, 3) arrays, or None
                 (stored as a frame of no particles).
+            since: an averaged output's start of the frame's interval (s), for ``time_bnds``.
+            cut_already: the arrays of ``frame`` are already cut to the writer's window.
         """
         self._check_room(frame, particles)
         n = self._next["frame"]
@@ -555,8 +569,10 @@ class NetCDFWriter:
         ds = open_for_append(self.path)
         try:
             ds[N.TIME][n] = time
+            if self.average:
+                ds[N.TIME_BOUNDS][n, :] = [time if since is None else since, time]
             for name in self.variables:
-                ds[name][n] = _to_file_order(frame[name])
+                ds[name][n] = _to_file_order(frame[name] if cut_already else cut(frame[name], self.window))
             for name in DIAGNOSTICS:
                 value = diagnostics.get(name)
                 if value is not None and np.isfinite(value):

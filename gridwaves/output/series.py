@@ -81,6 +81,36 @@ def series_variables(case):
     return names
 
 
+class StepPressure:
+    """The pressure of each step from the solver's frame mean (``sim.pressure()``).
+
+    The solvers keep a frame's pressure as its integral over the frame's steps; the
+    integral (mean times time since ``sim.frame_started``) less its value at the previous
+    call, over the time between, is the pressure of the steps since that call. Call it
+    after every step with the mean, as a field or sampled at points.
+    """
+
+    def __init__(self):
+        self._last = (None, None)  # (time, integral since the frame's start) of the previous call
+
+    def __call__(self, sim, mean):
+        mean = np.asarray(mean, dtype=float)
+        start = sim.frame_started
+        elapsed = sim.time - start
+        if elapsed <= SAME_INSTANT:  # no step since the frame began: the solver's own pressure now
+            self._last = (sim.time, np.zeros_like(mean))
+            return mean
+        integral = mean * elapsed
+        before, previous = self._last
+        # the previous call counts only when it lies inside this frame's steps (not before
+        # the frame began, nor after now: a retry went back)
+        if before is None or not start + SAME_INSTANT < before < sim.time - SAME_INSTANT:
+            before, previous = start, np.zeros_like(mean)
+        self._last = (sim.time, integral)
+        # a place that was dry at the previous call had no integral there
+        return (integral - np.nan_to_num(previous)) / (sim.time - before)
+
+
 class SeriesSampler:
     """Reads one sample of every series from a ``Simulation`` (after every step, and at t = 0).
 
@@ -92,7 +122,7 @@ class SeriesSampler:
         self.case = case
         self.names = series_variables(case)
         self.points = probe_points(case) if case.spec.output.probes else None
-        self._last = (None, None)  # (time, probe pressure integral since the frame's start) of the previous sample
+        self._step_pressure = StepPressure()
 
     def __call__(self, sim):
         """{variable name: (n,) values} now."""
@@ -104,25 +134,7 @@ class SeriesSampler:
             for name, c in zip(N.PROBE_VELOCITY, sim.velocity()):
                 values[name] = sample_at(c, self.points, dom.cell_size, dom.dimensions)
         if N.PROBE_PRESSURE in self.names:
-            values[N.PROBE_PRESSURE] = self._step_pressure(sim)
+            dom = self.case.spec.domain
+            mean = sample_at(sim.pressure(), self.points, dom.cell_size, dom.dimensions)
+            values[N.PROBE_PRESSURE] = self._step_pressure(sim, mean)
         return values
-
-    def _step_pressure(self, sim):
-        """The pressure of the step just taken at the probes: the frame's pressure integral
-        (mean times elapsed time) less its value at the previous sample, over the time between."""
-        dom = self.case.spec.domain
-        mean = sample_at(sim.pressure(), self.points, dom.cell_size, dom.dimensions)
-        start = sim.frame_started
-        elapsed = sim.time - start
-        if elapsed <= SAME_INSTANT:  # no step since the frame began: the solver's own pressure now
-            self._last = (sim.time, np.zeros_like(mean))
-            return mean
-        integral = mean * elapsed
-        before, previous = self._last
-        # the previous sample counts only when it lies inside this frame's steps (not before
-        # the frame began, nor after now: a retry went back)
-        if before is None or not start + SAME_INSTANT < before < sim.time - SAME_INSTANT:
-            before, previous = start, np.zeros_like(mean)
-        self._last = (sim.time, integral)
-        # a probe that was dry at the previous sample had no integral there
-        return (integral - np.nan_to_num(previous)) / (sim.time - before)

@@ -46,3 +46,12 @@ def test_mistakes_are_rejected(schema, change, where):
     change(case)
     with pytest.raises(jsonschema.ValidationError, match=where):
         jsonschema.validate(case, schema)
+
+
+def test_several_output_tables_are_in_the_schema(schema):
+    case = tomllib.loads(shipped_file("cases", "plunging_2d").read_text())
+    case["output"] = [case["output"], {"name": "mid", "fields": ["velocity"], "slice": {"z": 0.1}, "average": True}]
+    jsonschema.validate(case, schema)
+    case["output"][1]["slice"] = {"w": 0.1}
+    with pytest.raises(jsonschema.ValidationError, match="'w'"):
+        jsonschema.validate(case, schema)
