@@ -261,7 +261,7 @@ class Time(_Table):
         return self
 
 
-FIELD_NAMES = ("eta", "h", "velocity", "phi", "pressure", "particles")
+FIELD_NAMES = ("eta", "h", "velocity", "face_velocity", "phi", "pressure", "particles")
 
 
 class Plane(_Table):
@@ -288,7 +288,7 @@ class Plane(_Table):
 RUN_OUTPUT_KEYS = ("gauges", "probes", "max_speed")
 # keys only a later [[output]] table takes: the main file covers the whole tank, instantaneously
 SCHEDULE_KEYS = ("name", "region", "slice", "average")
-AVERAGED_FIELDS = ("eta", "h", "velocity", "phi", "pressure")
+AVERAGED_FIELDS = ("eta", "h", "velocity", "face_velocity", "phi", "pressure")
 
 
 class Output(_Table):

@@ -254,6 +254,20 @@ class Simulation:
         """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
         return self._cached("velocity", self.solver.velocity)
 
+    def face_velocity(self):
+        """(u, v, w) on the faces normal to x, y, z (``gridwaves.output.faces``), NaN at faces
+        with no water on either side: the solver's own faces where it has them, else its
+        cell-centre velocity interpolated to the faces."""
+        from .output.faces import faces_from_centres, mask_dry_faces
+
+        def read():
+            own = getattr(self.solver, "face_velocity", None)
+            faces = own() if own is not None else [faces_from_centres(c, a) for a, c in enumerate(self.velocity())]
+            water = np.isfinite(self.velocity()[0])  # water cells: where the centre velocity is defined
+            return tuple(mask_dry_faces(f, water, a) for a, f in enumerate(faces))
+
+        return self._cached("face_velocity", read)
+
     def particles(self):
         """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,) on SPH."""
         return self._cached("particles", self.solver.particles)

@@ -57,6 +57,10 @@ class Solver(Protocol):
     def velocity(self):
         """(u, v, w), (nx, ny, nz) arrays at cell centres, m/s, NaN in air and solids."""
 
+    # optional: a solver that holds velocities on the cell faces (the grid backend) offers
+    # face_velocity() -> (u, v, w) on the faces normal to x, y, z, (nx + 1, ny, nz), (nx, ny + 1, nz),
+    # (nx, ny, nz + 1); for one without, the simulation interpolates velocity() to the faces
+
     def pressure(self):
         """(nx, ny, nz), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
 

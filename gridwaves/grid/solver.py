@@ -452,6 +452,11 @@ class FlipSolver:
         self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
         return tuple(a.numpy().copy() for a in out)  # the buffers are reused
 
+    def face_velocity(self):
+        """(u, v, w) on the faces normal to x, y, z, as the step left them (m/s): (nx + 1, ny, nz),
+        (nx, ny + 1, nz), (nx, ny, nz + 1); extrapolated a few cells into the air."""
+        return tuple(a.numpy().copy() for a in self.vel)
+
     def pressure(self):
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``
         (before the frame's first step, the last step's): NaN outside the water."""

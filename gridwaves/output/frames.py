@@ -18,7 +18,6 @@ import numpy as np
 from ..schedules import Seconds
 from .netcdf import NetCDFWriter
 from .series import SeriesSampler, StepPressure, series_variables
-from .windows import cut
 
 
 def collect_frame(sim, fields):
@@ -30,6 +29,8 @@ def collect_frame(sim, fields):
             frame["phi"] = sim.indicator()
     if "velocity" in fields:
         frame["u"], frame["v"], frame["w"] = sim.velocity()
+    if "face_velocity" in fields:
+        frame["u_face"], frame["v_face"], frame["w_face"] = sim.face_velocity()
     if "pressure" in fields:
         frame["pressure"] = sim.pressure()
     return frame
@@ -99,7 +100,7 @@ class FileOutput:
         if "pressure" in frame:
             frame["pressure"] = self._step_pressure(sim, frame["pressure"])
         for name in self.writer.variables:
-            a = cut(frame[name], self.writer.window).astype(float)
+            a = self.writer.cut(name, frame[name]).astype(float)
             defined = np.isfinite(a)
             total, weight = self._sums.get(name, (0.0, 0.0))
             self._sums[name] = (total + np.where(defined, a * dt, 0.0), weight + np.where(defined, dt, 0.0))

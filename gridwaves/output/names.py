@@ -28,6 +28,16 @@ W = "w"
 PHI = "phi"
 PRESSURE = "pressure"
 
+# face velocities (MAC layout, SGRID): each component on the faces normal to its axis,
+# along the face dimensions X_FACE ... (n + 1 faces, at i * cell_size)
+X_FACE = "x_face"
+Y_FACE = "y_face"
+Z_FACE = "z_face"
+U_FACE = "u_face"
+V_FACE = "v_face"
+W_FACE = "w_face"
+GRID_TOPOLOGY = "grid"  # the SGRID topology variable
+
 # time series sampled every step (gauges, probes), in the group SERIES of the field file,
 # along its own time axis SERIES_TIME; a merged Dataset (analysis.open_merged) renames
 # that axis to MERGED_SERIES_TIME, beside the frames' time

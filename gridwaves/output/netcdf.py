@@ -89,6 +89,18 @@ VOLUME_VARIABLES = {
         comment="mean over the solver steps since the previous frame, weighted by their lengths; in frame 0, "
                 "before any step, the initial pressure where the backend has one (sph), else missing (grid)")),
 }  # fmt: skip
+FACE_COMMENT = ("on the faces normal to the component's axis (SGRID location in 'location'); missing at faces "
+                "with no water on either side; the grid backend's own faces, SPH's cell-centre velocity interpolated")
+FACE_VARIABLES = {
+    N.U_FACE: ((N.TIME, N.Z, N.Y, N.X_FACE), "f4", dict(standard_name="sea_water_x_velocity", units="m s-1",
+               long_name="x velocity at the x faces", location="face1", comment=FACE_COMMENT)),
+    N.V_FACE: ((N.TIME, N.Z, N.Y_FACE, N.X), "f4", dict(standard_name="sea_water_y_velocity", units="m s-1",
+               long_name="y velocity at the y faces", location="face2", comment=FACE_COMMENT)),
+    N.W_FACE: ((N.TIME, N.Z_FACE, N.Y, N.X), "f4", dict(standard_name="upward_sea_water_velocity", units="m s-1",
+               long_name="upward velocity at the z faces", location="face3", comment=FACE_COMMENT)),
+}  # fmt: skip
+# the axis (solver order) each face variable is staggered along
+STAGGERED = {N.U_FACE: 0, N.V_FACE: 1, N.W_FACE: 2}
 # the grid backend's indicator is a distance, the SPH backend's a colour fraction
 PHI_UNITS = {"grid": "m", "sph": "1"}
 # name: (units in 3D, units in 2D, long_name); 2D cases are one metre wide slices
@@ -107,7 +119,7 @@ DIAGNOSTICS = {
     "retries": ("1", "1", "retries after an instability so far (--on-unstable retry); each is in the history"),
 }
 FIELD_GROUPS = {"eta": (N.ETA, N.CROSSINGS), "h": (N.H,), "velocity": (N.U, N.V, N.W),
-                "phi": (N.PHI,), "pressure": (N.PRESSURE,)}  # fmt: skip
+                "face_velocity": (N.U_FACE, N.V_FACE, N.W_FACE), "phi": (N.PHI,), "pressure": (N.PRESSURE,)}  # fmt: skip
 # local tank coordinates in m: CF's projection coordinates are the nearest standard names
 # (they also keep CF checkers from taking x and y for longitude and latitude)
 HORIZONTAL_STANDARD_NAMES = {N.X: "projection_x_coordinate", N.Y: "projection_y_coordinate"}
@@ -481,6 +493,8 @@ class NetCDFWriter:
                 c.standard_name = HORIZONTAL_STANDARD_NAMES[name]
             for k, v in extra.items():
                 setattr(c, k, v)
+        if "face_velocity" in self.fields:
+            self._define_faces(ds)
 
         t = time_coordinate(ds, N.TIME, "simulated time" + (" at the end of each frame's interval" if self.average else ""))
         if self.average:
@@ -502,7 +516,7 @@ class NetCDFWriter:
         mask.flag_meanings = "fluid_or_air solid"
 
         for name in self.variables:
-            dims, dtype, attrs = {**SURFACE_VARIABLES, **VOLUME_VARIABLES}[name]
+            dims, dtype, attrs = {**SURFACE_VARIABLES, **VOLUME_VARIABLES, **FACE_VARIABLES}[name]
             chunks = (1,) + tuple(len(ds.dimensions[d]) for d in dims[1:])
             # crossings are defined in every column, so they need no missing value
             fill = netCDF4.default_fillvals[dtype] if dtype == "f4" else False
@@ -534,6 +548,43 @@ class NetCDFWriter:
                 "each frame's particles are in a file of their own, particle_frames formatted with the frame "
                 "index, beside this one: a CF file with dimension obs and particle_x ... particle_w"
             )
+
+    def _define_faces(self, ds):
+        """Face coordinates and the SGRID grid topology (SGRID 0.3), by which xgcm finds each
+        axis's cell centres and, one more along it, its faces ("padding: none": the faces
+        include both walls of the window)."""
+        ds.Conventions = "CF-1.12 SGRID-0.3"
+        h = self.case.spec.domain.cell_size
+        for axis, (name, w) in enumerate(zip((N.X_FACE, N.Y_FACE, N.Z_FACE), self.window)):
+            faces = np.arange(w.start, w.stop + 1)
+            ds.createDimension(name, faces.size)
+            c = ds.createVariable(name, "f8", (name,))
+            # 2D: the one cell across sits on y = 0, its faces half a cell either side
+            c[:] = (faces - 0.5) * h if axis == 1 and self.case.spec.domain.dimensions == 2 else faces * h
+            c.units = "m"
+            c.axis = "XYZ"[axis]  # the faces' axis too (cf-xarray says so from the topology anyway)
+            if axis < 2:
+                c.standard_name = HORIZONTAL_STANDARD_NAMES["xy"[axis]]
+            if axis == 2:
+                c.positive = "up"
+            c.long_name = f"{'xyz'[axis]} at the cell faces normal to {'xyz'[axis]}"
+        grid = ds.createVariable(N.GRID_TOPOLOGY, "i4", ())
+        grid.cf_role = "grid_topology"
+        grid.topology_dimension = 3
+        grid.node_dimensions = f"{N.X_FACE} {N.Y_FACE} {N.Z_FACE}"
+        # as SGRID's 3D example: a face k dimension is the node dimension along k, the cell
+        # dimensions along the other two
+        pairs = ((N.X, N.X_FACE), (N.Y, N.Y_FACE), (N.Z, N.Z_FACE))
+        grid.volume_dimensions = " ".join(f"{c}: {f} (padding: none)" for c, f in pairs)
+        for k in range(3):
+            grid.setncattr(f"face{k + 1}_dimensions", " ".join(
+                f"{f}: {f}" if a == k else f"{c}: {f} (padding: none)" for a, (c, f) in enumerate(pairs)))  # fmt: skip
+        grid.node_coordinates = f"{N.X_FACE} {N.Y_FACE} {N.Z_FACE}"
+        grid.long_name = "the grid's cells and faces (staggered, Arakawa C)"
+
+    def cut(self, name, a):
+        """The array of variable ``name`` (solver order) cut to this file's window."""
+        return cut(a, self.window, STAGGERED.get(name))
 
     # ---- appending -----------------------------------------------------------------
 
@@ -572,7 +623,7 @@ class NetCDFWriter:
             if self.average:
                 ds[N.TIME_BOUNDS][n, :] = [time if since is None else since, time]
             for name in self.variables:
-                ds[name][n] = _to_file_order(frame[name] if cut_already else cut(frame[name], self.window))
+                ds[name][n] = _to_file_order(frame[name] if cut_already else self.cut(name, frame[name]))
             for name in DIAGNOSTICS:
                 value = diagnostics.get(name)
                 if value is not None and np.isfinite(value):

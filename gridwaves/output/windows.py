@@ -35,7 +35,11 @@ def cell_window(case, output=None):
     return tuple(window)
 
 
-def cut(a, window):
-    """A field in solver order, (nx, ny, nz) or a surface field (nx, ny), cut to ``window``."""
+def cut(a, window, staggered=None):
+    """A field in solver order, (nx, ny, nz) or a surface field (nx, ny), cut to ``window``;
+    ``staggered``: the axis (0, 1, 2) of a face field, which has the window's cells' n + 1 faces along it."""
     a = np.asarray(a)
-    return a[window[: a.ndim]]
+    window = list(window[: a.ndim])
+    if staggered is not None:
+        window[staggered] = slice(window[staggered].start, window[staggered].stop + 1)
+    return a[tuple(window)]

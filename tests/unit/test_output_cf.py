@@ -22,6 +22,8 @@ from compliance_checker.cf.cf_1_11 import CF1_11Check  # noqa: E402  (only once 
 CASES = Path(__file__).resolve().parents[2] / "cases"
 SUITE = "cf:1.11"
 VERSION_LAG = '§2.6.1 Conventions global attribute does not contain "CF-1.11"'
+# face velocities bring SGRID's grid topology, whose cf_role the CF suite does not know
+SGRID_ROLE = "grid_topology is not a valid cf_role value. It must be one of timeseries_id, profile_id, trajectory_id"
 
 
 def cf_findings(path):
@@ -33,11 +35,11 @@ def cf_findings(path):
     return [msg for r in results if r.value[0] < r.value[1] for msg in r.msgs]
 
 
-def test_2d_file_with_every_field_gauges_and_particles_is_cf(tmp_path):
-    fields = 'output.fields=["eta", "h", "velocity", "phi", "pressure", "particles"]'
+def test_2d_file_with_every_field_gauges_faces_and_particles_is_cf(tmp_path):
+    fields = 'output.fields=["eta", "h", "velocity", "face_velocity", "phi", "pressure", "particles"]'
     case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", fields])
     path = write_run(tmp_path / "a.nc", case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), dt=0.01)
-    assert cf_findings(path) == [VERSION_LAG]
+    assert cf_findings(path) == [VERSION_LAG, SGRID_ROLE]
     assert cf_findings(particle_frame_path(path, 2)) == [VERSION_LAG]  # a frame's particles, in a file of their own
 
 
