@@ -269,7 +269,7 @@ class Simulation:
         return self._cached("face_velocity", read)
 
     def particles(self):
-        """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,) on SPH."""
+        """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,), persistent."""
         return self._cached("particles", self.solver.particles)
 
     def pressure(self):

@@ -68,8 +68,8 @@ class Solver(Protocol):
         """Begin the next frame's means (after each frame is written)."""
 
     def particles(self) -> dict:
-        """"position" and "velocity": (N, 3) arrays; "id" (N,) where the backend keeps each
-        particle's identity through the run (SPH)."""
+        """"position" and "velocity": (N, 3) arrays, and "id" (N,): each particle's identity,
+        kept through the run."""
 
     def diagnostics(self) -> dict:
         """water_volume, kinetic_energy, max_speed, particle_count, density_error."""

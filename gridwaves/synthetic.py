@@ -94,10 +94,11 @@ class PrescribedSolver:
         """Nothing to average: the pressure is zero."""
 
     def particles(self):
-        """One particle at the centre of every wet cell."""
-        wet = np.nonzero(self.indicator() < 0)
-        position = np.stack([self._x[:, 0, 0][wet[0]], self._y[0, :, 0][wet[1]], self._z[0, 0][wet[2]]], axis=1)
-        return {"position": position, "velocity": np.zeros_like(position)}
+        """One particle at the centre of every wet cell, its id the cell's index."""
+        wet = self.indicator() < 0
+        cells = np.nonzero(wet)
+        position = np.stack([self._x[:, 0, 0][cells[0]], self._y[0, :, 0][cells[1]], self._z[0, 0][cells[2]]], axis=1)
+        return {"position": position, "velocity": np.zeros_like(position), "id": np.flatnonzero(wet)}
 
     def diagnostics(self):
         wet = int(np.count_nonzero(self.indicator() < 0))

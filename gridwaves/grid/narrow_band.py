@@ -252,6 +252,7 @@ class NarrowBand:
                 wp.copy(arr, particles._scratch_vec, count=kept)
             self._launch(compact_float, n, [particles.z0, flags, slots, particles._scratch_float])
             wp.copy(particles.z0, particles._scratch_float, count=kept)
+            particles.compact_ident(flags, slots, kept)
             self.removed += n - kept
             particles.count = kept
         self.counts.zero_()
@@ -269,6 +270,7 @@ class NarrowBand:
             if particles.apic:  # new particles start without an affine part
                 for arr in particles.c:
                     arr[particles.count : particles.count + new].zero_()
+            particles.number_new(new)
             particles.count += new
             self.spawned += new
 

@@ -3,7 +3,9 @@
 Particles are seeded 2^dim per water cell (one per sub-cell, jittered by up to a
 quarter of the sub-cell so that the lattice does not imprint on the flow) and carry
 position, velocity, rest height z0 (their initial z: the wave model's dz = z - z0
-needs it) and, for APIC, the affine velocity of each component.
+needs it), a persistent id (kept through the sorts and the narrow band's compaction;
+a particle the band creates takes the next unused id) and, for APIC, the affine
+velocity of each component.
 
 Every step the particles are sorted by cell (radix sort on the cell index) and each
 cell's range in the sorted order is recorded, so that transfers and the level set can
@@ -108,6 +110,26 @@ def gather_float(src: wp.array(dtype=float), order: wp.array(dtype=wp.int32), ds
     dst[p] = src[order[p]]
 
 
+@wp.kernel
+def gather_int(src: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32), dst: wp.array(dtype=wp.int32)):
+    p = wp.tid()
+    dst[p] = src[order[p]]
+
+
+@wp.kernel
+def compact_int(src: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
+                dst: wp.array(dtype=wp.int32)):  # fmt: skip
+    p = wp.tid()
+    if keep[p] == 1:
+        dst[slot[p]] = src[p]
+
+
+@wp.kernel
+def number_from(first_slot: int, first_id: int, ident: wp.array(dtype=wp.int32)):
+    p = wp.tid()
+    ident[first_slot + p] = first_id + p
+
+
 class ParticleSet:
     """Device arrays of the particles, with capacity for the radix sort (2N)."""
 
@@ -123,7 +145,10 @@ class ParticleSet:
         self.x = wp.zeros(cap, dtype=wp.vec3, device=device)
         self.v = wp.zeros(cap, dtype=wp.vec3, device=device)
         self.z0 = wp.zeros(cap, dtype=float, device=device)
+        self.ident = wp.zeros(cap, dtype=wp.int32, device=device)
+        self.next_ident = n  # the id the next particle created gets
         if n:
+            self.ident.assign(np.arange(cap, dtype=np.int32))
             self.x.assign(np.pad(x, ((0, cap - n), (0, 0))))
             self.v.assign(np.pad(v, ((0, cap - n), (0, 0))))
             self.z0.assign(np.pad(z0, (0, cap - n)))
@@ -136,6 +161,7 @@ class ParticleSet:
         self.cell_end = wp.zeros(ncell, dtype=wp.int32, device=device)
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=device)
         self._scratch_float = wp.zeros(cap, dtype=float, device=device)
+        self._scratch_int = wp.zeros(cap, dtype=wp.int32, device=device)
 
     def reserve(self, n):
         """Grow the arrays (by half again) so that at least n particles fit."""
@@ -159,14 +185,27 @@ class ParticleSet:
         self.x = moved(self.x, wp.vec3)
         self.v = moved(self.v, wp.vec3)
         self.z0 = moved(self.z0, float)
+        self.ident = moved(self.ident, wp.int32)
         if self.apic:
             self.c = [moved(a, wp.vec3) for a in self.c]
         self.keys = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
         self.order = wp.zeros(2 * cap, dtype=wp.int32, device=dev)
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=dev)
         self._scratch_float = wp.zeros(cap, dtype=float, device=dev)
+        self._scratch_int = wp.zeros(cap, dtype=wp.int32, device=dev)
         self.capacity = cap
         self.generation += 1
+
+    def compact_ident(self, keep, slot, kept):
+        """Keep the ids of the particles flagged in ``keep`` (1), moved to their ``slot``, as a
+        compaction of the other arrays does; ``kept`` of them remain."""
+        wp.launch(compact_int, dim=self.count, inputs=[self.ident, keep, slot, self._scratch_int], device=self.device)
+        wp.copy(self.ident, self._scratch_int, count=kept)
+
+    def number_new(self, new):
+        """Give the ``new`` particles after the first ``count`` the next unused ids."""
+        wp.launch(number_from, dim=new, inputs=[self.count, self.next_ident, self.ident], device=self.device)
+        self.next_ident += new
 
     def _permute(self, arr, scratch, kernel):
         n = self.count
@@ -185,5 +224,6 @@ class ParticleSet:
         for arr in [self.x, self.v] + (self.c if self.apic else []):
             self._permute(arr, self._scratch_vec, gather_vec3)
         self._permute(self.z0, self._scratch_float, gather_float)
+        self._permute(self.ident, self._scratch_int, gather_int)
         wp.launch(cell_ranges_kernel, dim=n, inputs=[self.keys, n, self.cell_start, self.cell_end],
                   device=self.device)  # fmt: skip

@@ -472,8 +472,9 @@ class FlipSolver:
         self._pressure_elapsed = 0.0
 
     def particles(self):
-        n = self.flip_particles.count
-        return {"position": self.flip_particles.x.numpy()[:n], "velocity": self.flip_particles.v.numpy()[:n]}
+        pt = self.flip_particles
+        n = pt.count
+        return {"position": pt.x.numpy()[:n], "velocity": pt.v.numpy()[:n], "id": pt.ident.numpy()[:n].copy()}
 
     def diagnostics(self):
         (fraction, speed2, _), solid = self._cell_arrays()

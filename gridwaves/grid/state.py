@@ -23,7 +23,8 @@ CARRIED = {  # state() key: path
     "q_density": "q_density", "speed": "speed", "pressure_sum": "pressure_sum",
 }  # fmt: skip
 CARRIED_BAND = {"band_phi": "band.phi", "band_displacement": "band.displacement"}
-PARTICLES = {"particle_x": "flip_particles.x", "particle_v": "flip_particles.v", "particle_z0": "flip_particles.z0"}
+PARTICLES = {"particle_x": "flip_particles.x", "particle_v": "flip_particles.v", "particle_z0": "flip_particles.z0",
+             "particle_id": "flip_particles.ident"}  # fmt: skip
 AFFINE = {"affine0": "flip_particles.c.0", "affine1": "flip_particles.c.1", "affine2": "flip_particles.c.2"}
 SCALARS = {"time": "time", "step_index": "step_index", "last_dt": "last_dt", "pressure_elapsed": "_pressure_elapsed"}
 
@@ -32,7 +33,7 @@ REBUILT = (
     "rhs", "density", "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1",
     "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys", "flip_particles.order",
     "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
-    "flip_particles._scratch_float", "mg",
+    "flip_particles._scratch_float", "flip_particles._scratch_int", "mg",
 )  # fmt: skip
 FIXED = ("nodes", "weights", "wave_table", "sponges")
 OUTPUT = ("_out", "_solid", "_columns", "_column_xy")
@@ -64,6 +65,7 @@ def save(solver):
     out = {key: getattr(solver, attr) for key, attr in SCALARS.items()}
     out.update({key: resolve(solver, path).numpy().copy() for key, path in _arrays(solver).items()})
     out.update({key: resolve(solver, path).numpy()[:n].copy() for key, path in _particle_arrays(solver).items()})
+    out["particle_next_id"] = solver.flip_particles.next_ident
     if solver.band is not None:
         out["band_counters"] = np.array([solver.band.spawned, solver.band.removed])
     return out
@@ -75,6 +77,7 @@ def load(solver, state):
     n = len(state["particle_x"])
     pt.reserve(n)
     pt.count = n
+    pt.next_ident = int(state["particle_next_id"])
     for key, path in _particle_arrays(solver).items():
         values = state[key]
         padded = np.zeros((pt.capacity,) + values.shape[1:], values.dtype)

@@ -9,9 +9,9 @@ viewer plays it in simulated time), z up, metres (``metersPerUnit`` = 1):
   ``velocities`` (m/s, that of the nearest water cell) for motion blur, and
   ``displayColor`` (the speed in the previews' colour scale, linear 0-1 floats);
 - ``/root/particles``: the solver's particles as ``UsdGeom.Points`` with
-  ``velocities``, ``widths`` (the particle spacing) and, where the backend keeps
-  them, persistent ``ids`` (SPH: yes; grid: no, its FLIP particles are re-sorted and,
-  in narrow-band mode, created and deleted every step, so ids are left out);
+  ``velocities``, ``widths`` (the particle spacing) and persistent ``ids`` (a particle
+  keeps its id from frame to frame; a grid particle the narrow band creates takes a
+  new one, and the id of one it removes is not used again);
 - ``/root/block_N``: the blocks, as cubes; ``/root/bed``: the bed profile as a height
   field; ``/root/obstacle_N`` (and ``/root/bathymetry_N``, a 3D bed grid): the mesh solids.
 
@@ -176,7 +176,6 @@ class UsdExport:
             points = UsdGeom.Points(self.stage.GetPrimAtPath(r.render_points("particles", pos, self.radius, rgb,
                                                                               as_spheres=False)))  # fmt: skip
             points.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(pvel), r.time)
-            if "id" in p:
-                points.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(p["id"], dtype=np.int64)), r.time)
+            points.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(np.asarray(p["id"], dtype=np.int64)), r.time)
         r.end_frame()
         self.stage.Save()  # every frame: a run stopped early keeps the frames so far

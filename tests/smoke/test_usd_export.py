@@ -41,6 +41,24 @@ def check_stage(ds, stage, interval):
     return mesh
 
 
+def check_persistent_ids(ds, points, interval):
+    """Each frame's ids are unique, and a particle found by its id in the next frame has moved
+    no further than the fastest speed allows: the id follows the particle."""
+    frames = ds.sizes["time"]
+    assert samples(points.GetIdsAttr()) == list(range(frames))
+    by_id = []
+    for k in range(frames):
+        ids, x = np.array(points.GetIdsAttr().Get(k)), np.array(points.GetPointsAttr().Get(k))
+        v = np.array(points.GetVelocitiesAttr().Get(k))
+        assert len(ids) == len(x) == len(v) == int(ds.particle_count[k]) and len(np.unique(ids)) == len(ids)
+        by_id.append(dict(zip(ids, x)))
+    for k in range(1, frames):
+        common = sorted(set(by_id[k - 1]) & set(by_id[k]))
+        assert len(common) > 0.9 * len(by_id[k])
+        step = np.linalg.norm([by_id[k][i] - by_id[k - 1][i] for i in common], axis=1)
+        assert step.max() <= float(max(ds.max_speed[k - 1], ds.max_speed[k])) * interval + 1e-4
+
+
 def test_2d_grid_run(tmp_path):
     ds, stage = run(tmp_path, "plunging_2d", "grid", "domain.cell_size=0.04", "time.duration=0.3",
                     "output.interval=0.1")  # fmt: skip
@@ -51,7 +69,7 @@ def test_2d_grid_run(tmp_path):
     points = UsdGeom.Points(stage.GetPrimAtPath("/root/particles"))
     assert samples(points.GetPointsAttr()) == [0.0, 1.0, 2.0, 3.0]
     assert len(points.GetPointsAttr().Get(3)) == int(ds.particle_count[3])
-    assert not points.GetIdsAttr().HasAuthoredValue()  # the grid's FLIP particles have no lasting identity
+    check_persistent_ids(ds, points, 0.1)
     bed = UsdGeom.Mesh(stage.GetPrimAtPath("/root/bed"))
     assert np.array(bed.GetPointsAttr().Get(0))[:, 0].max() == pytest.approx(6.0)
 
@@ -61,18 +79,7 @@ def test_3d_sph_run_with_blocks_and_a_mesh_obstacle(tmp_path):
                     "output.interval=0.1", "time.max_dt=0.01",
                     f"obstacle=[{{mesh = \"{CASES / 'meshes' / 'breakwater.stl'}\"}}]")  # fmt: skip
     check_stage(ds, stage, 0.1)
-    points = UsdGeom.Points(stage.GetPrimAtPath("/root/particles"))
-    assert samples(points.GetIdsAttr()) == [0.0, 1.0, 2.0]
-    by_id = []
-    for k in range(3):
-        ids, x = np.array(points.GetIdsAttr().Get(k)), np.array(points.GetPointsAttr().Get(k))
-        v = np.array(points.GetVelocitiesAttr().Get(k))
-        assert len(ids) == len(x) == len(v) == int(ds.particle_count[k]) and len(np.unique(ids)) == len(ids)
-        by_id.append(x[np.argsort(ids)])
-    # ids are persistent: each particle moves less between frames than the fastest speed allows
-    for a, b, k in ((by_id[0], by_id[1], 1), (by_id[1], by_id[2], 2)):
-        step = np.linalg.norm(b - a, axis=1)
-        assert step.max() <= float(max(ds.max_speed[k - 1], ds.max_speed[k])) * 0.1 + 1e-4
+    check_persistent_ids(ds, UsdGeom.Points(stage.GetPrimAtPath("/root/particles")), 0.1)
     # the three blocks, as cubes where the case puts them
     cube = UsdGeom.Cube(stage.GetPrimAtPath("/root/block_0"))
     box = cube.ComputeWorldBound(0, UsdGeom.Tokens.default_).ComputeAlignedRange()

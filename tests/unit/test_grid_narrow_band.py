@@ -17,7 +17,7 @@ def band_pool(cpu, cells=32, band=4):
 
 def keep_particles(solver, keep):
     state = solver.state()
-    for name in ("particle_x", "particle_v", "particle_z0"):
+    for name in ("particle_x", "particle_v", "particle_z0", "particle_id"):
         state[name] = state[name][keep]
     solver.restore(state)
     solver.flip_particles.sort_by_cell()
