@@ -254,6 +254,11 @@ class Simulation:
         """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
         return self._cached("velocity", self.solver.velocity)
 
+    def obstacle_loads(self):
+        """(bodies, 2, 3): the force (N) and moment (N m) of the water on each block and mesh
+        obstacle in the last step (``gridwaves.loads``)."""
+        return self._cached("loads", self.solver.obstacle_loads)
+
     def face_velocity(self):
         """(u, v, w) on the faces normal to x, y, z (``gridwaves.output.faces``), NaN at faces
         with no water on either side: the solver's own faces where it has them, else its

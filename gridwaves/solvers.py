@@ -64,6 +64,10 @@ class Solver(Protocol):
     def pressure(self):
         """(nx, ny, nz), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
 
+    def obstacle_loads(self):
+        """(bodies, 2, 3): the force (N) and moment (N m, about each body's centre) of the water on
+        each body (``gridwaves.loads``: the blocks, then the mesh obstacles) in the last step."""
+
     def start_frame(self):
         """Begin the next frame's means (after each frame is written)."""
 

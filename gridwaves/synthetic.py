@@ -15,6 +15,7 @@ import time as _time
 
 import numpy as np
 
+from .loads import body_names
 from .simulation import Simulation
 
 
@@ -92,6 +93,10 @@ class PrescribedSolver:
 
     def start_frame(self):
         """Nothing to average: the pressure is zero."""
+
+    def obstacle_loads(self):
+        """No pressure, so no load."""
+        return np.zeros((len(body_names(self.case)), 2, 3))
 
     def particles(self):
         """One particle at the centre of every wet cell, its id the cell's index."""

@@ -38,6 +38,7 @@ from .density import RELAXATION, compression_rhs, displace_particles, limit_shif
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
+from .loads import BodyLoads
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
@@ -139,6 +140,7 @@ class FlipSolver:
             self._graphs = {}
             self._waves_generation = 0
             self._out = None
+            self.body_loads = None
             self._columns = None
             # the state at t = 0: faces and level set from the seeded particles
             self.band = None
@@ -451,6 +453,13 @@ class FlipSolver:
         out, solid = self._cell_arrays()
         self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
         return tuple(a.numpy().copy() for a in out)  # the buffers are reused
+
+    def obstacle_loads(self):
+        """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
+        step (``gridwaves.loads``)."""
+        if self.body_loads is None:  # its cells are found once, on first use
+            self.body_loads = BodyLoads(self.case, self.grid, self.device)
+        return self.body_loads.measure(self.active, self.q, self.rho / max(self.last_dt, 1e-30))
 
     def face_velocity(self):
         """(u, v, w) on the faces normal to x, y, z, as the step left them (m/s): (nx + 1, ny, nz),

@@ -54,6 +54,11 @@ PROBE_NAME = "probe_name"
 PROBE_POSITION = ("probe_x", "probe_y", "probe_z")
 PROBE_VELOCITY = ("probe_u", "probe_v", "probe_w")
 PROBE_PRESSURE = "probe_pressure"
+BODY = "body"  # the blocks, then the mesh obstacles (gridwaves.loads)
+BODY_NAME = "body_name"
+BODY_CENTRE = ("body_x", "body_y", "body_z")
+FORCE = ("force_x", "force_y", "force_z")
+MOMENT = ("moment_x", "moment_y", "moment_z")
 
 # particles: a file per frame beside the output, along obs; the output file counts them
 OBS = "obs"

@@ -48,6 +48,7 @@ import numpy as np
 from .. import __version__
 from ..errors import OutputError, UserError
 from . import names as N
+from ..loads import body_centres, body_names
 from .series import PROBE_MEANING, probe_points, series_variables
 from .windows import cut
 
@@ -307,13 +308,41 @@ def define_series(ds, case):
             v.long_name = f"probe {'xyz'[k]}" + (" (height above the tank floor)" if k == 2 else "")
             if k == 2:
                 v.positive = "up"
-        for name in names[1 if out.gauges else 0 :]:
+        for name in (n for n in names if n in PROBE_MEANING):
             v = _series_variable(g, name, N.PROBE, len(points))
             v.standard_name, v.units = PROBE_MEANING[name]
             v.long_name = f"{PROBE_MEANING[name][0].replace('_', ' ')} at the probes (NaN: dry)"
             v.coordinates = " ".join((*N.PROBE_POSITION, N.PROBE_NAME))
             if name == N.PROBE_PRESSURE:
                 v.cell_methods = "time: mean (over the step ending at the sample)"
+    bodies = body_names(case)
+    if bodies:
+        _define_bodies(g, case, bodies)
+
+
+def _define_bodies(g, case, bodies):
+    """The bodies' force and moment series in the group ``g`` (``gridwaves.loads``)."""
+    two_d = case.spec.domain.dimensions == 2
+    g.createDimension(N.BODY, len(bodies))
+    sid = g.createVariable(N.BODY_NAME, str, (N.BODY,))
+    for i, name in enumerate(bodies):
+        sid[i] = name
+    sid.cf_role = "timeseries_id"
+    sid.long_name = "body name: the blocks, then the mesh obstacles"
+    centres = body_centres(case)
+    for k, name in enumerate(N.BODY_CENTRE):
+        v = g.createVariable(name, "f8", (N.BODY,))
+        v[:] = centres[:, k]
+        v.units = "m"
+        v.long_name = f"{'xyz'[k]} of the body's centre, about which its moment is taken"
+    per_width = " per metre of width" if two_d else ""
+    for names, what, units in ((N.FORCE, "force", "N m-1" if two_d else "N"),
+                               (N.MOMENT, "moment about the body's centre", "N" if two_d else "N m")):  # fmt: skip
+        for k, name in enumerate(names):
+            v = _series_variable(g, name, N.BODY, len(bodies))
+            v.units = units
+            v.long_name = f"{'xyz'[k]} component of the water's {what} on the body{per_width}, in the step"
+            v.coordinates = " ".join((*N.BODY_CENTRE, N.BODY_NAME))
 
 
 def _series_names(g, variable, dim, prefix, count):

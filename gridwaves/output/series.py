@@ -1,4 +1,5 @@
-"""Time series sampled after every step: eta at the gauges, velocity and pressure at the probes.
+"""Time series sampled after every step: eta at the gauges, velocity and pressure at the
+probes, and the force and moment of the water on each body (``gridwaves.loads``).
 
 They are stored in the group ``series`` of the field file (a CF ``timeSeries``, CF 9.3.1,
 orthogonal layout) along the group's own unlimited ``time``: the file's root then has
@@ -8,7 +9,9 @@ sample up to its last frame.
 
 - ``gauge_eta(time, station)``: eta at each of the case's ``output.gauges`` (m);
 - ``probe_u``, ``probe_v``, ``probe_w`` (m s-1) and, when ``pressure`` is an output
-  field, ``probe_pressure`` (Pa) along (``time``, ``probe``) at ``output.probes``.
+  field, ``probe_pressure`` (Pa) along (``time``, ``probe``) at ``output.probes``;
+- ``force_x`` ... ``force_z`` (N) and ``moment_x`` ... ``moment_z`` (N m, about the body's
+  centre) along (``time``, ``body``) for each block and mesh obstacle (per metre of width in 2D).
 
 Probe values are linear (bilinear in 2D) between the cell centres around a point, over
 the wet ones only (weights renormalised): a probe near the surface or a wall reads the
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..loads import body_names
 from . import names as N
 
 # name: (standard name, units)
@@ -78,6 +82,8 @@ def series_variables(case):
     names = [N.GAUGE_ETA] if out.gauges else []
     if out.probes:
         names += list(N.PROBE_VELOCITY) + ([N.PROBE_PRESSURE] if "pressure" in out.fields else [])
+    if body_names(case):
+        names += list(N.FORCE) + list(N.MOMENT)
     return names
 
 
@@ -137,4 +143,8 @@ class SeriesSampler:
             dom = self.case.spec.domain
             mean = sample_at(sim.pressure(), self.points, dom.cell_size, dom.dimensions)
             values[N.PROBE_PRESSURE] = self._step_pressure(sim, mean)
+        if N.FORCE[0] in self.names:
+            loads = sim.obstacle_loads()
+            for k in range(3):
+                values[N.FORCE[k]], values[N.MOMENT[k]] = loads[:, 0, k], loads[:, 1, k]
         return values

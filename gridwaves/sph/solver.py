@@ -34,6 +34,7 @@ from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from .boundary import make_boundary, sample_solids
 from .density import FACTOR_EPSILON, compute_density
+from .loads import BodyLoads
 from .forces import morris_coefficient, nonpressure_acceleration
 from .integration import (
     BAD_PARTICLE, CLOCK_SIZE, N_COUNTERS, NONFINITE, OUTSIDE, REPORT_COMPRESSION, REPORT_COUNTERS, REPORT_ITERATIONS,
@@ -129,6 +130,7 @@ class SphSolver:
         self._clock_host = wp.zeros(CLOCK_SIZE, dtype=float, device="cpu", pinned=self.device.is_cuda)
         self._dt_previous = math.inf
 
+        self.body_loads = None
         self.pressure_solver = PressureSolver(
             spec.sph.solver, self.fluid, self.neighbours.lists, self.boundary, self.kernel, self.fluid_volume,
             self.clock, spec.sph, spec.time.max_dt, MIN_NEIGHBOURS[self.dimensions], gravity_vector(self.case),
@@ -437,6 +439,15 @@ class SphSolver:
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``:
         0 in air, NaN in solids."""
         return self._sample_grid()[2]
+
+    def obstacle_loads(self):
+        """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
+        step (``gridwaves.loads``)."""
+        if self.body_loads is None:  # its samples are found once, on first use
+            self.body_loads = BodyLoads(self.case, self.boundary, self.device)
+        ps = self.pressure_solver
+        return self.body_loads.measure(self.fluid, ps.lists, ps.walls.weight, self.kernel, ps.gravity,
+                                       self.rest_density * self.fluid_volume)  # fmt: skip
 
     def start_frame(self):
         """Begin the next frame's mean pressure."""

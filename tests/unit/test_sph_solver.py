@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
 from gridwaves.errors import UserError
 from gridwaves.sph.bench import bench_sph
 from gridwaves.sph.pressure import DIVERGENCE
@@ -138,7 +139,7 @@ def test_runs_through_the_simulation_loop(cpu, tmp_path):
     assert p[:, 0, :10].mean() > 0.0 and (p[:, 0, :10] < 1000 * 9.81 * 0.2).all()
     assert (p[:, nz - 2, nx - 2] == 0.0).all()  # air
     assert int(ds.particle_count.values[-1]) == s.fluid.count
-    assert np.isfinite(ds.gauge_eta.values).any()
+    assert np.isfinite(ds.gridwaves.series().gauge_eta.values).any()
     d = s.diagnostics()
     assert set(d) == {"water_volume", "kinetic_energy", "max_speed", "particle_count", "density_error"}
     assert d["water_volume"] == pytest.approx(0.1 * 0.2, rel=0.02) and d["kinetic_energy"] > 0
