@@ -24,8 +24,17 @@ Importing this package registers the accessor ``ds.gridwaves`` with the common o
 from . import accessor as _accessor  # noqa: F401  (registers ds.gridwaves)
 from .compare import case_differences, compare_files
 from .crest import celerity, crest_height, crest_path
-from .dataset import (along_wave, case_of, open_merged, open_output, particle_frame, seconds, series_of, wave_of,
-                      with_seconds)  # fmt: skip
+from .dataset import (
+    along_wave,
+    case_of,
+    open_merged,
+    open_output,
+    particle_frame,
+    seconds,
+    series_of,
+    wave_of,
+    with_seconds,
+)
 from .differences import at_times, common_times, max_abs_difference, regrid_to_coarser, rms_difference
 from .events import BreakingOnset, breaking_onset, dam_break_front, floor_wet
 from .spectra import gauge_record, spectrum

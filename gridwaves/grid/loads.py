@@ -53,7 +53,7 @@ def face_loads(g: Grid, label: wp.array3d(dtype=wp.int32), active: wp.array3d(dt
                 continue
             p = to_pressure * q[n1[0], n1[1], n1[2]]
             n2 = n1 + step
-            if _in_grid(g, n2):
+            if _in_grid(g, n2):  # noqa: SIM102  (Warp evaluates both sides of an "and": n2 may be outside)
                 if active[n2[0], n2[1], n2[2]] != wp.int8(0):
                     p = 1.5 * p - 0.5 * to_pressure * q[n2[0], n2[1], n2[2]]
             normal = wp.vec3(float(-step[0]), float(-step[1]), float(-step[2]))  # from the water into the body

@@ -23,7 +23,7 @@ def _sides(a, axis):
     """The cells before and after each face along ``axis``: two arrays of the faces' shape."""
     p = _pad(a, axis, np.nan if a.dtype.kind == "f" else False)
     n = p.shape[axis]
-    return np.take(p, range(0, n - 1), axis=axis), np.take(p, range(1, n), axis=axis)
+    return np.take(p, range(n - 1), axis=axis), np.take(p, range(1, n), axis=axis)
 
 
 def faces_from_centres(centre, axis):

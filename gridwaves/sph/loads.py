@@ -89,5 +89,5 @@ class BodyLoads:
         args = [fluid.xp, lists, self.samples.xv, self.label, kern, fluid.kappa, fluid.kappa_div]
         wp.launch(extrapolate_to_bodies, dim=fluid.count, inputs=[*args, gravity, self.weighted], device=self.device)
         wp.launch(pressure_on_bodies, dim=fluid.count,
-                  inputs=[*args, self.weighted, weight, float(mass), self.centres, self.loads], device=self.device)
+                  inputs=[*args, self.weighted, weight, float(mass), self.centres, self.loads], device=self.device)  # fmt: skip
         return self.loads.numpy().astype(float).reshape(self.count, 2, 3)
