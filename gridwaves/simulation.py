@@ -149,6 +149,7 @@ class Simulation:
         retries: retries so far.
         frame_index: index of the latest frame of the frame clock (0: the initial state).
         at_frame: whether the current state is a frame of the frame clock.
+        frame_started: time (s) of the solver's last ``start_frame()``, where its pressure means begin.
 
     Raises:
         UserError: an invalid case, backend or device.
@@ -374,8 +375,8 @@ class Simulation:
                    average=False):  # fmt: skip
         """Write frames to a NetCDF file (docs/output_format.md) as they are produced.
 
-        The first output of the whole tank at instants also holds the gauges and probes
-        (its group ``series``).
+        The first output of the whole tank at instants also holds the gauges, probes and
+        loads, sampled after every step (its group ``series``).
 
         Args:
             path: the file (replaced if it exists); None: a temporary file, read into

@@ -1,4 +1,4 @@
-"""A simulation's NetCDF output: frames on a time schedule, gauge and probe samples after every step.
+"""A simulation's NetCDF output: frames on a time schedule, the series (gauges, probes, loads) after every step.
 
 ``FileOutput`` is what ``Simulation.add_output`` attaches, once per output of the case
 (``[[output]]``). It reads the simulation's fields (which the simulation reads from the
@@ -46,7 +46,7 @@ class FileOutput:
         interval: simulated seconds between frames; steps land on them.
         resume: a writer ``position()`` from a checkpoint, to continue that file.
         command: the command line for the file's ``history``.
-        series: sample the case's gauges and probes after every step (``gridwaves.output.series``).
+        series: sample the case's gauges, probes and loads after every step (``gridwaves.output.series``).
         window: the (x, y, z) index ranges of the cells written (``gridwaves.output.windows``); None: all.
         average: write each frame's means over the steps of its interval.
     """
@@ -114,11 +114,10 @@ class FileOutput:
         for name, (total, weight) in self._sums.items():
             with np.errstate(invalid="ignore", divide="ignore"):
                 frame[name] = np.where(weight > 0, total / np.where(weight > 0, weight, 1.0), np.nan)
-        # the means are already cut to the window: a window of all of them passes them through
         return frame, self._since
 
     def sample_series(self, sim):
-        """Buffer the gauges' and probes' values now (after every step, and at t = 0)."""
+        """Buffer the series' values now (after every step, and at t = 0)."""
         if self.sampler is not None:
             self.writer.sample_series(sim.time, self.sampler(sim))
 
