@@ -23,7 +23,8 @@ from . import __version__
 from .errors import UserError
 from .waves import Wave
 
-FORMAT = 3
+# 4: the writer keeps the series (gauges, probes, loads), the grid state its particle ids
+FORMAT = 4
 
 
 def checkpoint_path(out_path):

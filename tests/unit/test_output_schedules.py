@@ -106,3 +106,34 @@ def test_bad_output_tables_are_bad_input(name, extra, words, tmp_path, capsys):
 def test_a_first_output_takes_no_region(tmp_path, capsys):
     assert main(["check", "swell_2d", "--set", "output.average=true"]) == 2
     assert "output.average: only a later [[output]] table takes it" in capsys.readouterr().err
+
+
+def test_an_average_resumed_from_a_checkpoint_begins_again_there(run, tmp_path):
+    from gridwaves.checkpoint import load_checkpoint, save_checkpoint
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", "time.max_dt=0.01", "output.interval=0.01",
+                                                  "domain.cell_size=0.05"])  # fmt: skip
+    checkpoint = tmp_path / "at_0.03.npz"
+
+    def outputs(sim, resume=None):
+        main = sim.add_output(tmp_path / "main.nc", fields=["eta"], resume=resume and resume[0])
+        sim.add_output(tmp_path / "mean.nc", fields=["eta"], interval=0.05, average=True, resume=resume and resume[1])
+        return main
+
+    sim = Simulation(case, solver=PrescribedSolver(case, SURFACE))
+    main = outputs(sim)
+    sim.add_callback(lambda s: save_checkpoint(checkpoint, case, "grid", s.solver, s.driver_state(),
+                                               main.writer.position()), every=0.03)  # fmt: skip
+    sim.run(until=0.04, load=False)
+    loaded = load_checkpoint(checkpoint)
+    again = Simulation(case, solver=PrescribedSolver(case, SURFACE))
+    outputs(again, [o["position"] for o in loaded["meta"]["driver"]["outputs"]])
+    again.resume(loaded)
+    again.run(load=False)
+    mean = xr.open_dataset(tmp_path / "mean.nc")
+    start, end = mean.time_bnds.values[1]
+    assert (start - mean.time.values[0], end - mean.time.values[0]) == (np.timedelta64(30, "ms"), np.timedelta64(50, "ms"))
+    whole = run["every_step"]
+    inside = whole.eta.sel(time=slice(start + np.timedelta64(1, "ms"), end))
+    assert inside.sizes["time"] == 2
+    np.testing.assert_allclose(mean.eta.values[1], inside.mean("time").values, atol=1e-6)
