@@ -21,10 +21,15 @@ from .layout import Grid, axis_offset, sample, sample_gradient, sample_velocity
 wp.set_module_options({"enable_backward": False})
 
 SUBSAMPLES = 8  # per side of a 3D face when measuring its open fraction
+# distances within this fraction of a cell are 0: a solid face on a node plane at a decimal
+# coordinate (2.0 m with 0.02 m cells) comes out as +-1e-16 m, which would open the faces on it
+# on one side of a block and close them on the other
+ON_THE_NODE = 1e-6
 
 
 def node_solid_distance(case, shape, dx, dim):
-    """Signed distance to the solids (m) at the grid nodes, (nx+1, ny+1, nz+1), float32."""
+    """Signed distance to the solids (m) at the grid nodes, (nx+1, ny+1, nz+1), float32;
+    exactly 0 on a solid's surface."""
     nx, ny, nz = shape
     xs = np.arange(nx + 1) * dx
     ys = np.arange(ny + 1) * dx
@@ -32,12 +37,16 @@ def node_solid_distance(case, shape, dx, dim):
     out = np.empty((nx + 1, ny + 1, nz + 1), dtype=np.float32)
     if dim == 2:
         X, Z = np.meshgrid(xs, zs, indexing="ij")
-        out[:] = solid_distance(case, X, 0.0, Z)[:, None, :]
+        out[:] = _snapped(solid_distance(case, X, 0.0, Z), dx)[:, None, :]
         return out
     Y, Z = np.meshgrid(ys, zs, indexing="ij")
     for i, x in enumerate(xs):  # a slab at a time keeps host memory small on big grids
-        out[i] = solid_distance(case, np.full_like(Y, x), Y, Z)
+        out[i] = _snapped(solid_distance(case, np.full_like(Y, x), Y, Z), dx)
     return out
+
+
+def _snapped(distance, dx):
+    return np.where(np.abs(distance) < ON_THE_NODE * dx, 0.0, distance)
 
 
 @wp.func

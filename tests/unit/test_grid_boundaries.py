@@ -40,3 +40,20 @@ def test_no_water_enters_blocks_or_the_bed(cpu):
         worst = min(worst, solid_distance(case, x[:, 0], x[:, 1], x[:, 2]).min())
     # particles are pushed back out every step; at most a sliver of a cell inside
     assert worst > -0.1 * s.dx, worst
+
+
+def test_a_block_at_decimal_coordinates_closes_all_its_faces(cpu):
+    from gridwaves.grid.boundaries import upload_solids
+    from gridwaves.grid.layout import make_grid
+
+    # 2.0, 2.4, 0.06 and 0.16 m are node planes of 0.02 m cells that binary cannot hold
+    # exactly: a face on the block's surface is closed on every side, as on a binary grid
+    case = case_with("swell_2d.toml", "wave=[]", "domain.cell_size=0.02", "block=[{min=[2.0, 0.06], max=[2.4, 0.16]}]")
+    g = make_grid(case.spec.domain.shape, case.spec.domain.cell_size, 2)
+    _, (wu, _, ww) = upload_solids(case, g, cpu)
+    wu, ww = wu.numpy()[:, 0, :], ww.numpy()[:, 0, :]
+    rows, columns = slice(3, 8), slice(100, 120)  # the block's cells
+    assert np.all(wu[100, rows] == 0) and np.all(wu[120, rows] == 0)  # left and right faces
+    assert np.all(ww[columns, 3] == 0) and np.all(ww[columns, 8] == 0)  # bottom and top faces
+    assert np.all(wu[99, rows] == 1) and np.all(wu[121, rows] == 1)  # the water beside them is open
+    assert np.all(ww[columns, 2] == 1) and np.all(ww[columns, 9] == 1)
