@@ -287,9 +287,12 @@ class Simulation:
         """water_volume, kinetic_energy, max_speed, particle_count, density_error (a dict)."""
         return dict(self._cached("diagnostics", self.solver.diagnostics))
 
-    def gauge_eta(self):
-        """eta at the case's gauges now (m), one value per gauge."""
+    def gauge_eta(self, on_device=False):
+        """eta at the case's gauges now (m), one value per gauge (a Warp array on the solver's
+        device with ``on_device``, NumPy otherwise)."""
         xy = self.surface.gauge_xy
+        if on_device:
+            return self.surface.gauges(self.solver.indicator_columns(xy, on_device=True), on_device=True)
         return self._cached("gauges", lambda: self.surface.gauges(self.solver.indicator_columns(xy)))
 
     def wall_clock(self):

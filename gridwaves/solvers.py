@@ -51,22 +51,28 @@ class Solver(Protocol):
         """(nx, ny, nz) free-surface indicator at cell centres, < 0 in water (NumPy, or a
         Warp array on the solver's ``device``)."""
 
-    def indicator_columns(self, xy):
+    # on_device: the methods below that take it return Warp arrays on the solver's ``device``
+    # instead of NumPy ones, without waiting for the device (the series are sampled from them
+    # after every step: ``gridwaves.output.series_rows``); such an array may be reused by the
+    # method's next call. A solver without a device may return NumPy (it is uploaded)
+
+    def indicator_columns(self, xy, on_device=False):
         """(n, nz) the indicator along the vertical lines through points xy (n, 2)."""
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         """(u, v, w), (nx, ny, nz) arrays at cell centres, m/s, NaN in air and solids."""
 
     # optional: a solver that holds velocities on the cell faces (the grid backend) offers
     # face_velocity() -> (u, v, w) on the faces normal to x, y, z, (nx + 1, ny, nz), (nx, ny + 1, nz),
     # (nx, ny, nz + 1); for one without, the simulation interpolates velocity() to the faces
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         """(nx, ny, nz), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
 
-    def obstacle_loads(self):
+    def obstacle_loads(self, on_device=False):
         """(bodies, 2, 3): the force (N) and moment (N m, about each body's centre) of the water on
-        each body (``gridwaves.loads``: the blocks, then the mesh obstacles) in the last step."""
+        each body (``gridwaves.loads``: the blocks, then the mesh obstacles) in the last step; on
+        the device, (2 bodies,) vec3: body o's force at 2 o, its moment at 2 o + 1."""
 
     def start_frame(self):
         """Begin the next frame's means (after each frame is written)."""

@@ -111,13 +111,15 @@ class Surface:
         return (wp.zeros(shape, dtype=float, device=self.device), wp.zeros(shape, dtype=float, device=self.device),
                 wp.zeros(shape, dtype=wp.int32, device=self.device))  # fmt: skip
 
-    def _run(self, phi, solid, bed, out):
+    def _run(self, phi, solid, bed, out, on_device=False):
         if not isinstance(phi, wp.array):
             phi = wp.array(np.ascontiguousarray(phi, dtype=np.float32), dtype=float, device=self.device)
         eta, h, crossings = out
         wp.launch(column_surface, dim=eta.shape,
                   inputs=[phi, solid, bed, 0.5 * self.cell, self.cell, self.level, eta, h, crossings],
                   device=self.device)  # fmt: skip
+        if on_device:
+            return eta, h, crossings
         # copies: on the CPU device .numpy() is a view of buffers reused for the next call
         return eta.numpy().copy(), h.numpy().copy(), crossings.numpy().astype(np.int16)
 
@@ -125,7 +127,13 @@ class Surface:
         """(eta, h, crossings) per column, (nx, ny) NumPy arrays, from an (nx, ny, nz) indicator."""
         return self._run(indicator, self._solid, self._bed, self._out)
 
-    def gauges(self, columns):
-        """eta at the gauges from their (n, nz) indicator columns."""
-        cols = np.asarray(columns, dtype=np.float32).reshape(len(self.gauge_xy), 1, -1)
-        return self._run(cols, self._gauge_solid, self._gauge_bed, self._gauge_out)[0][:, 0]
+    def gauges(self, columns, on_device=False):
+        """eta at the gauges from their (n, nz) indicator columns (NumPy, or a Warp array on
+        the device); with ``on_device``, as a Warp array (n,) there, reused by the next call."""
+        n = len(self.gauge_xy)
+        if isinstance(columns, wp.array):
+            cols = columns.reshape((n, 1, columns.shape[1]))
+        else:
+            cols = np.asarray(columns, dtype=np.float32).reshape(n, 1, -1)
+        eta = self._run(cols, self._gauge_solid, self._gauge_bed, self._gauge_out, on_device)[0]
+        return eta.reshape((n,)) if on_device else eta[:, 0]

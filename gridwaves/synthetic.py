@@ -80,21 +80,23 @@ class PrescribedSolver:
         shape = (self._x.size, self._y.size, self._z.size)
         return np.broadcast_to(self._indicator(self.time, self._x, self._y, self._z), shape).astype(np.float32)
 
-    def indicator_columns(self, xy):
+    # on_device is taken and ignored: there is no device, and NumPy is what the series upload
+
+    def indicator_columns(self, xy, on_device=False):
         return np.asarray(self._indicator(self.time, xy[:, :1], xy[:, 1:2], self._z[0, 0][None, :]), dtype=float)
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         """At rest in the water, NaN in the air, as a solver reports it."""
         still = np.where(self.indicator() < 0, 0.0, np.nan).astype(np.float32)
         return still, still.copy(), still.copy()
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         return np.zeros(self.indicator().shape, dtype=np.float32)
 
     def start_frame(self):
         """Nothing to average: the pressure is zero."""
 
-    def obstacle_loads(self):
+    def obstacle_loads(self, on_device=False):
         """No pressure, so no load."""
         return np.zeros((len(body_names(self.case)), 2, 3))
 

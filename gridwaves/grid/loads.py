@@ -95,8 +95,10 @@ class BodyLoads:
         self.centres = wp.array(body_centres(case).astype(np.float32), dtype=wp.vec3, device=device)
         self.loads = wp.zeros(2 * max(self.count, 1), dtype=wp.vec3, device=device)
 
-    def measure(self, active, q, to_pressure):
-        """(bodies, 2, 3): force (N) and moment (N m) on each body; p = to_pressure q."""
+    def measure(self, active, q, to_pressure, on_device=False):
+        """(bodies, 2, 3): force (N) and moment (N m) on each body; p = to_pressure q. With
+        ``on_device``, the Warp array (2 bodies,) of vec3 on the device: force and moment of
+        body o at 2 o and 2 o + 1, reused by the next call."""
         if self.count == 0:
             return np.zeros((0, 2, 3))
         self.loads.zero_()
@@ -104,4 +106,4 @@ class BodyLoads:
         wp.launch(face_loads, dim=(g.nx, g.ny, g.nz),
                   inputs=[g, self.label, active, q, float(to_pressure), self.centres, self.loads],
                   device=self.device)  # fmt: skip
-        return self.loads.numpy().astype(float).reshape(self.count, 2, 3)
+        return self.loads if on_device else self.loads.numpy().astype(float).reshape(self.count, 2, 3)

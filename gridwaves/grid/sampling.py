@@ -60,6 +60,14 @@ def water_velocity(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=floa
 
 
 @wp.kernel
+def water_pressure(active: wp.array3d(dtype=wp.int8), source: wp.array3d(dtype=float), factor: float,
+                   divisor: float, out: wp.array3d(dtype=float)):  # fmt: skip
+    """source factor / divisor in the cells the pressure solve takes for water; NaN elsewhere."""
+    i, j, k = wp.tid()
+    out[i, j, k] = wp.where(active[i, j, k] == wp.int8(1), source[i, j, k] * factor / divisor, wp.nan)
+
+
+@wp.kernel
 def water_integrands(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
                      phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), fraction: wp.array3d(dtype=float),
                      speed2: wp.array3d(dtype=float)):  # fmt: skip

@@ -44,7 +44,7 @@ from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
 from .particles import ParticleSet, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
-from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
+from .sampling import sample_columns, solid_cells, water_integrands, water_pressure, water_velocity
 from .transfer import grid_to_particles, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
@@ -140,6 +140,7 @@ class FlipSolver:
             self._graphs = {}
             self._waves_generation = 0
             self._out = None
+            self._mean_pressure = None
             self.body_loads = None
             self._columns = None
             # the state at t = 0: faces and level set from the seeded particles
@@ -433,13 +434,13 @@ class FlipSolver:
     def indicator(self):
         return self.levelset.phi
 
-    def indicator_columns(self, xy):
+    def indicator_columns(self, xy, on_device=False):
         if self._columns is None or self._columns.shape[0] != len(xy):
             self._columns = wp.zeros((len(xy), self.grid.nz), dtype=float, device=self.device)
             self._column_xy = wp.array(np.asarray(xy, dtype=np.float32), dtype=wp.vec2, device=self.device)
         wp.launch(sample_columns, dim=self._columns.shape, inputs=[self.grid, self.levelset.phi, self._column_xy,
                                                                     self._columns], device=self.device)  # fmt: skip
-        return self._columns.numpy().copy()  # the buffer is reused next step
+        return self._columns if on_device else self._columns.numpy().copy()  # the buffer is reused next step
 
     def _cell_arrays(self):
         """Scratch cell arrays for output (allocated on first use) and the solid cells."""
@@ -449,31 +450,35 @@ class FlipSolver:
             self._launch(solid_cells, self.shape, [self.grid, self.nodes, self._solid])
         return self._out, self._solid
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         out, solid = self._cell_arrays()
         self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
-        return tuple(a.numpy().copy() for a in out)  # the buffers are reused
+        return tuple(out) if on_device else tuple(a.numpy().copy() for a in out)  # the buffers are reused
 
-    def obstacle_loads(self):
+    def obstacle_loads(self, on_device=False):
         """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
         step (``gridwaves.loads``)."""
         if self.body_loads is None:  # its cells are found once, on first use
             self.body_loads = BodyLoads(self.case, self.grid, self.device)
-        return self.body_loads.measure(self.active, self.q, self.rho / max(self.last_dt, 1e-30))
+        return self.body_loads.measure(self.active, self.q, self.rho / max(self.last_dt, 1e-30), on_device)
 
     def face_velocity(self):
         """(u, v, w) on the faces normal to x, y, z, as the step left them (m/s): (nx + 1, ny, nz),
         (nx, ny + 1, nz), (nx, ny, nz + 1); extrapolated a few cells into the air."""
         return tuple(a.numpy().copy() for a in self.vel)
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``
         (before the frame's first step, the last step's): NaN outside the water."""
+        if self._mean_pressure is None:
+            self._mean_pressure = wp.zeros(self.shape, dtype=float, device=self.device)
         if self._pressure_elapsed > 0.0:
-            p = self.pressure_sum.numpy() / self._pressure_elapsed
+            source, factor, divisor = self.pressure_sum, 1.0, self._pressure_elapsed
         else:
-            p = self.q.numpy() * self.rho / max(self.last_dt, 1e-30)
-        return np.where(self.active.numpy() == 1, p, np.nan).astype(np.float32)
+            source, factor, divisor = self.q, self.rho, max(self.last_dt, 1e-30)
+        self._launch(water_pressure, self.shape, [self.active, source, float(factor), float(divisor),
+                                                  self._mean_pressure])  # fmt: skip
+        return self._mean_pressure if on_device else self._mean_pressure.numpy().copy()  # the buffer is reused
 
     def start_frame(self):
         """Begin the next frame's mean pressure."""

@@ -36,7 +36,7 @@ REBUILT = (
     "flip_particles._scratch_float", "flip_particles._scratch_int", "mg",
 )  # fmt: skip
 FIXED = ("nodes", "weights", "wave_table", "sponges")
-OUTPUT = ("_out", "_solid", "_columns", "_column_xy", "body_loads")
+OUTPUT = ("_out", "_solid", "_columns", "_column_xy", "_mean_pressure", "body_loads")
 
 
 def resolve(solver, path):

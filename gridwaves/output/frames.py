@@ -17,7 +17,8 @@ import numpy as np
 
 from ..schedules import Seconds
 from .netcdf import NetCDFWriter
-from .series import SeriesSampler, StepPressure, series_variables
+from .series import StepPressure, series_variables
+from .series_rows import SeriesRows
 
 
 def collect_frame(sim, fields):
@@ -61,7 +62,7 @@ class FileOutput:
         self._series = series
         self.window = window
         self.average = average
-        self.sampler = SeriesSampler(sim.case) if series and series_variables(sim.case) else None
+        self.sampler = SeriesRows(sim.case, sim.device) if series and series_variables(sim.case) else None
         self._sums = {}  # an averaged output's integrals over its interval so far: name -> (sum of a dt, sum of dt)
         self._since = sim.time
         self._step_pressure = StepPressure()
@@ -98,7 +99,7 @@ class FileOutput:
             self._since = sim.time - dt
         frame = collect_frame(sim, self.fields)
         if "pressure" in frame:
-            frame["pressure"] = self._step_pressure(sim, frame["pressure"])
+            frame["pressure"] = self._step_pressure(sim.time, sim.frame_started, frame["pressure"])
         for name in self.writer.variables:
             a = self.writer.cut(name, frame[name]).astype(float)
             defined = np.isfinite(a)
@@ -117,12 +118,19 @@ class FileOutput:
         return frame, self._since
 
     def sample_series(self, sim):
-        """Buffer the series' values now (after every step, and at t = 0)."""
+        """Record the series' values now on the device (after every step, and at t = 0)."""
         if self.sampler is not None:
-            self.writer.sample_series(sim.time, self.sampler(sim))
+            self.sampler.record(sim)
+
+    def _hand_series_over(self):
+        """Give the writer the series' rows since the last frame (one copy from the device)."""
+        if self.sampler is not None:
+            for time, values in self.sampler.drain():
+                self.writer.sample_series(time, values)
 
     def write(self, sim):
         """Append the simulation's current state as a frame."""
+        self._hand_series_over()  # first: a frame that fails to write keeps them for its checkpoint
         dts, iterations = self._dts, self._iterations
         diagnostics = sim.diagnostics()
         diagnostics.update(
@@ -147,6 +155,7 @@ class FileOutput:
 
     def state(self):
         """Where the file stands and the step statistics since its last frame (JSON-ready)."""
+        self._hand_series_over()  # the writer's position holds the rows not yet written
         return {"position": self.writer.position(), "frames_written": self.frames_written,
                 "last_time": self.last_time, "dts": list(self._dts), "iterations": list(self._iterations)}  # fmt: skip
 
@@ -160,5 +169,7 @@ class FileOutput:
 
     def restore(self, state, note):
         """Go back to a ``state()`` (a retry); ``note`` goes into the file's history."""
+        if self.sampler is not None:
+            self.sampler.discard()
         self.writer.rewind(state["position"], note)
         self.load_stats(state)

@@ -4,8 +4,8 @@ probes, and the force and moment of the water on each body (``gridwaves.loads``)
 They are stored in the group ``series`` of the field file (a CF ``timeSeries``, CF 9.3.1,
 orthogonal layout) along the group's own unlimited ``time``: the file's root then has
 one time axis, the frames', and xgcm and cf-xarray read it as it is. The samples are
-buffered and written with each frame (``NetCDFWriter``), so a run that dies keeps every
-sample up to its last frame.
+kept on the solver's device between frames (``gridwaves.output.series_rows``) and written
+with each frame (``NetCDFWriter``), so a run that dies keeps every sample up to its last frame.
 
 - ``gauge_eta(time, station)``: eta at each of the case's ``output.gauges`` (m);
 - ``probe_u``, ``probe_v``, ``probe_w`` (m s-1) and, when ``pressure`` is an output
@@ -38,7 +38,8 @@ SAME_INSTANT = 1e-9
 def sample_at(field, points, cell, dimensions):
     """A cell-centre field (nx, ny, nz), NaN off water, at points (n, 3) in m: (n,) values.
 
-    Linear between the 2^dim centres around each point, over the finite ones only.
+    The probes' sampling on the host, for a field read in a callback or a script (the
+    series themselves are sampled on the device, ``series_rows``). Linear between the 2^dim centres around each point, over the finite ones only.
     """
     field = np.asarray(field, dtype=float)
     shape = np.array(field.shape)
@@ -91,60 +92,28 @@ class StepPressure:
     """The pressure of each step from the solver's frame mean (``sim.pressure()``).
 
     The solvers keep a frame's pressure as its integral over the frame's steps; the
-    integral (mean times time since ``sim.frame_started``) less its value at the previous
+    integral (mean times time since the frame began) less its value at the previous
     call, over the time between, is the pressure of the steps since that call. Call it
-    after every step with the mean, as a field or sampled at points.
+    after every step, in order, with the mean, as a field or sampled at points.
     """
 
     def __init__(self):
         self._last = (None, None)  # (time, integral since the frame's start) of the previous call
 
-    def __call__(self, sim, mean):
+    def __call__(self, time, frame_started, mean):
+        """The step pressure at ``time`` (s) from the ``mean`` since ``frame_started`` (s)."""
         mean = np.asarray(mean, dtype=float)
-        start = sim.frame_started
-        elapsed = sim.time - start
+        start = frame_started
+        elapsed = time - start
         if elapsed <= SAME_INSTANT:  # no step since the frame began: the solver's own pressure now
-            self._last = (sim.time, np.zeros_like(mean))
+            self._last = (time, np.zeros_like(mean))
             return mean
         integral = mean * elapsed
         before, previous = self._last
         # the previous call counts only when it lies inside this frame's steps (not before
         # the frame began, nor after now: a retry went back)
-        if before is None or not start + SAME_INSTANT < before < sim.time - SAME_INSTANT:
+        if before is None or not start + SAME_INSTANT < before < time - SAME_INSTANT:
             before, previous = start, np.zeros_like(mean)
-        self._last = (sim.time, integral)
+        self._last = (time, integral)
         # a place that was dry at the previous call had no integral there
-        return (integral - np.nan_to_num(previous)) / (sim.time - before)
-
-
-class SeriesSampler:
-    """Reads one sample of every series from a ``Simulation`` (after every step, and at t = 0).
-
-    Args:
-        case: the ``Case`` being run (its ``output.gauges``, ``output.probes``, ``output.fields``).
-    """
-
-    def __init__(self, case):
-        self.case = case
-        self.names = series_variables(case)
-        self.points = probe_points(case) if case.spec.output.probes else None
-        self._step_pressure = StepPressure()
-
-    def __call__(self, sim):
-        """{variable name: (n,) values} now."""
-        values = {}
-        if N.GAUGE_ETA in self.names:
-            values[N.GAUGE_ETA] = np.asarray(sim.gauge_eta(), dtype=float)
-        if self.points is not None:
-            dom = self.case.spec.domain
-            for name, c in zip(N.PROBE_VELOCITY, sim.velocity()):
-                values[name] = sample_at(c, self.points, dom.cell_size, dom.dimensions)
-        if N.PROBE_PRESSURE in self.names:
-            dom = self.case.spec.domain
-            mean = sample_at(sim.pressure(), self.points, dom.cell_size, dom.dimensions)
-            values[N.PROBE_PRESSURE] = self._step_pressure(sim, mean)
-        if N.FORCE[0] in self.names:
-            loads = sim.obstacle_loads()
-            for k in range(3):
-                values[N.FORCE[k]], values[N.MOMENT[k]] = loads[:, 0, k], loads[:, 1, k]
-        return values
+        return (integral - np.nan_to_num(previous)) / (time - before)

@@ -79,9 +79,11 @@ class BodyLoads:
         self.weighted = wp.zeros(samples.x.shape[0], dtype=float, device=device)
         self.loads = wp.zeros(2 * max(self.count, 1), dtype=wp.vec3, device=device)
 
-    def measure(self, fluid, lists, weight, kern, gravity, mass):
+    def measure(self, fluid, lists, weight, kern, gravity, mass, on_device=False):
         """(bodies, 2, 3): force (N) and moment (N m) on each body, with the neighbour lists and
-        the wall weights sum_f W_bf of the fluid's current positions."""
+        the wall weights sum_f W_bf of the fluid's current positions. With ``on_device``, the
+        Warp array (2 bodies,) of vec3 on the device: force and moment of body o at 2 o and
+        2 o + 1, reused by the next call."""
         if self.count == 0:
             return np.zeros((0, 2, 3))
         self.weighted.zero_()
@@ -90,4 +92,4 @@ class BodyLoads:
         wp.launch(extrapolate_to_bodies, dim=fluid.count, inputs=[*args, gravity, self.weighted], device=self.device)
         wp.launch(pressure_on_bodies, dim=fluid.count,
                   inputs=[*args, self.weighted, weight, float(mass), self.centres, self.loads], device=self.device)  # fmt: skip
-        return self.loads.numpy().astype(float).reshape(self.count, 2, 3)
+        return self.loads if on_device else self.loads.numpy().astype(float).reshape(self.count, 2, 3)

@@ -140,6 +140,32 @@ def sample_points(
     colour[i] = c
 
 
+@wp.kernel
+def water_components(colour: wp.array3d(dtype=float), velocity: wp.array3d(dtype=wp.vec3),
+                     pressure: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), u: wp.array3d(dtype=float),
+                     v: wp.array3d(dtype=float), w: wp.array3d(dtype=float), p: wp.array3d(dtype=float)):  # fmt: skip
+    """``GridSampler.fields``' masks on the device: velocity NaN in air and solids, pressure 0 in air and NaN in solids."""
+    i, j, k = wp.tid()
+    c = velocity[i, j, k]
+    q = pressure[i, j, k]
+    if colour[i, j, k] < 0.5:
+        c = wp.vec3(wp.nan, wp.nan, wp.nan)
+        q = 0.0
+    if solid[i, j, k] != wp.int8(0):
+        c = wp.vec3(wp.nan, wp.nan, wp.nan)
+        q = wp.nan
+    u[i, j, k] = c[0]
+    v[i, j, k] = c[1]
+    w[i, j, k] = c[2]
+    p[i, j, k] = q
+
+
+@wp.kernel
+def indicator_of(colour: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = 0.5 - colour[i]
+
+
 class GridSampler:
     """SPH fields at the case's cell centres.
 
@@ -160,17 +186,12 @@ class GridSampler:
         self.colour = wp.zeros(self.shape, dtype=float, device=device)
         self.velocity = wp.zeros(self.shape, dtype=wp.vec3, device=device)
         self.pressure = wp.zeros(self.shape, dtype=float, device=device)
+        self._masked = None  # device_fields' (u, v, w, p), allocated on first use
 
     def fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
         """(colour, velocity (nx, ny, nz, 3), pressure) at the cell centres as NumPy arrays,
         with air and solids masked as the module docstring says."""
-        wp.launch(
-            sample_cells,
-            dim=self.shape,
-            inputs=[x, v, particle_pressure, grid, float(fluid_volume), kern, float(self.cell_size), self.plane,
-                    self.colour, self.velocity, self.pressure],  # fmt: skip
-            device=self.device,
-        )
+        self._sample(x, v, particle_pressure, grid, fluid_volume, kern)
         colour = self.colour.numpy()
         velocity = self.velocity.numpy()
         pressure = self.pressure.numpy()
@@ -180,8 +201,29 @@ class GridSampler:
         pressure[self.solid] = np.nan
         return colour, velocity, pressure
 
-    def column_colour(self, xy, x, v, particle_pressure, grid, fluid_volume, kern):
-        """Colour along the vertical lines through the points xy (n, 2): (n, nz)."""
+    def device_fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
+        """(u, v, w, pressure) at the cell centres, masked as ``fields``, as Warp arrays on the
+        device (reused by the next call)."""
+        if self._masked is None:
+            self._masked = [wp.zeros(self.shape, dtype=float, device=self.device) for _ in range(4)]
+            self._solid = wp.array(self.solid.astype(np.int8), dtype=wp.int8, device=self.device)
+        self._sample(x, v, particle_pressure, grid, fluid_volume, kern)
+        wp.launch(water_components, dim=self.shape,
+                  inputs=[self.colour, self.velocity, self.pressure, self._solid, *self._masked], device=self.device)  # fmt: skip
+        return tuple(self._masked)
+
+    def _sample(self, x, v, particle_pressure, grid, fluid_volume, kern):
+        wp.launch(
+            sample_cells,
+            dim=self.shape,
+            inputs=[x, v, particle_pressure, grid, float(fluid_volume), kern, float(self.cell_size), self.plane,
+                    self.colour, self.velocity, self.pressure],  # fmt: skip
+            device=self.device,
+        )
+
+    def column_indicator(self, xy, x, v, particle_pressure, grid, fluid_volume, kern, on_device=False):
+        """0.5 - colour along the vertical lines through the points xy (n, 2): (n, nz), NumPy
+        or (with ``on_device``) a Warp array on the device."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         z = (np.arange(self.nz) + 0.5) * self.cell_size
         y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
@@ -191,4 +233,7 @@ class GridSampler:
         wp.launch(sample_points, dim=len(pts),
                   inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, colour],
                   device=self.device)  # fmt: skip
-        return colour.numpy().reshape(len(xy), self.nz)
+        indicator = wp.empty_like(colour)
+        wp.launch(indicator_of, dim=len(pts), inputs=[colour, indicator], device=self.device)
+        indicator = indicator.reshape((len(xy), self.nz))
+        return indicator if on_device else indicator.numpy()

@@ -423,31 +423,39 @@ class SphSolver:
         colour, _, _ = self._sample_grid()
         return (0.5 - colour).astype(np.float32)
 
-    def indicator_columns(self, xy):
+    def indicator_columns(self, xy, on_device=False):
         """0.5 - colour field along the vertical lines through xy (n, 2): (n, nz)."""
         f = self.fluid
-        colour = self.sampler.column_colour(xy, f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume,
-                                            self.kernel)  # fmt: skip
-        return (0.5 - colour).astype(np.float32)
+        return self.sampler.column_indicator(xy, f.x, f.v, self._pressure, self.fluid_grid.grid, self.fluid_volume,
+                                             self.kernel, on_device)  # fmt: skip
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         """(u, v, w) at the cell centres, NaN in air and solids (m/s)."""
+        if on_device:
+            return self._device_fields()[:3]
         _, vel, _ = self._sample_grid()
         return vel[..., 0], vel[..., 1], vel[..., 2]
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``:
         0 in air, NaN in solids."""
+        if on_device:
+            return self._device_fields()[3]
         return self._sample_grid()[2]
 
-    def obstacle_loads(self):
+    def _device_fields(self):
+        f = self.fluid
+        return self.sampler.device_fields(f.x, f.v, self._particle_pressures(), self.fluid_grid.grid,
+                                          self.fluid_volume, self.kernel)  # fmt: skip
+
+    def obstacle_loads(self, on_device=False):
         """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
         step (``gridwaves.loads``)."""
         if self.body_loads is None:  # its samples are found once, on first use
             self.body_loads = BodyLoads(self.case, self.boundary, self.device)
         ps = self.pressure_solver
         return self.body_loads.measure(self.fluid, ps.lists, ps.walls.weight, self.kernel, ps.gravity,
-                                       self.rest_density * self.fluid_volume)  # fmt: skip
+                                       self.rest_density * self.fluid_volume, on_device)  # fmt: skip
 
     def start_frame(self):
         """Begin the next frame's mean pressure."""

@@ -36,6 +36,7 @@ def band_solver(cpu):
     solver = FlipSolver(case, cpu)
     solver.indicator_columns(np.array([[0.5, 0.5]]))  # the output readers' scratch exists too
     solver.velocity()
+    solver.pressure()
     return solver
 
 
