@@ -133,11 +133,12 @@ def sample_points(
     grid: CellGrid,
     fluid_volume: float,
     kern: SphKernel,
-    colour: wp.array(dtype=float),
+    indicator: wp.array(dtype=float),
 ):
+    """0.5 - colour at the points: the free-surface indicator, negative in water."""
     i = wp.tid()
     c, u, q = sample_at(points[i], x, v, particle_pressure, grid, fluid_volume, kern)
-    colour[i] = c
+    indicator[i] = 0.5 - c
 
 
 @wp.kernel
@@ -158,12 +159,6 @@ def water_components(colour: wp.array3d(dtype=float), velocity: wp.array3d(dtype
     v[i, j, k] = c[1]
     w[i, j, k] = c[2]
     p[i, j, k] = q
-
-
-@wp.kernel
-def indicator_of(colour: wp.array(dtype=float), out: wp.array(dtype=float)):
-    i = wp.tid()
-    out[i] = 0.5 - colour[i]
 
 
 class GridSampler:
@@ -187,6 +182,7 @@ class GridSampler:
         self.velocity = wp.zeros(self.shape, dtype=wp.vec3, device=device)
         self.pressure = wp.zeros(self.shape, dtype=float, device=device)
         self._masked = None  # device_fields' (u, v, w, p), allocated on first use
+        self._columns = None  # column_indicator's (points as bytes, points, indicator) of the last call
 
     def fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
         """(colour, velocity (nx, ny, nz, 3), pressure) at the cell centres as NumPy arrays,
@@ -223,17 +219,17 @@ class GridSampler:
 
     def column_indicator(self, xy, x, v, particle_pressure, grid, fluid_volume, kern, on_device=False):
         """0.5 - colour along the vertical lines through the points xy (n, 2): (n, nz), NumPy
-        or (with ``on_device``) a Warp array on the device."""
+        or (with ``on_device``) a Warp array on the device, reused by the next call."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        z = (np.arange(self.nz) + 0.5) * self.cell_size
-        y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
-        pts = np.stack(np.broadcast_arrays(xy[:, :1], y[:, None], z[None, :]), axis=-1).reshape(-1, 3)
-        points = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=self.device)
-        colour = wp.zeros(len(pts), dtype=float, device=self.device)
-        wp.launch(sample_points, dim=len(pts),
-                  inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, colour],
+        if self._columns is None or self._columns[0] != xy.tobytes():  # the gauges: the same points every step
+            z = (np.arange(self.nz) + 0.5) * self.cell_size
+            y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
+            pts = np.stack(np.broadcast_arrays(xy[:, :1], y[:, None], z[None, :]), axis=-1).reshape(-1, 3)
+            points = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=self.device)
+            self._columns = (xy.tobytes(), points, wp.zeros(len(pts), dtype=float, device=self.device))
+        _, points, indicator = self._columns
+        wp.launch(sample_points, dim=len(points),
+                  inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, indicator],
                   device=self.device)  # fmt: skip
-        indicator = wp.empty_like(colour)
-        wp.launch(indicator_of, dim=len(pts), inputs=[colour, indicator], device=self.device)
         indicator = indicator.reshape((len(xy), self.nz))
-        return indicator if on_device else indicator.numpy()
+        return indicator if on_device else indicator.numpy().copy()
