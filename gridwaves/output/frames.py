@@ -153,10 +153,14 @@ class FileOutput:
         self.frames_written += 1
         self.last_time = sim.time
 
+    def position(self):
+        """The writer's ``position()`` (for checkpoints), the series' rows since the last frame in it."""
+        self._hand_series_over()
+        return self.writer.position()
+
     def state(self):
         """Where the file stands and the step statistics since its last frame (JSON-ready)."""
-        self._hand_series_over()  # the writer's position holds the rows not yet written
-        return {"position": self.writer.position(), "frames_written": self.frames_written,
+        return {"position": self.position(), "frames_written": self.frames_written,
                 "last_time": self.last_time, "dts": list(self._dts), "iterations": list(self._iterations)}  # fmt: skip
 
     def load_stats(self, state):
