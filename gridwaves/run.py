@@ -4,7 +4,8 @@ Each concern is one small callback with its own schedule: the NetCDF output (fra
 at output.interval, gauges after every step), the progress bar (every step),
 checkpoints (every N frames), previews, mesh and particle export (every frame),
 live control (before every step) and stopping on Ctrl-C (at the next frame, with a
-checkpoint), render exports (USD, NanoVDB) and point probes (every frame). Everything but
+checkpoint) and render exports (USD, NanoVDB); gauges and probes are part of the output
+(its group ``series``, sampled after every step). Everything but
 the output file goes next to it, named after its stem. Status lines go through the
 ``gridwaves`` logger (``gridwaves.logs``).
 """
@@ -64,7 +65,7 @@ class Checkpoints:
     def save(self, sim):
         from .checkpoint import save_checkpoint
 
-        save_checkpoint(self.path, sim.case, sim.backend, sim.solver, sim.driver_state(), self.output.writer.position())
+        save_checkpoint(self.path, sim.case, sim.backend, sim.solver, sim.driver_state(), self.output.position())
 
     def run(self, sim):
         """``sim.run()``; a frame that cannot be written leaves a checkpoint at that frame,
@@ -83,7 +84,7 @@ class Checkpoints:
         for path in (Path(self.path), Path(tempfile.gettempdir()) / Path(self.path).name):
             try:
                 save_checkpoint(path, sim.case, sim.backend, sim.solver, sim.driver_state(),
-                                self.output.writer.position())  # fmt: skip
+                                self.output.position())  # fmt: skip
             except UserError:
                 continue  # the write error stays the one to tell
             exc.checkpoint = path
@@ -183,6 +184,10 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
     sim = Simulation(case, backend, _pick_device(device, allow_cpu_fallback))
     sim.max_retries = max_retries if on_unstable == "retry" else 0
     output = sim.add_output(out_path, resume=None if loaded is None else loaded["meta"]["writer"])
+    for k, spec in enumerate(case.spec.outputs, start=1):  # the case's later [[output]] tables
+        sim.add_output(sibling(out_path, f"_{spec.name}.nc"), spec.fields, spec.interval,
+                       None if loaded is None else loaded["meta"]["driver"]["outputs"][k]["position"],
+                       region=spec.region, slice=spec.slice, average=spec.average)  # fmt: skip
     if loaded is not None:
         sim.resume(loaded)
     verb = "appending to" if loaded is not None else "writing"
@@ -219,12 +224,6 @@ def run_case(case, backend, out_path, device=None, progress=True, previews=False
 
         sim.add_callback(VdbExport(case, sibling(out_path, "_vdb")), every="frame")
         notes.append(f"NanoVDB volumes in {sibling(out_path, '_vdb')}")
-    if case.spec.output.probes:
-        from .output.probes import ProbeRecorder
-
-        sim.add_callback(ProbeRecorder(case, sibling(out_path, "_probes.nc"), append=loaded is not None),
-                         every="frame")  # fmt: skip
-        notes.append(f"probes in {sibling(out_path, '_probes.nc')}")
     if control is not None:
         from .control import LiveControl
 

@@ -15,6 +15,7 @@ import time as _time
 
 import numpy as np
 
+from .loads import body_names
 from .simulation import Simulation
 
 
@@ -79,25 +80,32 @@ class PrescribedSolver:
         shape = (self._x.size, self._y.size, self._z.size)
         return np.broadcast_to(self._indicator(self.time, self._x, self._y, self._z), shape).astype(np.float32)
 
-    def indicator_columns(self, xy):
+    # on_device is taken and ignored: there is no device, and NumPy is what the series upload
+
+    def indicator_columns(self, xy, on_device=False):
         return np.asarray(self._indicator(self.time, xy[:, :1], xy[:, 1:2], self._z[0, 0][None, :]), dtype=float)
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         """At rest in the water, NaN in the air, as a solver reports it."""
         still = np.where(self.indicator() < 0, 0.0, np.nan).astype(np.float32)
         return still, still.copy(), still.copy()
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         return np.zeros(self.indicator().shape, dtype=np.float32)
 
     def start_frame(self):
         """Nothing to average: the pressure is zero."""
 
+    def obstacle_loads(self, on_device=False):
+        """No pressure, so no load."""
+        return np.zeros((len(body_names(self.case)), 2, 3))
+
     def particles(self):
-        """One particle at the centre of every wet cell."""
-        wet = np.nonzero(self.indicator() < 0)
-        position = np.stack([self._x[:, 0, 0][wet[0]], self._y[0, :, 0][wet[1]], self._z[0, 0][wet[2]]], axis=1)
-        return {"position": position, "velocity": np.zeros_like(position)}
+        """One particle at the centre of every wet cell, its id the cell's index."""
+        wet = self.indicator() < 0
+        cells = np.nonzero(wet)
+        position = np.stack([self._x[:, 0, 0][cells[0]], self._y[0, :, 0][cells[1]], self._z[0, 0][cells[2]]], axis=1)
+        return {"position": position, "velocity": np.zeros_like(position), "id": np.flatnonzero(wet)}
 
     def diagnostics(self):
         wet = int(np.count_nonzero(self.indicator() < 0))
