@@ -140,6 +140,28 @@ def build_parser():
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="add to the sweep file's [set], e.g. --set domain.cell_size=0.04 (not a swept key)")  # fmt: skip
 
+    p = command("calibrate", help="find wave parameters whose runs meet targets (crest height, speed, breaking), "
+                                  "write the calibrated case (docs/calibrate.md)",
+                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_calibrate_epilog())  # fmt: skip
+    _case_args(p)
+    p.add_argument("--target", dest="targets", action="append", default=[], metavar="TARGET",
+                   help="what the water should do, [WAVE:]QUANTITY=VALUE[+-TOL][@x=X]; repeat for several")
+    p.add_argument("--wave", default="0", metavar="N", help="the wave (number or name) of targets naming none (default 0)")
+    p.add_argument("--from", dest="source", default=None, metavar="SWEEP_DIR",
+                   help="a response-map sweep folder whose summary gives the first guess")
+    p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver of the runs (default: grid)")
+    p.add_argument("--device", default=None, help="cpu or cuda; with --workers 1 also cuda:N (default: the first GPU, "
+                   "else the CPU)")  # fmt: skip
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local cluster size; 1 runs here (default: one worker per GPU, else one per CPU core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--gpus", default=None, metavar="all|N|LIST",
+                   help="local cluster: one worker per GPU, pinned to it: all, the first N, or a list such as 0,2")
+    p.add_argument("--max-runs", type=int, default=12, metavar="N", help="the most short runs (default 12)")
+    p.add_argument("--out", default=None, metavar="FILE", help="calibrated case (default: <case name>_calibrated.toml)")
+    p.add_argument("--runs", default=None, metavar="DIR",
+                   help="folder of the short runs, kept; a second calibration reuses them (default: <out stem>_runs)")
+
     p = command("sweep-workers", help="start this host's dask workers for gridwaves sweep --scheduler, "
                                       "one per GPU, each pinned to it (docs/sweeps.md)")  # fmt: skip
     p.add_argument("address", metavar="ADDRESS", help="the dask scheduler, e.g. tcp://host:8786")
@@ -165,6 +187,24 @@ def build_parser():
     p.add_argument("script", help=f"one of: {', '.join(shipped_names('postprocess'))}")
     p.add_argument("script_args", nargs=argparse.REMAINDER, metavar="ARGS", help="the script's own arguments")
     return parser
+
+
+def _calibrate_epilog():
+    from .calibrate.targets import QUANTITIES, SYNTAX
+
+    lines = [f"targets: {SYNTAX}"]
+    lines += [f"  {q.name:<13} {q.what}" + (f" ({q.units})" if q.units else "") for q in QUANTITIES.values()]
+    lines += ["  WAVE: the wave's number or name; +-TOL: how close counts (default: the quantity's own);",
+              "  @x=X: where a crest height is read (m). Examples:",
+              "  gridwaves calibrate plunging_2d --target crest_height=0.15@x=2.0",
+              "  gridwaves calibrate plunging_2d --target break_x=3.0 --target break_t=1.6 --gpus all"]  # fmt: skip
+    return "\n".join(lines)
+
+
+def cmd_calibrate(args):
+    from .calibrate.commands import main_calibrate
+
+    return main_calibrate(args, echo=LOG.info)
 
 
 def cmd_schema(args):
@@ -375,7 +415,7 @@ def cmd_chart(args):
 
 
 COMMANDS = {
-    "studio": cmd_studio, "sweep": cmd_sweep, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart,
+    "studio": cmd_studio, "sweep": cmd_sweep, "calibrate": cmd_calibrate, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart,
     "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces,
     "schema": cmd_schema, "postprocess": cmd_postprocess,
 }

@@ -134,14 +134,13 @@ def _plural(n, word):
 
 
 def _local_placement(spec, gpus, workers):
-    """The local cluster to start: worker name -> its GPU (None for CPU workers), the
-    members' device, and a description.
+    """The local cluster of a sweep: ``place_workers`` on the GPUs that the sweep file's
+    ``device`` and ``--gpus`` allow.
 
     Args:
         spec: the ``SweepSpec`` (its ``device`` and ``workers_per_gpu``).
         gpus: ``--gpus`` (``all``, a count or a list), or None for every GPU found.
-        workers: ``--workers``, or None (one per GPU times ``workers_per_gpu``, else one
-            per CPU core).
+        workers: ``--workers``, or None.
     """
     if spec.device == "cpu":
         if gpus is not None:
@@ -155,8 +154,21 @@ def _local_placement(spec, gpus, workers):
     if spec.device == "cuda" and not found:
         raise UserError(f"sweep file {spec.path}: device = \"cuda\" but Warp finds no CUDA device here; "
                         "use device = \"cpu\" or \"auto\"")  # fmt: skip
-    if found:
-        pins = pin_workers(found, workers or len(found) * spec.workers_per_gpu)
+    return place_workers(found, workers, spec.workers_per_gpu)
+
+
+def place_workers(gpus, workers=None, workers_per_gpu=1):
+    """The local cluster to start: worker name -> its GPU (None for CPU workers), the
+    members' device, and a description.
+
+    Args:
+        gpus: the GPUs to use (``Gpu`` list); empty for CPU workers.
+        workers: worker count, or None: one per GPU times ``workers_per_gpu``, else one
+            per CPU core.
+        workers_per_gpu: workers sharing each GPU.
+    """
+    if gpus:
+        pins = pin_workers(gpus, workers or len(gpus) * workers_per_gpu)
         used = len({gpu.id for gpu in pins.values()})  # fewer than found where --workers is smaller
         return pins, "cuda:0", f"{_plural(len(pins), 'worker')} on {_plural(used, 'GPU')}"
     # Warp runs a CPU kernel on one thread, so one member per core
@@ -165,9 +177,9 @@ def _local_placement(spec, gpus, workers):
 
 
 @contextlib.contextmanager
-def _local_cluster(pins):
-    """A client of a local cluster with one single-threaded worker per entry of ``pins``,
-    each with its GPU in ``CUDA_VISIBLE_DEVICES`` (see ``gpus``)."""
+def local_cluster(pins):
+    """A client of a local cluster with one single-threaded worker per entry of ``pins``
+    (``place_workers``), each with its GPU in ``CUDA_VISIBLE_DEVICES`` (see ``gpus``)."""
     import dask
     from distributed import Client, Nanny, Scheduler, SpecCluster
 
@@ -191,7 +203,7 @@ def _local_cluster(pins):
 
 
 @contextlib.contextmanager
-def _remote_cluster(scheduler):
+def remote_cluster(scheduler):
     """A client of the dask scheduler at ``scheduler``, once it has a worker, and its description."""
     from distributed import Client
 
@@ -244,6 +256,24 @@ def _line(done, total, member, record):
     return f"[{done}/{total}] {record['status']:<9} {member.label}{took}{why}"
 
 
+def submit_member(client, member, files, device, timeout=None):
+    """Submit one member to run on ``client``'s cluster (``execute_member``); returns its future.
+
+    Args:
+        client: a ``distributed.Client``.
+        member: the ``Member``; its case file must be written already (``files["case"]``).
+        files: its paths (``summary.member_paths``).
+        device: the device its process runs on, or None (the first GPU, else the CPU).
+        timeout: wall-clock limit of its process (s), or None.
+    """
+    task = {"id": member.id, "backend": member.backend, "device": device, "timeout": timeout,
+            "parameters": member.parameters, "duration": member.case.spec.time.duration,
+            "command": _command(member, files), **{k: str(v) for k, v in files.items()}}  # fmt: skip
+    # a fresh key per submission: a long-lived scheduler must not answer with an old result
+    key = f"gridwaves-member-{member.id}-{uuid.uuid4().hex[:8]}"
+    return client.submit(execute_member, task, key=key, pure=False)
+
+
 def _run_members(client, todo, spec, out_dir, device, records, summary_path, echo):
     """Submit the members to run, record each as it ends and rewrite the summary after each."""
     from distributed import as_completed
@@ -251,12 +281,7 @@ def _run_members(client, todo, spec, out_dir, device, records, summary_path, ech
     futures = {}
     for m in todo:
         files = member_paths(out_dir, m)
-        task = {"id": m.id, "backend": m.backend, "device": device, "timeout": spec.timeout,
-                "parameters": m.parameters, "duration": m.case.spec.time.duration,
-                "command": _command(m, files), **{k: str(v) for k, v in files.items()}}  # fmt: skip
-        # a fresh key per submission: a long-lived scheduler must not answer with an old result
-        key = f"gridwaves-member-{m.id}-{uuid.uuid4().hex[:8]}"
-        futures[client.submit(execute_member, task, key=key, pure=False)] = (m, files)
+        futures[submit_member(client, m, files, device, spec.timeout)] = (m, files)
     for done, future in enumerate(as_completed(futures), 1):
         m, files = futures[future]
         try:
@@ -332,10 +357,10 @@ def run_sweep(path, scheduler=None, workers=None, out=None, overrides=(), gpus=N
     with contextlib.ExitStack() as stack:
         # the cluster first: an unreachable scheduler is reported before anything is written
         if run_now and scheduler is not None:
-            client, what = stack.enter_context(_remote_cluster(scheduler))
+            client, what = stack.enter_context(remote_cluster(scheduler))
             device = {"auto": None, "cpu": "cpu", "cuda": "cuda"}[spec.device]
         elif run_now:
-            client = stack.enter_context(_local_cluster(pins))
+            client = stack.enter_context(local_cluster(pins))
             what = f"a local cluster of {what}"
         _prepare_folder(out_dir, spec)
         for m in runs:
