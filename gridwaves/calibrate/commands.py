@@ -81,26 +81,26 @@ def _table(targets, trial):
         got = trial.achieved.get(t)
         rows.append((t.label, wanted, t.show(got), "reached" if t.reached(got) else "NOT reached"))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    return "\n".join("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+    return ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
 
 
 def _parameter_lines(problem, trial):
-    lines = []
-    for p in problem.parameters:
-        lines.append(f"  {p.key} = {trial.values[p]:.6g} {p.units} (case: {p.start:.6g}; searched from "
-                     f"{p.lower:.4g} to {p.upper:.4g})")  # fmt: skip
-    return "\n".join(lines)
+    return [f"  {p.key} = {trial.values[p]:.6g} {p.units} (start: {p.start:.6g}; searched from {p.lower:.4g} to "
+            f"{p.upper:.4g})" for p in problem.parameters]  # fmt: skip
 
 
-def calibrated_toml(case, targets, trial):
-    """The case with the parameters found, as TOML that ``gridwaves run`` takes, its targets in a header."""
+def calibrated_toml(case, targets, trial, overrides=()):
+    """The case with the parameters found, as TOML that ``gridwaves run`` takes, its targets in a header.
+
+    The ``--set`` overrides are in it: the response was found at those settings."""
     import tomli_w
 
     from .parameters import set_parameters
 
     raw = copy.deepcopy(case.raw)
     set_parameters(raw, trial.values)
-    head = [f"# {case.path.name if case.path else 'case'} calibrated by gridwaves calibrate:"]
+    head = [f"# {case.path.name if case.path else 'case'} calibrated by gridwaves calibrate"
+            + "".join(f" --set {o}" for o in overrides) + ":"]
     head += [f"#   {t.label}: {t.show(trial.achieved.get(t))} (target {t.show(t.value)})" for t in targets]
     head += [f"#   {p.key} = {v:.6g} {p.units}" for p, v in trial.values.items()]
     return "\n".join(head) + "\n" + tomli_w.dumps(raw)
@@ -141,14 +141,14 @@ def main_calibrate(args, echo=print):
              f"{', '.join(p.key for p in problem.parameters)}; runs in {folder}")  # fmt: skip
         outcome = search(problem)
     echo(f"{len(outcome.trials)} runs; the best:")
-    echo(_table(targets, outcome.best))
-    echo(_parameter_lines(problem, outcome.best))
+    for line in [*_table(targets, outcome.best), *_parameter_lines(problem, outcome.best)]:
+        echo(line)
     if not outcome.reached:
         raise NotReached(f"the search spent its {len(outcome.trials)} runs (--max-runs {args.max_runs}) before "
                          f"every target was met; the best run is {outcome.best.source}; raise --max-runs or widen "
                          "a tolerance (+-TOL)")  # fmt: skip
     unmet = [t for t in checks if not t.reached(outcome.best.achieved.get(t))]
-    out.write_text(calibrated_toml(case, targets, outcome.best))
+    out.write_text(calibrated_toml(case, targets, outcome.best, args.overrides))
     echo(f"wrote {out}")
     for t in unmet:
         LOG.warning(f"--target {t.text!r} is only checked beside the others, and the calibrated case gives "

@@ -33,12 +33,12 @@ from ..sweep import status as S
 from ..sweep.spec import Member, member_id
 from ..sweep.summary import MEMBERS_DIR, member_paths
 from ..waves import load_waves
-from .limits import along_wave, fastest_crest
+from .limits import along_wave
 from .parameters import set_parameters
 from .search import Trial
 
 FRAME_INTERVAL = 0.02  # s: the most between frames of a short run (breaking is seen at frames only)
-PASSAGE_MARGIN = 1.25  # on the time a crest at its speed needs to pass a place (it may lag the forcing)
+PASSAGE_MARGIN = 1.25  # on the time a crest needs to reach a place at the speed below
 MARGIN_S = 0.3  # s past the moment a target needs
 BREAK_MARGIN_S = 1.0  # s past the forcing's breaking time: the overturn follows, and a plunge takes time to show
 
@@ -54,7 +54,9 @@ def needed_duration(case, targets):
             if t.at_x is None:
                 return case.spec.time.duration  # the peak over the whole run
             along = along_wave(w, t.at_x)
-            speed = min(abs(w.celerity), fastest_crest(w))
+            # the slower of the forcing and the long-wave speed sqrt(g d): a crest of some
+            # height runs faster than the latter, one on a coarse grid a little slower
+            speed = min(abs(w.celerity), math.sqrt(w.gravity * w.depth))
             need = max(need, w.start_time + PASSAGE_MARGIN * abs(along - w.x_shoal) / speed + MARGIN_S)
             continue
         onset = w.breaking_time()
