@@ -146,7 +146,8 @@ def build_parser():
     _case_args(p)
     p.add_argument("--target", dest="targets", action="append", default=[], metavar="TARGET",
                    help="what the water should do, [WAVE:]QUANTITY=VALUE[+-TOL][@x=X]; repeat for several")
-    p.add_argument("--wave", default="0", metavar="N", help="the wave (number or name) of targets naming none (default 0)")
+    p.add_argument("--wave", default="0", metavar="N",
+                   help="the wave (number or name) of targets naming none (default 0)")
     p.add_argument("--from", dest="source", default=None, metavar="SWEEP_DIR",
                    help="a response-map sweep folder whose summary gives the first guess")
     p.add_argument("--backend", choices=BACKENDS, default="grid", help="solver of the runs (default: grid)")
@@ -154,7 +155,8 @@ def build_parser():
                    "else the CPU)")  # fmt: skip
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local cluster size; 1 runs here (default: one worker per GPU, else one per CPU core)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a running dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--gpus", default=None, metavar="all|N|LIST",
                    help="local cluster: one worker per GPU, pinned to it: all, the first N, or a list such as 0,2")
     p.add_argument("--max-runs", type=int, default=12, metavar="N", help="the most short runs (default 12)")
@@ -415,7 +417,8 @@ def cmd_chart(args):
 
 
 COMMANDS = {
-    "studio": cmd_studio, "sweep": cmd_sweep, "calibrate": cmd_calibrate, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart,
+    "studio": cmd_studio, "sweep": cmd_sweep, "sweep-workers": cmd_sweep_workers, "chart": cmd_chart,
+    "calibrate": cmd_calibrate,
     "bench": cmd_bench, "compare": cmd_compare, "run": cmd_run, "check": cmd_check, "forces": cmd_forces,
     "schema": cmd_schema, "postprocess": cmd_postprocess,
 }

@@ -19,7 +19,8 @@ LOCAL_DEVICES = (None, "cpu", "cuda")
 
 @contextlib.contextmanager
 def _workers(args, echo):
-    """(dask client or None, points to run at once, the members' device) for the options given.
+    """(dask client or None, points to run at once, the members' device, worker -> its GPU
+    for pinned local workers or None) for the options given.
 
     One worker and no ``--gpus`` or ``--scheduler``: the runs go in this process. Else a
     local cluster as ``gridwaves sweep`` starts one (a worker per GPU, pinned to it, or per

@@ -121,7 +121,8 @@ def _interpolate(sub, target, found, k):
     (p, (_, values)), = found.items()
     v = sub[MAP_VARIABLES[target.quantity.name]].values.astype(float)
     for j in (k - 1, k + 1):
-        if 0 <= j < v.size and np.isfinite(v[j]) and np.isfinite(v[k]) and (v[j] - target.value) * (v[k] - target.value) < 0:
+        across = 0 <= j < v.size and (v[j] - target.value) * (v[k] - target.value) < 0  # False with a NaN
+        if across:
             f = (target.value - v[k]) / (v[j] - v[k])
             return {p: values[k] + f * (values[j] - values[k])}
     return None

@@ -358,6 +358,5 @@ def search(problem):
         else:
             trial = _solve_many(problem)
     except _Spent:
-        trial = None
-    outcome = problem.outcome(trial if trial is not None else None)
-    return outcome
+        trial = None  # the best run so far
+    return problem.outcome(trial)

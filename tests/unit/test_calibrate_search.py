@@ -39,8 +39,9 @@ class Water:
         if self.jump_at is not None and h > self.jump_at:
             crest *= 1.5
         speed = min(0.9 * c, math.sqrt(9.81 * (w.depth + 0.5 * crest)))
+        onset = start + (x_break - w.x_shoal) / c + 0.1
         return {"crest_height": round(crest, 3), "crest_speed": round(speed, 3),
-                "break_x": round(x_break + w.depth / 3, 2), "break_t": round(start + (x_break - w.x_shoal) / c + 0.1, 2),
+                "break_x": round(x_break + w.depth / 3, 2), "break_t": round(onset, 2),
                 "breaker": "plunging" if h > 0.3 else "spilling" if h > 0.15 else "none"}  # fmt: skip
 
     def __call__(self, targets):
@@ -155,8 +156,9 @@ def test_several_targets_of_one_wave_together():
 def test_a_target_past_a_parameter_bound_is_refused_with_that_bound():
     # the highest forcing the search allows is H = 0.36 m, 90 % of the 0.4 m under the lid (3 d would be 0.6 m);
     # the model's crest there is 0.134 m
-    with pytest.raises(OutOfReach, match=r"at the search's upper bound height = 0.36 m \(90 % of the room under the "
-                                         r"lid\) the run gives 0.134 m \(target 0.3 m\), and the target lies beyond it"):
+    with pytest.raises(OutOfReach, match=r"at the search's upper bound height = 0.36 m \(90 % of the room under "
+                                         r"the lid\) the run gives 0.134 m \(target 0.3 m\), and the target lies "
+                                         r"beyond it"):
         solve(["crest_height=0.3"])
 
 
@@ -178,3 +180,38 @@ def test_bad_target_on_the_command_line_exits_2_without_a_traceback(capsys):
     err = capsys.readouterr().err
     assert code == EXIT_BAD_INPUT
     assert "--target 'crest_height=0.1@y=3': a place is written @x=X" in err and "Traceback" not in err
+
+
+def response_map(folder, heights, peaks, backend="grid"):
+    """A response-map summary over wave.0.height, as gridwaves sweep writes one (the variables calibrate reads)."""
+    import numpy as np
+    import xarray as xr
+
+    shape = (len(heights), 1)
+    dims = ("wave.0.height", "backend")
+    ds = xr.Dataset({"status": (dims, np.full(shape, "completed", dtype=object)),
+                     "crest_height": (dims, np.reshape(peaks, shape)),
+                     "breaker_type": (dims, np.full(shape, "none", dtype=object))},
+                    coords={"wave.0.height": list(heights), "backend": [backend]})  # fmt: skip
+    folder.mkdir()
+    ds.to_netcdf(folder / "summary.nc")
+    return folder
+
+
+def test_a_response_map_gives_the_first_guess(tmp_path):
+    from gridwaves.calibrate.first_guess import first_guess
+
+    folder = response_map(tmp_path / "map", [0.1, 0.2, 0.3, 0.4], [0.03, 0.07, 0.11, 0.13])
+    targets = parse_targets(["crest_height=0.08", "crest_speed=1.5"], PLUNGING)
+    pairs, _ = assign(targets, PLUNGING, load_waves(PLUNGING))
+    lines = []
+    guessed = dict((t.quantity.name, p) for t, p in first_guess(folder, pairs, "grid", PLUNGING, lines.append))
+    # between the cells of 0.07 and 0.11 m, a quarter of the way: H = 0.225 m
+    assert guessed["crest_height"].start == pytest.approx(0.225)
+    assert guessed["crest_speed"].start == 2.0  # the map does not sweep c: the case's
+    assert lines == [f"first guess from {folder}: wave.0.height = 0.225 m, wave.0.celerity = 2 m/s"]
+    with pytest.raises(UserError, match="the map has no sph runs"):
+        first_guess(folder, pairs, "sph", PLUNGING, lines.append)
+    speed_only = assign(parse_targets(["crest_speed=1.5"], PLUNGING), PLUNGING, load_waves(PLUNGING))[0]
+    with pytest.raises(UserError, match=r"the map sweeps none of the parameters the targets move \(wave.0.celerity\)"):
+        first_guess(folder, speed_only, "grid", PLUNGING, lines.append)
