@@ -18,6 +18,9 @@ show counts as a crest of height and speed 0, or a break beyond the tank (``MISS
 - **A breaker type alone**: the parameter's range is scanned, nearest to the start
   first, a round per worker count, until a run breaks that way.
 
+A breaking target whose start run never overturns is refused: moving where the force is
+cut does not make a wave break.
+
 The runs themselves come from ``evaluate`` (``gridwaves.calibrate.runs``), so the search
 can be driven by a model of the water in tests.
 """
@@ -57,7 +60,7 @@ class OutOfReach(UserError):
 
 
 class NotReached(UserError):
-    """The search spent its runs without meeting every target."""
+    """The search ended without meeting every target (its runs spent)."""
 
 
 @dataclass
@@ -70,7 +73,10 @@ class Outcome:
 
 
 def residual(target, achieved):
-    """(achieved - target) / tolerance; see the module's docstring for what a run did not show."""
+    """(achieved - target) / tolerance; see the module's docstring for what a run did not show.
+    A breaker type: 0 when it is the one wanted, else ``MISSING``."""
+    if target.quantity.categorical:
+        return 0.0 if achieved == target.value else MISSING
     if achieved is None:
         if target.quantity.name in ("break_x", "break_t"):
             return MISSING
@@ -175,37 +181,38 @@ def _out_of_reach(target, p, bound, trial):
         f"and the target lies beyond it (run: {trial.source})")
 
 
+def _refuse_no_break(problem, trial):
+    """A breaking target whose start run never breaks has nothing to move: out of reach."""
+    for t, p in problem.pairs:
+        if t.quantity.name in ("break_x", "break_t") and trial.achieved.get(t) is None:
+            raise OutOfReach(f"--target {t.text!r}: out of reach at these settings: the run at the start "
+                             f"({_show(p, trial.values[p])}) never overturns, so there is no break to move; wave "
+                             f"{t.wave} breaks with a higher H or on a finer grid (docs/response.md; run: "
+                             f"{trial.source})")  # fmt: skip
+
+
 def _solve_one(problem):
     (t, p), k = problem.pairs[0], problem.parallel
     width = p.upper - p.lower
-
-    def r_at(x):
-        return residual(t, problem.run([(x,)])[0].achieved.get(t))
-
-    def state():
-        xs = [tr.values[p] for tr in problem.trials.values()]
-        return xs, [residual(t, tr.achieved.get(t)) for tr in problem.trials.values()]
-
-    problem.run([(x,) for x in _spread(p.start, p, k, 0.1 * width)])
+    _refuse_no_break(problem, problem.run([(x,) for x in _spread(p.start, p, k, 0.1 * width)])[0])
     for _ in range(MARCH_ROUNDS):
         best = problem.best()
         if problem.met(best):
             return best
-        xs, rs = state()
+        trials = list(problem.trials.values())
+        xs = [tr.values[p] for tr in trials]
+        rs = [residual(t, tr.achieved.get(t)) for tr in trials]
         found = _bracket(xs, rs)
         if found is not None:
-            return _refine(problem, t, p, *found, r_at)
+            return _refine(problem, t, p, *found)
         order = np.argsort(np.abs(rs))
         x1, r1 = xs[order[0]], rs[order[0]]
-        slope = None
-        if len(xs) > 1 and xs[order[1]] != x1 and rs[order[1]] != r1:
-            slope = (rs[order[1]] - r1) / (xs[order[1]] - x1)
-        model = _model_slope(t, p, x1, problem.trials[problem._key((x1,))])
-        if slope is None or model is not None and np.sign(slope) != np.sign(model):
-            slope = model  # a secant that points the wrong way is noise; the model knows the sign
-        if slope is None or slope == 0:
-            raise NotReached(f"--target {t.text!r}: the runs at {_show(p, x1)} show no change to follow "
-                             f"({t.show(best.achieved.get(t))}); try another start value in the case")  # fmt: skip
+        model = _model_slope(t, p, x1, trials[order[0]])
+        slope = model
+        if len(xs) > 1 and xs[order[1]] != x1:
+            secant = (rs[order[1]] - r1) / (xs[order[1]] - x1)
+            if np.sign(secant) == np.sign(model):  # a secant that points the wrong way (or flat) is noise
+                slope = secant
         step = -r1 / slope
         nxt = p.clip(x1 + step)
         if nxt != x1 + step and any(abs(x - nxt) <= 1e-9 * width for x in xs):
@@ -216,16 +223,18 @@ def _solve_one(problem):
 
 
 def _model_slope(t, p, x, trial):
-    """d(residual)/d(parameter) from the parameter's model (``Parameter.slope``)."""
-    achieved = trial.achieved.get(t)
+    """d(residual)/d(parameter) at ``x`` from the parameter's model (``Parameter.slope``);
+    never 0."""
     if p.slope is not None:
         return p.slope / t.tolerance
-    if achieved is None or x == 0 or float(achieved) == 0:
-        return 1.0 / t.tolerance * (t.value / x if x else 1.0)
+    achieved = trial.achieved.get(t)
+    if achieved is None or float(achieved) == 0 or x == 0:
+        # nothing to scale: as if the target lay at twice the parameter
+        return t.value / (x or 1.0) / t.tolerance
     return float(achieved) / x / t.tolerance
 
 
-def _refine(problem, t, p, lo, hi, r_at):
+def _refine(problem, t, p, lo, hi):
     """Narrow a bracket ((x, r), (x, r)) until a run meets the target."""
     from scipy.optimize import brentq
 
@@ -252,7 +261,7 @@ def _refine(problem, t, p, lo, hi, r_at):
             for trial in trials:
                 if problem.met(trial):
                     return trial
-            xs = [a, *points, b]
+            xs = [a, *(tr.values[p] for tr in trials), b]
             rs = [ra, *(residual(t, tr.achieved.get(t)) for tr in trials), rb]
             (a, ra), (b, rb) = _bracket(xs, rs)
             if b - a <= 1e-4 * (p.upper - p.lower):
@@ -315,7 +324,7 @@ def _solve_many(problem):
         return np.stack(columns, axis=1)
 
     x0 = np.array([p.start for p in params])
-    problem.run([tuple(x0)])  # first alone: its residuals point the first differences
+    _refuse_no_break(problem, problem.run([tuple(x0)])[0])  # alone: its residuals point the first differences
     try:
         result = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=hi - lo, method="trf",
                                max_nfev=problem.max_runs)  # fmt: skip
@@ -344,11 +353,14 @@ def _scan_breaker(problem):
 
 
 def search(problem):
-    """Run the search of ``problem`` (a ``Problem``) and return its ``Outcome``.
+    """Run the search of ``problem`` (a ``Problem``).
+
+    Returns:
+        ``Outcome``: the best run, and whether it meets every target (not when the runs,
+        ``max_runs``, were spent first, or the secant steps found no bracket).
 
     Raises:
         OutOfReach: a target is beyond a parameter bound, or the water jumps past it.
-        NotReached: the runs were spent (``max_runs``) first.
     """
     try:
         if len(problem.pairs) == 1 and problem.pairs[0][0].quantity.categorical:

@@ -215,3 +215,19 @@ def test_a_response_map_gives_the_first_guess(tmp_path):
     speed_only = assign(parse_targets(["crest_speed=1.5"], PLUNGING), PLUNGING, load_waves(PLUNGING))[0]
     with pytest.raises(UserError, match=r"the map sweeps none of the parameters the targets move \(wave.0.celerity\)"):
         first_guess(folder, speed_only, "grid", PLUNGING, lines.append)
+
+
+def test_a_search_that_spends_its_runs_gives_its_best_run_unmet():
+    outcome, pairs, _ = solve(["breaker=plunging"], max_runs=1)  # the case's H = 0.24 m spills in the model
+    (t, _), = pairs
+    assert not outcome.reached and len(outcome.trials) == 1 and outcome.best.achieved[t] == "spilling"
+
+
+def test_a_break_target_of_a_wave_that_never_breaks_is_refused():
+    class Calm(Water):
+        def response(self, values):
+            return super().response(values) | {"break_x": None, "break_t": None}
+
+    with pytest.raises(OutOfReach, match=r"the run at the start \(x_break = 2.5 m\) never overturns, so there is no "
+                                         r"break to move"):  # fmt: skip
+        solve(["break_x=3.0"], water=Calm(PLUNGING))
