@@ -12,7 +12,9 @@ cut short and written lighter than the case itself:
   a frame at least every ``FRAME_INTERVAL``, no gauges or probes.
 
 Each candidate is a ``gridwaves.sweep`` member in the runs folder (``members/``: its
-case, output, status record and log), run by the member machinery of the sweeps: in
+case, output, status record and log; ``trials.jsonl`` has a line per run the search
+used: its parameters, what it gave, its device and worker), run by the member machinery
+of the sweeps: in
 this process (``sweep.member.run_member``) where there is one worker, else as dask tasks
 (``sweep.runner.submit_member``), one process per member on its worker, pinned to its
 GPU. A candidate whose run is in the folder already is not run again, so a calibration
@@ -23,6 +25,7 @@ stopped midway resumes where it was. Its measures come from
 from __future__ import annotations
 
 import copy
+import json
 import math
 from pathlib import Path
 
@@ -40,6 +43,7 @@ from .search import Trial
 FRAME_INTERVAL = 0.02  # s: the most between frames of a short run (breaking is seen at frames only)
 PASSAGE_MARGIN = 1.25  # on the time a crest needs to reach a place at the speed below
 MARGIN_S = 0.3  # s past the moment a target needs
+TRIALS_NAME = "trials.jsonl"  # a line per run the searches used, in the runs folder
 BREAK_MARGIN_S = 1.0  # s past the forcing's breaking time: the overturn follows, and a plunge takes time to show
 
 
@@ -149,11 +153,21 @@ class Runs:
                 raise UserError(f"the short run with {_label(values)} {record['status']}: {record.get('reason')}; "
                                 f"its case is {f['case']}, its log {f['log']}")  # fmt: skip
             achieved = achieved_values(f["output"], self.targets)
+            self._log(values, achieved, record, f)
             self.count += 1
             self.echo(f"run {self.count}: {_label(values)}: "
                       + ", ".join(f"{t.label} {t.show(achieved[t])}" for t in self.targets))  # fmt: skip
             trials.append(Trial(dict(values), achieved, str(f["output"])))
         return trials
+
+    def _log(self, values, achieved, record, files):
+        """Append the run to ``trials.jsonl`` in the runs folder: what it set, what it gave, where it ran."""
+        entry = {"parameters": {p.key: float(v) for p, v in values.items()},
+                 "achieved": {t.text: achieved[t] for t in self.targets},
+                 **{k: record.get(k) for k in ("device", "cuda_visible_devices", "worker", "host")},
+                 "output": str(files["output"].relative_to(self.folder))}  # fmt: skip
+        with open(self.folder / TRIALS_NAME, "a") as log:
+            log.write(json.dumps(entry) + "\n")
 
     def _run(self, todo):
         if self.client is None:

@@ -49,6 +49,10 @@ def test_a_crest_height_at_a_place_is_reached_within_its_tolerance(tmp, capsys):
         assert seconds(ds)[-1] < 1.5  # the short run stopped soon after the crest passed, not at the case's 3 s
         achieved = measure_response(ds, 0, at_x=PLACE).crest_height
     assert abs(achieved - TARGET) <= TOLERANCE
+    trials = [json.loads(line) for line in (tmp / "runs" / "trials.jsonl").read_text().splitlines()]
+    found = [r for r in trials if r["parameters"] == {"wave.0.height": height}]
+    assert len(found) == 1 and found[0]["achieved"] == {f"crest_height={TARGET}+-{TOLERANCE}@x={PLACE}": achieved}
+    assert found[0]["device"].startswith("cpu")
     printed = capsys.readouterr().out  # the achieved value beside the target, and the height found
     assert re.search(rf"wave 0 crest_height@x=1.5\s+{TARGET} m \+- {TOLERANCE}\s+{achieved:.4g} m\s+reached\n", printed)
     assert f"wave.0.height = {height:.6g} m (start: 0.24" in printed
