@@ -5,9 +5,9 @@ cut short and written lighter than the case itself:
 
 - ``time.duration``: just past what the targets need (``needed_duration``): the crest's
   passage of a crest height's place, or the forcing's breaking time for a breaking
-  target, a crest speed (measured up to the onset) and a breaker type; the case's own
-  where a target needs the whole run (a peak crest height, a speed of a wave that never
-  breaks);
+  target and a breaker type; the case's own where a target needs the whole run (a peak
+  crest height; a crest speed, which is read up to the onset, unless a breaking target
+  of its wave is given too; a wave that is never cut);
 - ``output``: eta alone (it brings the surface crossings that breaking is read from),
   a frame at least every ``FRAME_INTERVAL``, no gauges or probes.
 
@@ -63,6 +63,11 @@ def needed_duration(case, targets):
             speed = min(abs(w.celerity), math.sqrt(w.gravity * w.depth))
             need = max(need, w.start_time + PASSAGE_MARGIN * abs(along - w.x_shoal) / speed + MARGIN_S)
             continue
+        if name == "crest_speed" and not any(u.wave == t.wave and u.quantity.name in ("break_x", "break_t")
+                                             for u in targets):  # fmt: skip
+            # the speed is read up to the water's breaking onset, or over the whole run where
+            # it never breaks: only a break that a target asks for ends it early
+            return case.spec.time.duration
         onset = w.breaking_time()
         if name == "break_t":
             onset = max(onset, t.value)

@@ -289,18 +289,22 @@ def _solve_many(problem):
     lo = np.array([p.lower for p in params])
     hi = np.array([p.upper for p in params])
     h = JACOBIAN_STEP * (hi - lo)
+    chosen = {}  # x -> its neighbours, chosen once: fun runs them, jac reads them
 
     def neighbours(x):
-        # each step towards its target, as the best run so far says: a forcing past what the
-        # water follows (a celerity above the free crest's speed) shows no change beyond it
-        toward = -np.sign(problem.residuals(problem.best())) if problem.trials else np.ones(len(x))
-        out = []
-        for i in range(len(x)):
-            y = np.array(x, dtype=float)
-            step = h[i] if toward[i] >= 0 else -h[i]
-            y[i] = y[i] + step if lo[i] <= y[i] + step <= hi[i] else y[i] - step
-            out.append(y)
-        return out
+        key = tuple(x)
+        if key not in chosen:
+            # each step towards its target, as the best run so far says: a forcing past what
+            # the water follows (a celerity above the free crest's speed) shows no change beyond it
+            toward = -np.sign(problem.residuals(problem.best()))
+            out = []
+            for i in range(len(x)):
+                y = np.array(x, dtype=float)
+                step = h[i] if toward[i] >= 0 else -h[i]
+                y[i] = y[i] + step if lo[i] <= y[i] + step <= hi[i] else y[i] - step
+                out.append(y)
+            chosen[key] = out
+        return chosen[key]
 
     def fun(x):
         trial = problem.run([tuple(x), *map(tuple, neighbours(x))])[0]

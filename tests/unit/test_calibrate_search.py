@@ -231,3 +231,17 @@ def test_a_break_target_of_a_wave_that_never_breaks_is_refused():
     with pytest.raises(OutOfReach, match=r"the run at the start \(x_break = 2.5 m\) never overturns, so there is no "
                                          r"break to move"):  # fmt: skip
         solve(["break_x=3.0"], water=Calm(PLUNGING))
+
+
+@pytest.mark.parametrize("texts, duration", [
+    (["crest_height=0.07@x=1.5"], 1.0 / math.sqrt(9.81 * 0.2) * 1.25 + 0.3),  # 1 m past x_shoal at sqrt(g d)
+    (["break_x=3.0"], 1.0 + 1.0),  # the force is cut at x_break = 2.5 m at t = 1 s; a second more to overturn
+    (["break_t=2.5"], 3.0),  # a break asked for at 2.5 s needs the case's 3 s
+    (["crest_speed=1.5", "break_x=3.0"], 2.0),  # a speed read up to the break that a target asks for
+    (["crest_speed=1.5"], 3.0),  # else over the whole run
+    (["crest_height=0.07"], 3.0),  # a peak over the whole run
+])  # fmt: skip
+def test_short_runs_last_as_long_as_their_targets_need(texts, duration):
+    from gridwaves.calibrate.runs import needed_duration
+
+    assert needed_duration(PLUNGING, parse_targets(texts, PLUNGING)) == pytest.approx(duration)
