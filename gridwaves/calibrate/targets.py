@@ -173,7 +173,8 @@ def parse_target(text, case, default_wave=0, frame_interval=None):
     quantity = QUANTITIES.get(name)
     if quantity is None:
         raise _bad(text, f"unknown quantity {name!r}; the quantities are {', '.join(QUANTITIES)}")
-    wave = _wave_index(text, form["wave"] if form["wave"] is not None else str(default_wave), case)
+    given = form["wave"].strip().strip("\"'") if form["wave"] is not None else str(default_wave)  # a name may be quoted
+    wave = _wave_index(text, given, case)
     value_text, _, tol_text = form["value"].partition("+-")
     at_x = None
     if form["at"] is not None:

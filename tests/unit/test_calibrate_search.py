@@ -245,3 +245,23 @@ def test_short_runs_last_as_long_as_their_targets_need(texts, duration):
     from gridwaves.calibrate.runs import needed_duration
 
     assert needed_duration(PLUNGING, parse_targets(texts, PLUNGING)) == pytest.approx(duration)
+
+
+def test_targets_of_two_waves_move_each_wave_its_own_parameter():
+    # the overtaking case: each hump follows its forcing at 0.9 c, slowed by a tenth of the
+    # other's speed where both are held (the water they share)
+    targets = parse_targets(['"slow high":crest_speed=0.5', "1:crest_speed=0.8"], OVERTAKING)
+    pairs, _ = assign(targets, OVERTAKING, load_waves(OVERTAKING))
+    assert [p.key for _, p in pairs] == ["wave.0.celerity", "wave.1.celerity"]
+
+    def evaluate(points):
+        out = []
+        for values in points:
+            c0, c1 = (values[p] for _, p in pairs)
+            speeds = (round(0.9 * c0 - 0.1 * c1, 3), round(0.9 * c1 - 0.1 * c0, 3))
+            out.append(Trial(dict(values), dict(zip(targets, speeds)), "model"))
+        return out
+
+    outcome = search(Problem(pairs, [], evaluate, parallel=3, max_runs=30))
+    assert outcome.reached
+    assert [outcome.best.achieved[t] for t in targets] == [pytest.approx(0.5, abs=0.015), pytest.approx(0.8, abs=0.024)]
