@@ -145,9 +145,9 @@ def main_calibrate(args, echo=print):
     for line in [*_table(targets, outcome.best), *_parameter_lines(problem, outcome.best)]:
         echo(line)
     if not outcome.reached:
-        raise NotReached(f"the search spent its {len(outcome.trials)} runs (--max-runs {args.max_runs}) before "
-                         f"every target was met; the best run is {outcome.best.source}; raise --max-runs or widen "
-                         "a tolerance (+-TOL)")  # fmt: skip
+        raise NotReached(f"the search ended after {len(outcome.trials)} runs (--max-runs {args.max_runs}) without "
+                         f"meeting every target; the best run is {outcome.best.source}; raise --max-runs, widen a "
+                         "tolerance (+-TOL) or start elsewhere (--set, --from)")  # fmt: skip
     unmet = [t for t in checks if not t.reached(outcome.best.achieved.get(t))]
     out.write_text(calibrated_toml(case, targets, outcome.best, args.overrides))
     echo(f"wrote {out}")
