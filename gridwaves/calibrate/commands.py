@@ -18,13 +18,13 @@ LOCAL_DEVICES = (None, "cpu", "cuda")
 
 
 @contextlib.contextmanager
-def _workers(args, echo):
-    """(dask client or None, points to run at once, the members' device, worker -> its GPU
-    for pinned local workers or None) for the options given.
+def _workers(args, echo, check_gpus):
+    """(dask client or None, points to run at once, the members' device) for the options given.
 
     One worker and no ``--gpus`` or ``--scheduler``: the runs go in this process. Else a
     local cluster as ``gridwaves sweep`` starts one (a worker per GPU, pinned to it, or per
-    CPU core), or the cluster at ``--scheduler``.
+    CPU core), or the cluster at ``--scheduler``. ``check_gpus(pins)`` sees the local
+    workers' GPUs (worker name -> ``Gpu``) before the cluster starts.
     """
     from ..sweep.gpus import probe_gpus, select_gpus
     from ..sweep.runner import local_cluster, place_workers, remote_cluster, worker_cache_dir
@@ -37,10 +37,10 @@ def _workers(args, echo):
     if args.scheduler is not None:
         with remote_cluster(args.scheduler) as (client, what):
             echo(f"running on {what}")
-            yield client, len(client.scheduler_info()["workers"]), args.device, None
+            yield client, len(client.scheduler_info()["workers"]), args.device
         return
     if args.workers == 1 and args.gpus is None:
-        yield None, 1, args.device, None
+        yield None, 1, args.device
         return
     if args.device not in LOCAL_DEVICES:
         raise UserError(f"--device {args.device}: a local cluster pins each worker to a GPU of its own; give --device "
@@ -56,21 +56,21 @@ def _workers(args, echo):
         if args.device == "cuda" and not found:
             raise UserError("--device cuda: Warp finds no CUDA device here; use --device cpu")
     pins, device, what = place_workers(found, args.workers)
+    check_gpus({name: gpu for name, gpu in pins.items() if gpu is not None})
     if len(pins) == 1 and args.gpus is None:
-        yield None, 1, device, None
+        yield None, 1, device
         return
     with local_cluster(pins) as client:
         echo(f"running on a local cluster of {what}")
-        yield client, len(pins), device, {name: gpu for name, gpu in pins.items() if gpu is not None}
+        yield client, len(pins), device
 
 
-def _refuse_too_big(runs, problem, pinned):
+def _refuse_too_big(runs, pairs, pins):
     """Refuse, before any run, a case too big for a worker's GPU (the candidates share its size)."""
     from ..sweep.gpus import refusal
 
-    if pinned:
-        member = runs.candidate({p: p.start for p in problem.parameters})
-        why = refusal(member, pinned)
+    if pins:
+        why = refusal(runs.candidate({p: p.start for _, p in pairs}), pins)
         if why is not None:
             raise UserError(f"the short runs of {runs.case.path}: {why}")
 
@@ -134,10 +134,10 @@ def main_calibrate(args, echo=print):
     folder = Path(args.runs) if args.runs else out.with_name(f"{out.stem}_runs")
     if args.source is not None:
         pairs = first_guess(args.source, pairs, args.backend, case, echo)
-    with _workers(args, echo) as (client, parallel, device, pinned):
-        runs = Runs(case, targets, args.backend, folder.resolve(), device=device, client=client, echo=echo)
+    runs = Runs(case, targets, args.backend, folder.resolve(), echo=echo)
+    with _workers(args, echo, lambda pins: _refuse_too_big(runs, pairs, pins)) as (client, parallel, device):
+        runs.client, runs.device = client, device
         problem = Problem(pairs, checks, runs, parallel=parallel, max_runs=args.max_runs)
-        _refuse_too_big(runs, problem, pinned)
         echo(f"calibrating {case.name} ({args.backend}): {', '.join(t.text for t in targets)}; moving "
              f"{', '.join(p.key for p in problem.parameters)}; runs in {folder}")  # fmt: skip
         outcome = search(problem)

@@ -108,7 +108,8 @@ class Runs:
         backend: ``grid`` or ``sph``.
         folder: the runs folder (created).
         device: the members' device (None: the first GPU, else the CPU).
-        client: a ``distributed.Client`` to run the members on, or None for this process.
+        client: a ``distributed.Client`` to run the members on, or None for this process
+            (both may be set after construction, once the workers are known).
         timeout: wall-clock limit of one run on dask (s), or None.
         echo: where a line per run goes.
     """
@@ -123,10 +124,6 @@ class Runs:
         self.timeout = timeout
         self.echo = echo or LOG.info
         self.count = 0
-        try:
-            (folder / MEMBERS_DIR).mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise UserError(f"--runs {folder}: cannot create the runs folder: {exc.strerror or exc}") from None
 
     def candidate(self, values):
         """The ``Member`` that runs the case with ``values`` (Parameter -> value), cut short."""
@@ -143,6 +140,10 @@ class Runs:
         return Member(member_id(spec, self.backend), (), parameters, self.backend, Case(spec, self.case.path, raw))
 
     def __call__(self, points):
+        try:
+            (self.folder / MEMBERS_DIR).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--runs {self.folder}: cannot create the runs folder: {exc.strerror or exc}") from None
         members = [self.candidate(values) for values in points]
         files = [member_paths(self.folder, m) for m in members]
         todo = []

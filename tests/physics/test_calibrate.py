@@ -86,3 +86,13 @@ def test_each_candidate_of_a_round_runs_on_a_worker_pinned_to_its_gpu(tmp, monke
     assert len(records) == 2  # the round's two candidates, one per worker
     assert {r["worker"]: r["cuda_visible_devices"] for r in records} == {"gpuGPU-fake-a": "GPU-fake-a",
                                                                         "gpuGPU-fake-b": "GPU-fake-b"}
+
+
+def test_a_case_too_big_for_a_workers_gpu_is_refused_before_any_run(tmp, monkeypatch, capsys):
+    monkeypatch.setattr("gridwaves.sweep.gpus.probe_gpus", lambda cache: FAKE)  # 4 MiB free each
+    code = main(["calibrate", str(CASES / "plunging_2d.toml"), "--gpus", "all", "--target", "breaker=plunging",
+                 "--runs", str(tmp / "big")])  # fmt: skip
+    assert code == EXIT_BAD_INPUT
+    message = capsys.readouterr().err
+    assert re.search(r"needs about [\d.]+ MiB on GPU GPU-fake-\w \(Fake \w\), which has 4.0 MiB free", message), message
+    assert not (tmp / "big").exists()  # refused before a cluster or a run
