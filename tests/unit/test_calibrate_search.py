@@ -182,17 +182,17 @@ def test_bad_target_on_the_command_line_exits_2_without_a_traceback(capsys):
     assert "--target 'crest_height=0.1@y=3': a place is written @x=X" in err and "Traceback" not in err
 
 
-def response_map(folder, heights, peaks, backend="grid"):
-    """A response-map summary over wave.0.height, as gridwaves sweep writes one (the variables calibrate reads)."""
+def response_map(folder, values, measured, key="wave.0.height", variable="crest_height", backend="grid"):
+    """A response-map summary over one case key, as gridwaves sweep writes one (the variables calibrate reads)."""
     import numpy as np
     import xarray as xr
 
-    shape = (len(heights), 1)
-    dims = ("wave.0.height", "backend")
+    shape = (len(values), 1)
+    dims = (key, "backend")
     ds = xr.Dataset({"status": (dims, np.full(shape, "completed", dtype=object)),
-                     "crest_height": (dims, np.reshape(peaks, shape)),
+                     variable: (dims, np.reshape(measured, shape)),
                      "breaker_type": (dims, np.full(shape, "none", dtype=object))},
-                    coords={"wave.0.height": list(heights), "backend": [backend]})  # fmt: skip
+                    coords={key: list(values), "backend": [backend]})  # fmt: skip
     folder.mkdir()
     ds.to_netcdf(folder / "summary.nc")
     return folder
@@ -265,3 +265,13 @@ def test_targets_of_two_waves_move_each_wave_its_own_parameter():
     outcome = search(Problem(pairs, [], evaluate, parallel=3, max_runs=30))
     assert outcome.reached
     assert [outcome.best.achieved[t] for t in targets] == [pytest.approx(0.5, abs=0.015), pytest.approx(0.8, abs=0.024)]
+
+
+def test_a_map_over_omega_guesses_the_celerity(tmp_path):
+    from gridwaves.calibrate.first_guess import first_guess
+
+    folder = response_map(tmp_path / "map", [0.001, 0.0015, 0.002], [1.0, 1.3, 1.45], "wave.0.omega", "crest_speed")
+    pairs, _ = assign(parse_targets(["crest_speed=1.15"], PLUNGING), PLUNGING, load_waves(PLUNGING))
+    (_, p), = first_guess(folder, pairs, "grid", PLUNGING, lambda line: None)
+    # omega per omega_dt = 0.001 s: halfway between 1 and 1.5 m/s
+    assert (p.key, p.start) == ("wave.0.celerity", pytest.approx(1.25))
