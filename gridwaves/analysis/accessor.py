@@ -8,6 +8,7 @@
     ds.gridwaves.crest_path("plunger").plot(x="t")
     ds.gridwaves.celerity().item()           # m/s
     ds.gridwaves.breaking_onset()            # BreakingOnset(time=..., x=..., y=..., columns=...)
+    ds.gridwaves.response().breaker_type     # "plunging", "spilling", "surging" or "none"
     ds.gridwaves.spectrum("gauge0").Hs.item()  # m, from the Welch spectrum at a gauge
 """
 
@@ -18,7 +19,7 @@ from functools import cached_property
 import xarray as xr
 
 from ..waves import load_waves
-from . import crest, dataset, events, spectra
+from . import crest, dataset, events, response, spectra
 
 
 @xr.register_dataset_accessor("gridwaves")
@@ -60,6 +61,10 @@ class GridwavesAccessor:
         """See ``gridwaves.analysis.breaking_onset``."""
         return events.breaking_onset(self._ds, **kwargs)
 
+    def response(self, wave=0, at_x=None):
+        """See ``gridwaves.analysis.measure_response``."""
+        return response.measure_response(self._ds, wave, at_x)
+
     def dam_break_front(self, **kwargs):
         """See ``gridwaves.analysis.dam_break_front``."""
         return events.dam_break_front(self._ds, **kwargs)
@@ -71,6 +76,10 @@ class GridwavesAccessor:
     def particles(self, frame):
         """The particles of one frame; see ``gridwaves.analysis.particle_frame``."""
         return dataset.particle_frame(self._ds, frame)
+
+    def series(self):
+        """The gauges and probes, sampled every step; see ``gridwaves.analysis.series_of``."""
+        return dataset.series_of(self._ds)
 
     def spectrum(self, gauge=0, **kwargs):
         """Welch spectrum of eta at a gauge with Hs, Tp, Tm01, Tm02; see ``gridwaves.analysis.spectrum``."""

@@ -133,11 +133,32 @@ def sample_points(
     grid: CellGrid,
     fluid_volume: float,
     kern: SphKernel,
-    colour: wp.array(dtype=float),
+    indicator: wp.array(dtype=float),
 ):
+    """0.5 - colour at the points: the free-surface indicator, negative in water."""
     i = wp.tid()
     c, u, q = sample_at(points[i], x, v, particle_pressure, grid, fluid_volume, kern)
-    colour[i] = c
+    indicator[i] = 0.5 - c
+
+
+@wp.kernel
+def water_components(colour: wp.array3d(dtype=float), velocity: wp.array3d(dtype=wp.vec3),
+                     pressure: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), u: wp.array3d(dtype=float),
+                     v: wp.array3d(dtype=float), w: wp.array3d(dtype=float), p: wp.array3d(dtype=float)):  # fmt: skip
+    """``GridSampler.fields``' masks on the device: velocity NaN in air and solids, pressure 0 in air and NaN in solids."""
+    i, j, k = wp.tid()
+    c = velocity[i, j, k]
+    q = pressure[i, j, k]
+    if colour[i, j, k] < 0.5:
+        c = wp.vec3(wp.nan, wp.nan, wp.nan)
+        q = 0.0
+    if solid[i, j, k] != wp.int8(0):
+        c = wp.vec3(wp.nan, wp.nan, wp.nan)
+        q = wp.nan
+    u[i, j, k] = c[0]
+    v[i, j, k] = c[1]
+    w[i, j, k] = c[2]
+    p[i, j, k] = q
 
 
 class GridSampler:
@@ -160,17 +181,13 @@ class GridSampler:
         self.colour = wp.zeros(self.shape, dtype=float, device=device)
         self.velocity = wp.zeros(self.shape, dtype=wp.vec3, device=device)
         self.pressure = wp.zeros(self.shape, dtype=float, device=device)
+        self._masked = None  # device_fields' (u, v, w, p), allocated on first use
+        self._columns = None  # column_indicator's (points as bytes, points, indicator) of the last call
 
     def fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
         """(colour, velocity (nx, ny, nz, 3), pressure) at the cell centres as NumPy arrays,
         with air and solids masked as the module docstring says."""
-        wp.launch(
-            sample_cells,
-            dim=self.shape,
-            inputs=[x, v, particle_pressure, grid, float(fluid_volume), kern, float(self.cell_size), self.plane,
-                    self.colour, self.velocity, self.pressure],  # fmt: skip
-            device=self.device,
-        )
+        self._sample(x, v, particle_pressure, grid, fluid_volume, kern)
         colour = self.colour.numpy()
         velocity = self.velocity.numpy()
         pressure = self.pressure.numpy()
@@ -180,15 +197,39 @@ class GridSampler:
         pressure[self.solid] = np.nan
         return colour, velocity, pressure
 
-    def column_colour(self, xy, x, v, particle_pressure, grid, fluid_volume, kern):
-        """Colour along the vertical lines through the points xy (n, 2): (n, nz)."""
+    def device_fields(self, x, v, particle_pressure, grid, fluid_volume, kern):
+        """(u, v, w, pressure) at the cell centres, masked as ``fields``, as Warp arrays on the
+        device (reused by the next call)."""
+        if self._masked is None:
+            self._masked = [wp.zeros(self.shape, dtype=float, device=self.device) for _ in range(4)]
+            self._solid = wp.array(self.solid.astype(np.int8), dtype=wp.int8, device=self.device)
+        self._sample(x, v, particle_pressure, grid, fluid_volume, kern)
+        wp.launch(water_components, dim=self.shape,
+                  inputs=[self.colour, self.velocity, self.pressure, self._solid, *self._masked], device=self.device)  # fmt: skip
+        return tuple(self._masked)
+
+    def _sample(self, x, v, particle_pressure, grid, fluid_volume, kern):
+        wp.launch(
+            sample_cells,
+            dim=self.shape,
+            inputs=[x, v, particle_pressure, grid, float(fluid_volume), kern, float(self.cell_size), self.plane,
+                    self.colour, self.velocity, self.pressure],  # fmt: skip
+            device=self.device,
+        )
+
+    def column_indicator(self, xy, x, v, particle_pressure, grid, fluid_volume, kern, on_device=False):
+        """0.5 - colour along the vertical lines through the points xy (n, 2): (n, nz), NumPy
+        or (with ``on_device``) a Warp array on the device, reused by the next call."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        z = (np.arange(self.nz) + 0.5) * self.cell_size
-        y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
-        pts = np.stack(np.broadcast_arrays(xy[:, :1], y[:, None], z[None, :]), axis=-1).reshape(-1, 3)
-        points = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=self.device)
-        colour = wp.zeros(len(pts), dtype=float, device=self.device)
-        wp.launch(sample_points, dim=len(pts),
-                  inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, colour],
+        if self._columns is None or self._columns[0] != xy.tobytes():  # the gauges: the same points every step
+            z = (np.arange(self.nz) + 0.5) * self.cell_size
+            y = xy[:, 1] if self.plane[1] else np.zeros(len(xy))
+            pts = np.stack(np.broadcast_arrays(xy[:, :1], y[:, None], z[None, :]), axis=-1).reshape(-1, 3)
+            points = wp.array(pts.astype(np.float32), dtype=wp.vec3, device=self.device)
+            self._columns = (xy.tobytes(), points, wp.zeros(len(pts), dtype=float, device=self.device))
+        _, points, indicator = self._columns
+        wp.launch(sample_points, dim=len(points),
+                  inputs=[points, x, v, particle_pressure, grid, float(fluid_volume), kern, indicator],
                   device=self.device)  # fmt: skip
-        return colour.numpy().reshape(len(xy), self.nz)
+        indicator = indicator.reshape((len(xy), self.nz))
+        return indicator if on_device else indicator.numpy().copy()
