@@ -34,7 +34,7 @@ from . import amg
 from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
+from .density import NO_FLOOR, DensityCorrection, displace_particles, limit_shift
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
@@ -42,9 +42,10 @@ from .loads import BodyLoads
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
-from .particles import ParticleSet, seed_particles
+from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_pressure, water_velocity
+from .tiles import ActiveTiles
 from .transfer import grid_to_particles, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
@@ -101,7 +102,10 @@ class FlipSolver:
 
         with wp.ScopedDevice(device):
             self.nodes, self.weights = upload_solids(case, g, device)
-            x, v, z0 = seed_particles(case, g, case.particles_per_cell)
+            seeded = deep = None
+            if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
+                seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
+            x, v, z0 = seed_particles(case, g, case.particles_per_cell, seeded)
             self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
             ppc = case.particles_per_cell
             self.particle_volume = g.dx**self.dim / ppc
@@ -115,10 +119,11 @@ class FlipSolver:
             self.valid = [zeros(s, wp.int8) for s in face_shapes]
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
-            self.levelset = LevelSet(g, gs.band_cells + 2, device)
+            self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
-            self.density, self.q_density = zeros(self.shape), zeros(self.shape)
+            self.density_correction = DensityCorrection(g, ppc, device, band=self.narrow_band)
             self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
             self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
@@ -143,22 +148,23 @@ class FlipSolver:
             self._mean_pressure = None
             self.body_loads = None
             self._columns = None
-            # the state at t = 0: faces and level set from the seeded particles
+            # the state at t = 0: faces and level set from the seeded particles (and in
+            # narrow-band mode the deep water, from the case)
             self.band = None
-            self.flip_particles.sort_by_cell()
-            self._particles_to_faces()
-            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes)
             if self.narrow_band:
                 self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
-                self._advected = [zeros(s) for s in face_shapes]
-                # the deep water keeps the initial velocity that all particles gave the faces
+                self.band.start(case, deep)
+            self.flip_particles.sort_by_cell()
+            self._particles_to_faces()
+            merge = self._merge_deep_level_set if self.band is not None else None
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
+            if self.band is not None:
                 wp.copy(self.band.phi, self.levelset.phi)
-                for c in self._components():
-                    wp.copy(self._advected[c], self.vel[c])
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
                 self.flip_particles.fit()
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
+                self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -188,7 +194,7 @@ class FlipSolver:
                           self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
             if self.band is not None:
                 self._launch(fill_faces_without_particles, self.vel[c].shape,
-                             [self.grid, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
+                             [self.grid, c, self.band.phi, self.mass[c], self.band.faces[c], self.band.displacement,
                               self.vel[c], self.rest[c]])  # fmt: skip
 
     def _advance_deep_water(self):
@@ -199,7 +205,7 @@ class FlipSolver:
         band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, self.step_index)
         self.flip_particles.sort_by_cell()
         for c in self._components():
-            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], self._advected[c]])
+            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], band.faces[c]])
         band.advect_level_set(dt, self.vel, self.levelset.phi)
         band.advect_displacement(dt, self.vel)
         band.finish_displacement(dt, self.vel, self.flip_particles)
@@ -234,11 +240,13 @@ class FlipSolver:
         x.assign(q)
         return its, rel
 
-    def _subtract_gradient(self, q, faces, valid):
-        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces."""
+    def _subtract_gradient(self, q, faces, valid, active=None):
+        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces;
+        ``active``: the unknowns of q (default: the pressure's)."""
+        active = self.active if active is None else active
         for c in self._components():
             self._launch(subtract_gradient, faces[c].shape,
-                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], q, faces[c], valid[c]])
+                         [self.grid, c, self.levelset.phi, active, self.weights[c], q, faces[c], valid[c]])
 
     def _solve_pressure(self):
         self.last_iterations, self.last_residual = self._solve(self.q)
@@ -248,8 +256,8 @@ class FlipSolver:
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
         u, v, w = self.vel
         for c in self._components():
             wp.copy(self._scratch[c], self.vel[c])
@@ -277,20 +285,30 @@ class FlipSolver:
                       pt.x, pt.v, self.flags, self.offender])  # fmt: skip
 
     def _correct_density(self):
-        """Spread packed particles apart (see density.py): a second solve with this step's matrix."""
+        """Spread packed particles apart (see density.py): a second solve with this step's
+        matrix, in narrow-band mode closed at the band's floor and keeping the volume."""
         pt = self.flip_particles
         if pt.count == 0:
             return
-        self.density.zero_()
-        self._launch(splat_density, pt.count, [self.grid, self.per_cell, pt.x, self.density])
-        deepest = self.band.deep - 2.0 * self.dx if self.band is not None else 1.0e30
-        self._launch(compression_rhs, self.shape,
-                     [self.grid, RELAXATION, deepest, self.active, self.levelset.phi, *self.weights, self.density,
-                      self.rhs])  # fmt: skip
-        self._solve(self.q_density)
+        dc = self.density_correction
+        dc.splat(pt)
+        phi, unknowns, anchor, deepest = self.levelset.phi, self.active, dc.no_anchor, NO_FLOOR
+        if self.band is not None:
+            band = self.band
+            unknowns = dc.close_at_floor(phi, band.deep, self.active)
+            self._launch(build_system, self.shape, [self.grid, phi, unknowns, *self.weights, self.diag, self.cx,
+                                                    self.cy, self.cz])  # fmt: skip
+            if self.mg is not None:
+                self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
+            # the band's particle count is not the water's volume (the band gains and loses
+            # particles), so the correction keeps the volume itself
+            deepest, anchor = 0.5 * band.deep, band.anchor
+            band.measure_volume(phi, self.nodes, unknowns, deepest, self.rhs)
+        dc.right_hand_side(phi, unknowns, self.weights, deepest, anchor, self.rhs)
+        self._solve(dc.q)
         for c in self._components():
             self._scratch[c].zero_()
-        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch)
+        self._subtract_gradient(dc.q, self._scratch, self._valid_scratch, unknowns)
         for c in self._components():
             self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
@@ -308,12 +326,16 @@ class FlipSolver:
         # so u_old is the particle velocity extrapolated as u_new will be
         for c in self._components():
             self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
             wp.copy(self.vel_old[c], self.vel[c])
 
     def _before_pressure(self):
         """Transfers, forces, level set and the pressure system: fixed work on fixed arrays."""
+        with self._phase("level_set"):
+            # from the last step's level set, which a checkpoint carries: a resumed run
+            # flags the same tiles
+            self.levelset.flag_tiles()
         with self._phase("transfer"):
             self._particles_to_faces()
         with self._phase("extrapolate"):

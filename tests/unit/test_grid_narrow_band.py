@@ -47,9 +47,10 @@ def test_water_below_a_thinned_band_floor_stays_water(cpu):
 
 
 def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
-    # New particles add water wherever they go: an emptied band cell holds water the grid
-    # carries and gets its share, a cell the flow merely thinned keeps what it has (the
-    # density correction evens it out without adding any)
+    # New particles add water wherever they go: an emptied cell of the band's lower half
+    # holds water the grid carries and gets its share; a cell the flow merely thinned keeps
+    # what it has, and so does an emptied cell of the upper half (the density correction
+    # evens them out without adding any)
     solver = band_pool(cpu)
     dx, level, band = solver.dx, 0.35, solver.band
     x = solver.state()["particle_x"]
@@ -66,7 +67,54 @@ def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
     band.resample(solver.flip_particles, solver.levelset.phi, solver.nodes, solver.vel, 1)
     after = solver.flip_particles.count
     zc = (np.arange(solver.grid.nz) + 0.5) * dx
-    water_band_cells = int(((zc < level - 0.5 * dx) & (zc >= level - band.deep)).sum())
+    water_band_cells = int(((zc < level - 0.5 * band.deep) & (zc >= level - band.deep)).sum())
     assert after - before == 8 * water_band_cells, (after - before, water_band_cells)
     new = np.floor(solver.flip_particles.x.numpy()[before:after] / dx).astype(int)
     assert (new[:, 0] == 5).all() and (new[:, 1] == 5).all()
+
+
+def test_memory_estimate_counts_the_band_not_the_depth():
+    # with the band, twice the depth of water adds no particles (the cells are the box's);
+    # with full particles it adds one particle set per cell of the added water
+    from gridwaves.grid import BYTES_PER_PARTICLE, estimate_memory
+
+    def estimate(level, band):
+        return estimate_memory(case_with("bench_3d.toml", "domain.cell_size=0.03125", f"water.level={level}",
+                                         f'grid.narrow_band="{band}"'))  # fmt: skip
+
+    added_cells = 32 * 32 * round(0.35 / 0.03125)
+    assert estimate(0.7, "on") == estimate(0.35, "on")
+    assert estimate(0.7, "off") - estimate(0.35, "off") >= 0.9 * added_cells * 8 * BYTES_PER_PARTICLE
+    assert estimate(0.35, "on") < estimate(0.35, "off")
+
+
+def largest_drift(solver, until, every=0.1):
+    """The largest relative drift of the water volume from the start, read every ``every`` s."""
+    from tests.conftest import advance
+
+    v0 = solver.diagnostics()["water_volume"]
+    worst = 0.0
+    for t in np.arange(every, until + 1e-9, every):
+        advance(solver, t)
+        worst = max(worst, abs(solver.diagnostics()["water_volume"] / v0 - 1.0))
+    return worst
+
+
+def test_the_band_keeps_the_volume_of_a_plunging_breaker_in_2d(cpu):
+    # the shipped plunging breaker at 2 cm cells, 10 per depth, a band of 4, through its
+    # breaking (full particles drift by 0.33 %, main's band gained 2.9 %)
+    from gridwaves.grid.solver import FlipSolver
+
+    solver = FlipSolver(case_with("plunging_2d.toml", "domain.cell_size=0.02", 'grid.narrow_band="on"'), cpu)
+    drift = largest_drift(solver, 3.0)
+    assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
+
+
+def test_the_band_keeps_the_volume_of_the_oblique_wave_in_3d(cpu):
+    # the benchmark tank at 32 cells per side (11 per depth, a band of 4): the oblique wave
+    # runs into the walls and back (full particles drift by 0.30 %, main's band by 0.39 %)
+    from gridwaves.grid.solver import FlipSolver
+
+    solver = FlipSolver(case_with("bench_3d.toml", "domain.cell_size=0.03125", 'grid.narrow_band="on"'), cpu)
+    drift = largest_drift(solver, 1.0)
+    assert drift < 0.002, f"volume drift {100 * drift:.2f} %"
