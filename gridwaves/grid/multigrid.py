@@ -11,8 +11,18 @@ forward (red, black) on the way down and backward (black, red) on the way up, so
 V-cycle is a symmetric positive-definite preconditioner as CG needs. The coarsest
 level gets many symmetric sweeps.
 
-The CG keeps its vectors on the device and reads back one float per iteration for the
-convergence test (||r|| <= tol ||b||); alpha and beta are computed on the device.
+Launches, not bytes, bound a V-cycle's small levels, so:
+
+- the levels of at most BOTTOM_CELLS cells (the coarsest included) run as one kernel of
+  one thread block, which synchronises between its passes (on the CPU, one thread: a
+  red-black sweep's cells do not depend on each other, so the result is the same);
+- the first sweep of a level starts from zero (no separate clear), and the residual is
+  restricted as it is computed;
+- CG keeps all its scalars on the device; alpha, beta and the convergence test
+  (||r|| <= tol ||b||) are computed there, and the iterations run in a device-side loop
+  (``wp.capture_while``: a conditional node of one CUDA graph for the whole solve), so a
+  solve reads the host once, at its end. Without conditional graph nodes (CUDA < 12.4)
+  the same loop reads its flag from the host each iteration.
 Reference: McAdams, Sifakis and Teran 2010, "A parallel multigrid Poisson solver for
 fluids simulation on large grids" (the structure; the coarse operator here differs).
 """
@@ -34,6 +44,18 @@ PRE_SMOOTH = 2
 COARSEST_SWEEPS = 10
 COARSEST_CELLS = 512
 GALERKIN_SCALE = 0.5
+# the CG's device scalars: r.z, p.Ap, the next r.z, ||r||^2, ||b||^2, iterations, ||r|| / ||b||
+S_RZ = wp.constant(0)
+S_PAP = wp.constant(1)
+S_RZ_NEW = wp.constant(2)
+S_RR = wp.constant(3)
+S_BB = wp.constant(4)
+S_ITERATIONS = wp.constant(5)
+S_REL = wp.constant(6)
+# Levels of at most this many cells run in the one-block bottom kernel, with this many
+# threads on a GPU (the module's default block size, so no second build of the module).
+BOTTOM_CELLS = 4096
+BOTTOM_THREADS = 256
 
 
 @wp.func
@@ -146,18 +168,46 @@ def coarsen_stencil(
     ccz[I, J, K] = scale * sz
 
 
+@wp.func
+def residual_at(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float), cy: wp.array3d(dtype=float),
+                cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
+                i: int, j: int, k: int):  # fmt: skip
+    """(b - A x) at cell (i, j, k); 0 outside the grid and where the cell is not an unknown."""
+    if i >= g.nx or j >= g.ny or k >= g.nz:
+        return 0.0
+    d = diag[i, j, k]
+    if d == 0.0:
+        return 0.0
+    return b[i, j, k] - d * x[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)
+
+
 @wp.kernel
-def restrict_sum(fine: Grid, r: wp.array3d(dtype=float), out: wp.array3d(dtype=float)):
+def restrict_residual(fine: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
+                      cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float),
+                      b: wp.array3d(dtype=float), out: wp.array3d(dtype=float)):  # fmt: skip
+    """out = P^T (b - A x): each coarse cell sums the residuals of its fine cells."""
     I, J, K = wp.tid()
     ny = 2
     if fine.dim == 2:
         ny = 1
     s = float(0.0)
-    for a in range(2):
-        for b in range(ny):
-            for c in range(2):
-                s += child_value(r, 2 * I + a, ny * J + b, 2 * K + c)
+    # one loop over the children (in the order a, b, c of coarsen_stencil), with a bound
+    # known only at run time: unrolled, the eight stencils take 200 registers a thread
+    for n in range(4 * ny):
+        s += residual_at(fine, diag, cx, cy, cz, x, b, 2 * I + n // (2 * ny), ny * J + (n // 2) % ny, 2 * K + n % 2)
     out[I, J, K] = s
+
+
+@wp.kernel
+def gauss_seidel_from_zero(g: Grid, diag: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
+                           x: wp.array3d(dtype=float)):  # fmt: skip
+    """The first (red) sweep from x = 0: x = b / d on red cells, 0 on black ones."""
+    i, j, k = wp.tid()
+    d = diag[i, j, k]
+    if (i + j + k) % 2 == 0 and d != 0.0:
+        x[i, j, k] = (b[i, j, k] + 0.0) / d
+    else:
+        x[i, j, k] = 0.0
 
 
 @wp.kernel
@@ -193,14 +243,166 @@ def cg_update_p(rz_new: wp.array(dtype=wp.float64), rz_old: wp.array(dtype=wp.fl
     p[i] = z[i] + beta * p[i]
 
 
+# ---- the bottom of the V-cycle in one block -----------------------------------------
+# The bottom levels' arrays are views of flat buffers (one per field), level l at
+# offset ``levels[l][3]``, so that one kernel can walk all of them.
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+__syncthreads();
+#endif
+""")
+def sync_block(): ...
+
+
+@wp.func
+def flat_index(L: wp.vec4i, i: int, j: int, k: int):
+    return L[3] + (i * L[1] + j) * L[2] + k
+
+
+@wp.func
+def flat_neighbour_sum(L: wp.vec4i, dim: int, cx: wp.array(dtype=float), cy: wp.array(dtype=float),
+                       cz: wp.array(dtype=float), x: wp.array(dtype=float), i: int, j: int, k: int):  # fmt: skip
+    """``neighbour_sum`` on a flat level (the same terms in the same order)."""
+    c = flat_index(L, i, j, k)
+    sx = L[1] * L[2]
+    sy = L[2]
+    s = float(0.0)
+    if i > 0:
+        s += cx[c - sx] * x[c - sx]
+    if i < L[0] - 1:
+        s += cx[c] * x[c + sx]
+    if k > 0:
+        s += cz[c - 1] * x[c - 1]
+    if k < L[2] - 1:
+        s += cz[c] * x[c + 1]
+    if dim == 3:
+        if j > 0:
+            s += cy[c - sy] * x[c - sy]
+        if j < L[1] - 1:
+            s += cy[c] * x[c + sy]
+    return s
+
+
+@wp.func
+def flat_cell(L: wp.vec4i, n: int):
+    """(i, j, k) of the n-th cell of level L."""
+    return wp.vec3i(n // (L[1] * L[2]), (n // L[2]) % L[1], n % L[2])
+
+
+@wp.func
+def flat_smooth(L: wp.vec4i, dim: int, sweeps: int, first: int, from_zero: int, t: int, threads: int,
+                diag: wp.array(dtype=float), cx: wp.array(dtype=float), cy: wp.array(dtype=float),
+                cz: wp.array(dtype=float), b: wp.array(dtype=float), x: wp.array(dtype=float)):  # fmt: skip
+    """``sweeps`` red-black (first = 0) or black-red (1) Gauss-Seidel sweeps over level L,
+    this thread's share of each colour, the block waiting after each; from_zero = 1
+    starts from x = 0."""
+    for s in range(sweeps):
+        for h in range(2):
+            colour = (first + h) % 2
+            for n in range(t, L[0] * L[1] * L[2], threads):
+                ijk = flat_cell(L, n)
+                c = L[3] + n
+                d = diag[c]
+                mine = (ijk[0] + ijk[1] + ijk[2]) % 2 == colour and d != 0.0
+                if from_zero == 1 and s == 0 and h == 0:
+                    if mine:
+                        x[c] = (b[c] + 0.0) / d
+                    else:
+                        x[c] = 0.0
+                elif mine:
+                    x[c] = (b[c] + flat_neighbour_sum(L, dim, cx, cy, cz, x, ijk[0], ijk[1], ijk[2])) / d
+            sync_block()
+
+
+@wp.func
+def flat_residual(L: wp.vec4i, dim: int, diag: wp.array(dtype=float), cx: wp.array(dtype=float),
+                  cy: wp.array(dtype=float), cz: wp.array(dtype=float), x: wp.array(dtype=float),
+                  b: wp.array(dtype=float), i: int, j: int, k: int):  # fmt: skip
+    if i >= L[0] or j >= L[1] or k >= L[2]:
+        return 0.0
+    c = flat_index(L, i, j, k)
+    d = diag[c]
+    if d == 0.0:
+        return 0.0
+    return b[c] - d * x[c] + flat_neighbour_sum(L, dim, cx, cy, cz, x, i, j, k)
+
+
+@wp.kernel
+def bottom_vcycle(dim: int, levels: wp.array(dtype=wp.vec4i), pre_smooth: int, coarsest_sweeps: int, threads: int,
+                  diag: wp.array(dtype=float), cx: wp.array(dtype=float), cy: wp.array(dtype=float),
+                  cz: wp.array(dtype=float), x: wp.array(dtype=float), b: wp.array(dtype=float)):  # fmt: skip
+    """The V-cycle below (and including) the first bottom level, whose b is set: the same
+    passes as the level-by-level launches, each followed by a block synchronisation (the
+    sweep counts are arguments: unrolled, the kernel would not fit its registers)."""
+    t = wp.tid()
+    count = levels.shape[0]
+    ny = 2
+    if dim == 2:
+        ny = 1
+    for l in range(count - 1):
+        L = levels[l]
+        flat_smooth(L, dim, pre_smooth, 0, 1, t, threads, diag, cx, cy, cz, b, x)
+        C = levels[l + 1]
+        for n in range(t, C[0] * C[1] * C[2], threads):
+            IJK = flat_cell(C, n)
+            s = float(0.0)
+            for m in range(4 * ny):
+                s += flat_residual(L, dim, diag, cx, cy, cz, x, b, 2 * IJK[0] + m // (2 * ny),
+                                   ny * IJK[1] + (m // 2) % ny, 2 * IJK[2] + m % 2)  # fmt: skip
+            b[C[3] + n] = s
+        sync_block()
+    last = levels[count - 1]
+    flat_smooth(last, dim, coarsest_sweeps, 0, 1, t, threads, diag, cx, cy, cz, b, x)
+    flat_smooth(last, dim, coarsest_sweeps, 1, 0, t, threads, diag, cx, cy, cz, b, x)
+    for up in range(count - 1):
+        L = levels[count - 2 - up]
+        C = levels[count - 1 - up]
+        for n in range(t, L[0] * L[1] * L[2], threads):
+            ijk = flat_cell(L, n)
+            jc = ijk[1] // 2
+            if dim == 2:
+                jc = ijk[1]
+            x[L[3] + n] = x[L[3] + n] + x[flat_index(C, ijk[0] // 2, jc, ijk[2] // 2)]
+        sync_block()
+        flat_smooth(L, dim, pre_smooth, 1, 0, t, threads, diag, cx, cy, cz, b, x)
+
+
+@wp.kernel
+def cg_check(scalars: wp.array(dtype=wp.float64), tol: wp.float64, max_iterations: int, iterated: int,
+             go: wp.array(dtype=wp.int32)):  # fmt: skip
+    """After the start (iterated = 0) or an iteration (1): count it, keep r.z for the next
+    one, and set go = 1 while ||r|| > tol ||b|| and iterations are left."""
+    if iterated == 1:
+        scalars[S_RZ] = scalars[S_RZ_NEW]
+        scalars[S_ITERATIONS] = scalars[S_ITERATIONS] + wp.float64(1.0)
+    bb = scalars[S_BB]
+    rel = wp.float64(0.0)
+    more = 0
+    if bb != wp.float64(0.0):
+        rel = wp.sqrt(scalars[S_RR]) / wp.sqrt(bb)
+        if rel > tol and scalars[S_ITERATIONS] < wp.float64(max_iterations):
+            more = 1
+    scalars[S_REL] = rel
+    go[0] = more
+
+
+@wp.kernel
+def zero_without_rhs(scalars: wp.array(dtype=wp.float64), x: wp.array(dtype=float)):
+    """x = 0 when b = 0 (the solution, whatever the guess)."""
+    i = wp.tid()
+    if scalars[S_BB] == wp.float64(0.0):
+        x[i] = 0.0
+
+
 class Level:
-    def __init__(self, grid: Grid, device):
-        shape = (grid.nx, grid.ny, grid.nz)
+    """One level's stencil and its V-cycle vectors x (the correction) and b."""
+
+    def __init__(self, grid: Grid, arrays):
         self.grid = grid
-        self.shape = shape
-        self.diag, self.cx, self.cy, self.cz, self.x, self.b, self.r = (
-            wp.zeros(shape, dtype=float, device=device) for _ in range(7)
-        )
+        self.shape = (grid.nx, grid.ny, grid.nz)
+        self.diag, self.cx, self.cy, self.cz, self.x, self.b = arrays
 
 
 def coarse_shape(grid: Grid):
@@ -208,8 +410,25 @@ def coarse_shape(grid: Grid):
     return (grid.nx + 1) // 2, ny, (grid.nz + 1) // 2
 
 
+def hierarchy(grid: Grid, min_size):
+    """The grids of the levels, fine to coarse."""
+    grids = [grid]
+    g = grid
+    while True:
+        nxc, nyc, nzc = coarse_shape(g)
+        axes = (nxc, nzc) if g.dim == 2 else (nxc, nyc, nzc)
+        if min(axes) < min_size or (g.nx * g.ny * g.nz) <= COARSEST_CELLS:
+            return grids
+        g = make_grid((nxc, nyc, nzc), 2.0 * g.dx, g.dim)
+        grids.append(g)
+
+
+def cells(g: Grid):
+    return g.nx * g.ny * g.nz
+
+
 class MultigridPCG:
-    """MGPCG on a fixed grid; the stencil changes every step (``solve`` takes it).
+    """MGPCG on a fixed grid; the stencil changes every step (``set_matrix`` takes it).
 
     Args:
         grid: the fine grid.
@@ -219,106 +438,147 @@ class MultigridPCG:
 
     def __init__(self, grid: Grid, device, min_size=2):
         self.device = device
-        self.levels = [Level(grid, device)]
-        g = grid
-        while True:
-            nxc, nyc, nzc = coarse_shape(g)
-            axes = (nxc, nzc) if g.dim == 2 else (nxc, nyc, nzc)
-            if min(axes) < min_size or (g.nx * g.ny * g.nz) <= COARSEST_CELLS:
-                break
-            g = make_grid((nxc, nyc, nzc), 2.0 * g.dx, g.dim)
-            self.levels.append(Level(g, device))
+        grids = hierarchy(grid, min_size)
+        # levels from the second on that are small enough go to the one-block kernel
+        first = next((i for i, g in enumerate(grids) if i > 0 and cells(g) <= BOTTOM_CELLS), len(grids))
+        self.first_bottom = first
+        zeros = lambda shape: wp.zeros(shape, dtype=float, device=device)  # noqa: E731
+        # level 0 uses the caller's stencil and the CG's r and z (set per call)
+        self.levels = [Level(grids[0], (None,) * 6)]
+        self.levels += [Level(g, [zeros((g.nx, g.ny, g.nz)) for _ in range(6)]) for g in grids[1:first]]
+        bottom = grids[first:]
+        total = sum(cells(g) for g in bottom)
+        self._bottom_flat = [zeros(max(total, 1)) for _ in range(6)]
+        rows, offset = [], 0
+        for g in bottom:
+            views = [a[offset : offset + cells(g)].reshape((g.nx, g.ny, g.nz)) for a in self._bottom_flat]
+            self.levels.append(Level(g, views))
+            rows.append((g.nx, g.ny, g.nz, offset))
+            offset += cells(g)
+        self._bottom_levels = wp.array(np.array(rows, dtype=np.int32).reshape(-1, 4), dtype=wp.vec4i, device=device)
+        self._bottom_threads = 1 if device.is_cpu else BOTTOM_THREADS
         shape = self.levels[0].shape
-        n = shape[0] * shape[1] * shape[2]
-        self.n = n
-        self.r, self.z, self.p, self.ap = (wp.zeros(shape, dtype=float, device=device) for _ in range(4))
-        self.scalars = wp.zeros(4, dtype=wp.float64, device=device)  # rz, pAp, rz_new, rr
-        self._rz = self.scalars[0:1]
+        self.n = shape[0] * shape[1] * shape[2]
+        self.r, self.z, self.p, self.ap = (zeros(shape) for _ in range(4))
+        self._flat = None
+        self.scalars = wp.zeros(7, dtype=wp.float64, device=device)
+        self.go = wp.zeros(1, dtype=wp.int32, device=device)
         self._graphs = {}
 
     def set_matrix(self, diag, cx, cy, cz):
-        """Take the fine stencil (copied into level 0) and build the coarse levels."""
+        """Take the fine stencil (kept by reference: the solve reads it) and build the coarse levels."""
         fine = self.levels[0]
-        for src, dst in ((diag, fine.diag), (cx, fine.cx), (cy, fine.cy), (cz, fine.cz)):
-            wp.copy(dst, src)
+        fine.diag, fine.cx, fine.cy, fine.cz = diag, cx, cy, cz
         for lo, hi in zip(self.levels[:-1], self.levels[1:]):
             wp.launch(coarsen_stencil, dim=hi.shape,
                       inputs=[lo.grid, lo.diag, lo.cx, lo.cy, lo.cz, GALERKIN_SCALE, hi.diag, hi.cx, hi.cy, hi.cz],
                       device=self.device)  # fmt: skip
 
-    def _smooth(self, lvl: Level, sweeps, order):
-        for _ in range(sweeps):
-            for colour in order:
+    def _sweeps(self, lvl: Level, b, x, sweeps, order, from_zero=False):
+        for s in range(sweeps):
+            for n, colour in enumerate(order):
+                if from_zero and s == 0 and n == 0:
+                    wp.launch(gauss_seidel_from_zero, dim=lvl.shape, inputs=[lvl.grid, lvl.diag, b, x],
+                              device=self.device)  # fmt: skip
+                    continue
                 wp.launch(gauss_seidel_colour, dim=lvl.shape,
-                          inputs=[lvl.grid, colour, lvl.diag, lvl.cx, lvl.cy, lvl.cz, lvl.b, lvl.x],
+                          inputs=[lvl.grid, colour, lvl.diag, lvl.cx, lvl.cy, lvl.cz, b, x],
                           device=self.device)  # fmt: skip
 
     def precondition(self, r, z):
         """z = V-cycle(r), approximately A^-1 r."""
-        top = self.levels[0]
-        wp.copy(top.b, r)
-        for lvl, nxt in zip(self.levels[:-1], self.levels[1:]):
-            lvl.x.zero_()
-            self._smooth(lvl, PRE_SMOOTH, (0, 1))
-            wp.launch(residual, dim=lvl.shape, inputs=[lvl.grid, lvl.diag, lvl.cx, lvl.cy, lvl.cz, lvl.x, lvl.b, lvl.r],
+        above = self.levels[: self.first_bottom]
+        vectors = [(r, z)] + [(lvl.b, lvl.x) for lvl in self.levels[1:]]
+        for n, lvl in enumerate(above[:-1] if len(above) == len(self.levels) else above):
+            b, x = vectors[n]
+            self._sweeps(lvl, b, x, PRE_SMOOTH, (0, 1), from_zero=True)
+            wp.launch(restrict_residual, dim=self.levels[n + 1].shape,
+                      inputs=[lvl.grid, lvl.diag, lvl.cx, lvl.cy, lvl.cz, x, b, vectors[n + 1][0]],
                       device=self.device)  # fmt: skip
-            wp.launch(restrict_sum, dim=nxt.shape, inputs=[lvl.grid, lvl.r, nxt.b], device=self.device)
-        last = self.levels[-1]
-        last.x.zero_()
-        self._smooth(last, COARSEST_SWEEPS, (0, 1))
-        self._smooth(last, COARSEST_SWEEPS, (1, 0))
-        for lvl, nxt in zip(reversed(self.levels[:-1]), reversed(self.levels[1:])):
-            wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, nxt.x, lvl.x], device=self.device)
-            self._smooth(lvl, PRE_SMOOTH, (1, 0))
-        wp.copy(z, top.x)
+        if self.first_bottom < len(self.levels):
+            threads = self._bottom_threads
+            wp.launch(bottom_vcycle, dim=threads,
+                      inputs=[self.levels[0].grid.dim, self._bottom_levels, PRE_SMOOTH, COARSEST_SWEEPS, threads,
+                              *self._bottom_flat],
+                      block_dim=threads, device=self.device)  # fmt: skip
+            ascend = above
+        else:  # a grid too small for the bottom kernel: its single level is the coarsest
+            last = self.levels[-1]
+            b, x = vectors[-1]
+            self._sweeps(last, b, x, COARSEST_SWEEPS, (0, 1), from_zero=True)
+            self._sweeps(last, b, x, COARSEST_SWEEPS, (1, 0))
+            ascend = above[:-1]
+        for n in reversed(range(len(ascend))):
+            lvl = ascend[n]
+            b, x = vectors[n]
+            wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, vectors[n + 1][1], x], device=self.device)
+            self._sweeps(lvl, b, x, PRE_SMOOTH, (1, 0))
 
     def _dot(self, a, b, slot):
-        out = self.scalars[slot : slot + 1]
-        out.zero_()
-        reduce.dot(a.flatten(), b.flatten(), out)
-        return out
+        reduce.dot(a.flatten(), b.flatten(), self.scalars[slot : slot + 1])
 
-    def _start(self, b, x):
-        """||b||^2 to slot 3 ... then r = b - A x (||r||^2 to slot 1), z = M r, p = z, rz = r.z."""
+    def _start(self, b, x, tol, max_iterations):
+        """r = b - A x, z = M r, p = z; ||b||^2, ||r||^2 and r.z; x = 0 if b = 0; the first test."""
         top = self.levels[0]
-        self._dot(b, b, 3)
+        self.scalars.zero_()
+        self._dot(b, b, S_BB)
         wp.launch(residual, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, x, b, self.r],
                   device=self.device)  # fmt: skip
-        self._dot(self.r, self.r, 1)
+        self._dot(self.r, self.r, S_RR)
         self.precondition(self.r, self.z)
         wp.copy(self.p, self.z)
-        self._dot(self.r, self.z, 0)
+        self._dot(self.r, self.z, S_RZ)
+        wp.launch(zero_without_rhs, dim=self.n, inputs=[self.scalars, self._flat[0]], device=self.device)
+        wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 0, self.go], device=self.device)
 
-    def _iterate(self):
-        """One CG iteration: x and r updated (||r||^2 to slot 3), then the next search direction."""
+    def _iterate(self, tol, max_iterations):
+        """One CG iteration: x and r updated (||r||^2), the next search direction, the test."""
         top = self.levels[0]
         dev = self.device
         xf, rf, zf, pf, apf = self._flat
+        self.scalars[S_PAP : S_RR + 1].zero_()
         wp.launch(apply_stencil, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, self.p, self.ap],
                   device=dev)  # fmt: skip
-        pap = self._dot(self.p, self.ap, 1)
-        wp.launch(cg_update_x_r, dim=self.n, inputs=[self._rz, pap, pf, apf, xf, rf], device=dev)
-        self._dot(self.r, self.r, 3)
+        self._dot(self.p, self.ap, S_PAP)
+        wp.launch(cg_update_x_r, dim=self.n,
+                  inputs=[self.scalars[S_RZ : S_RZ + 1], self.scalars[S_PAP : S_PAP + 1], pf, apf, xf, rf],
+                  device=dev)  # fmt: skip
+        self._dot(self.r, self.r, S_RR)
         self.precondition(self.r, self.z)
-        rz_new = self._dot(self.r, self.z, 2)
-        wp.launch(cg_update_p, dim=self.n, inputs=[rz_new, self._rz, zf, pf], device=dev)
-        wp.copy(self._rz, rz_new)
+        self._dot(self.r, self.z, S_RZ_NEW)
+        wp.launch(cg_update_p, dim=self.n,
+                  inputs=[self.scalars[S_RZ_NEW : S_RZ_NEW + 1], self.scalars[S_RZ : S_RZ + 1], zf, pf],
+                  device=dev)  # fmt: skip
+        wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 1, self.go], device=dev)
 
-    def _capture(self, b, x):
-        """Record the start and one iteration as graphs (CUDA graphs on a GPU, Warp's CPU
-        graphs on the CPU): launch overhead, not bandwidth, bounds a V-cycle's many small
-        coarse-level kernels. The arrays stay put, so the graphs replay every step."""
+    def _device_loop(self):
+        """Whether the iterations can loop on the device's own flag (Warp's CPU graphs can)."""
+        return self.device.is_cpu or wp.is_conditional_graph_supported()
+
+    def _record(self, b, x, tol, max_iterations):
+        """Record the solve as graphs (CUDA graphs on a GPU, Warp's CPU graphs on the CPU):
+        one for the whole solve where the device can loop on its own flag, else the start
+        and one iteration. The arrays stay put, so the graphs replay every step."""
         saved = wp.clone(x)
         self._flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
-        self._start(b, x)
-        self._iterate()  # loads every module before the capture
-        graphs = []
-        for body in (lambda: self._start(b, x), self._iterate):
+        self._start(b, x, tol, max_iterations)
+        self._iterate(tol, max_iterations)  # loads every module before the capture
+        wp.copy(x, saved)
+        tol = wp.float64(tol)
+
+        def capture(body):
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
                 body()
-            graphs.append(capture.graph)
-        self._graphs[(b.ptr, x.ptr)] = graphs
-        wp.copy(x, saved)
+            return capture.graph
+
+        if self._device_loop():
+            def whole():
+                self._start(b, x, tol, max_iterations)
+                wp.capture_while(self.go, self._iterate, tol=tol, max_iterations=max_iterations)
+
+            return (capture(whole),)
+        return capture(lambda: self._start(b, x, tol, max_iterations)), capture(
+            lambda: self._iterate(tol, max_iterations))
 
     def solve(self, b, x, tol, max_iterations):
         """Solve A x = b to ||r|| <= tol ||b|| (x holds the initial guess and the result).
@@ -326,22 +586,13 @@ class MultigridPCG:
         Returns:
             (iterations, relative residual).
         """
-        key = (b.ptr, x.ptr)
-        if key not in self._graphs:
-            self._capture(b, x)
-        start, iterate = self._graphs[key]
-        wp.capture_launch(start)
-        s = self.scalars.numpy()  # one read: ||b||^2 and ||r||^2
-        bnorm, rel = float(np.sqrt(s[3])), float(np.sqrt(s[1]))
-        if bnorm == 0.0:
-            x.zero_()
-            return 0, 0.0
-        rel /= bnorm
-        if rel <= tol:
-            return 0, rel
-        for it in range(1, max_iterations + 1):
-            wp.capture_launch(iterate)
-            rel = float(np.sqrt(self.scalars[3:4].numpy()[0])) / bnorm
-            if rel <= tol:
-                return it, rel
-        return max_iterations, rel
+        fine = self.levels[0]
+        key = (b.ptr, x.ptr, fine.diag.ptr, fine.cx.ptr, fine.cy.ptr, fine.cz.ptr, float(tol), int(max_iterations))
+        graphs = self._graphs.get(key)
+        if graphs is None:
+            graphs = self._graphs[key] = self._record(b, x, tol, max_iterations)
+        wp.capture_launch(graphs[0])
+        if len(graphs) == 2:
+            wp.capture_while(self.go, graphs[1])
+        s = self.scalars.numpy()  # the one host read of the solve
+        return int(s[S_ITERATIONS]), float(s[S_REL])

@@ -77,3 +77,69 @@ def test_solver_stops_at_the_requested_tolerance(cpu, tol):
     assert s.last_residual <= tol
     s2 = solver_after_steps(cpu, f"grid.tolerance={tol}", 'grid.pressure_solver="amg"')
     assert s2.last_residual <= tol
+
+
+def poisson_stencil(shape, seed=0):
+    """A 7-point SPD stencil with uneven couplings, air cells (no unknown) and a surface."""
+    rng = np.random.default_rng(seed)
+    water = rng.random(shape) < 0.9
+    cx, cy, cz = (rng.uniform(0.5, 1.0, shape).astype(np.float32) for _ in range(3))
+    for c, axis in ((cx, 0), (cy, 1), (cz, 2)):
+        idx = [slice(None)] * 3
+        idx[axis] = slice(-1, None)
+        c[tuple(idx)] = 0.0  # no coupling past the last cell
+        c *= water & np.roll(water, -1, axis)
+    diag = (cx + cy + cz + np.roll(cx, 1, 0) * (np.arange(shape[0]) > 0)[:, None, None]
+            + np.roll(cy, 1, 1) * (np.arange(shape[1]) > 0)[None, :, None]
+            + np.roll(cz, 1, 2) * (np.arange(shape[2]) > 0)[None, None, :] + 0.5)  # fmt: skip
+    diag = np.where(water, diag, 0.0).astype(np.float32)
+    return [a.astype(np.float32) for a in (diag, cx, cy, cz)], rng.standard_normal(shape).astype(np.float32)
+
+
+def test_one_block_bottom_levels_repeat_the_level_by_level_v_cycle(cpu, monkeypatch):
+    import warp as wp
+
+    from gridwaves.grid import multigrid
+    from gridwaves.grid.layout import make_grid
+
+    grid = make_grid((32, 32, 32), 0.1, 3)
+    (diag, cx, cy, cz), r = poisson_stencil((32, 32, 32))
+    z = []
+    for bottom_cells in (multigrid.BOTTOM_CELLS, 0):
+        monkeypatch.setattr(multigrid, "BOTTOM_CELLS", bottom_cells)
+        mg = multigrid.MultigridPCG(grid, cpu)
+        mg.set_matrix(*(wp.array(a, dtype=float, device=cpu) for a in (diag, cx, cy, cz)))
+        out = wp.zeros(r.shape, dtype=float, device=cpu)
+        mg.precondition(wp.array(r, dtype=float, device=cpu), out)
+        z.append((mg.first_bottom, out.numpy()))
+    # 32^3: levels 32, 16, 8, the last two in the one-block kernel; then none of them
+    assert (z[0][0], z[1][0]) == (1, 3)
+    assert np.abs(z[0][1]).max() > 0
+    np.testing.assert_array_equal(z[0][1], z[1][1])
+
+
+def test_the_device_loop_and_the_host_loop_solve_alike(cpu):
+    """The iterations looping on the device's flag (one recorded graph per solve) and from
+    the host (CUDA without conditional graph nodes) make the same solve, bit for bit."""
+    import warp as wp
+
+    s = solver_after_steps(cpu, 'grid.pressure_solver="mgpcg"', steps=1)
+    s.mg.set_matrix(s.diag, s.cx, s.cy, s.cz)
+    results = []
+    for device_loop in (True, False):
+        s.q.zero_()
+        s.mg._graphs.clear()
+        s.mg._device_loop = lambda flag=device_loop: flag
+        its, rel = s.mg.solve(s.rhs, s.q, 1e-6, 200)
+        assert 1 < its < 200 and rel <= 1e-6
+        results.append((its, rel, s.q.numpy()))
+    assert results[0][:2] == results[1][:2]
+    np.testing.assert_array_equal(results[0][2], results[1][2])
+    # the iteration limit stops it, with the residual reached
+    s.q.zero_()
+    its, rel = s.mg.solve(s.rhs, s.q, 1e-6, 2)
+    assert its == 2 and rel > 1e-6
+    # no right-hand side: x = 0 whatever the guess, without iterating
+    s.q.fill_(1.0)
+    assert s.mg.solve(wp.zeros_like(s.rhs), s.q, 1e-6, 200) == (0, 0.0)
+    assert not s.q.numpy().any()
