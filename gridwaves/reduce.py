@@ -51,7 +51,7 @@ def _max_norm_vec3(a: wp.array(dtype=wp.vec3), chunk: int, out: wp.array(dtype=w
         wp.atomic_max(out, 0, m[0])
 
 
-def _chunks(n):
+def chunks(n):
     """(blocks, chunk) for n values."""
     blocks = min(MAX_BLOCKS, max(1, n // MIN_CHUNK))
     return blocks, (n + blocks - 1) // blocks
@@ -59,13 +59,13 @@ def _chunks(n):
 
 def dot(a, b, out):
     """out[0] += sum(a * b), in float64; a and b flat float32 arrays (zero ``out`` first)."""
-    blocks, chunk = _chunks(a.shape[0])
+    blocks, chunk = chunks(a.shape[0])
     wp.launch_tiled(_dot, dim=[blocks], inputs=[a, b, chunk, out], block_dim=BLOCK, device=a.device)
 
 
 def max_norm(a, out):
     """out[0] = max(out[0], max |a_i|) for a vec3 array."""
-    blocks, chunk = _chunks(a.shape[0])
+    blocks, chunk = chunks(a.shape[0])
     wp.launch_tiled(_max_norm_vec3, dim=[blocks], inputs=[a, chunk, out], block_dim=BLOCK, device=a.device)
 
 
@@ -85,5 +85,5 @@ def _sum(a: wp.array(dtype=wp.float32), chunk: int, out: wp.array(dtype=wp.float
 
 def total(a, out):
     """out[0] += sum(a), in float64, for a flat float32 array (zero ``out`` first)."""
-    blocks, chunk = _chunks(a.shape[0])
+    blocks, chunk = chunks(a.shape[0])
     wp.launch_tiled(_sum, dim=[blocks], inputs=[a, chunk, out], block_dim=BLOCK, device=a.device)

@@ -2,7 +2,9 @@
 
 The body force is evaluated at each face with the rest height z0 gathered from the
 particles around it (P2G), so the face feels the force its particles would; faces
-without fluid mass are left alone.
+without fluid mass are left alone. With all particles it is applied as P2G gathers
+each face (``transfer.particles_to_faces``); the narrow band fills faces after the
+gather, so there it runs as its own pass (``add_body_forces``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,16 @@ from ..waves.forcing import WaveTable
 from .layout import Grid, face_position
 
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def forced(g: Grid, c: int, i: int, j: int, k: int, clock: wp.array(dtype=float), gravity: wp.vec3,
+           waves: WaveTable, sponges: wp.array(dtype=wp.vec4), rest: float, vel: float):  # fmt: skip
+    """Component c of the velocity on face (i, j, k) after a step of the body force."""
+    dt = clock[CLOCK_DT]
+    p = face_position(g, c, i, j, k)
+    a = body_acceleration(waves, gravity, p, rest, clock[CLOCK_TIME])[c]
+    return vel + dt * relaxed(a, vel, sponge_rate(p, sponges), dt)
 
 
 @wp.kernel
@@ -31,7 +43,4 @@ def add_body_forces(
     i, j, k = wp.tid()
     if mass[i, j, k] <= 0.0:
         return
-    dt = clock[CLOCK_DT]
-    p = face_position(g, c, i, j, k)
-    a = body_acceleration(waves, gravity, p, rest[i, j, k], clock[CLOCK_TIME])[c]
-    vel[i, j, k] = vel[i, j, k] + dt * relaxed(a, vel[i, j, k], sponge_rate(p, sponges), dt)
+    vel[i, j, k] = forced(g, c, i, j, k, clock, gravity, waves, sponges, rest[i, j, k], vel[i, j, k])

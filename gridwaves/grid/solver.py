@@ -2,13 +2,13 @@
 
     [narrow band: resample particles, advect the deep water]   narrow_band.NarrowBand
     sort particles by cell
-    particles -> faces (velocity, rest height)          transfer.particles_to_faces
-    body forces: gravity, waves, sponges                forces.add_body_forces
+    particles -> faces (velocity, rest height),         transfer.particles_to_faces
+      with the body forces: gravity, waves, sponges     forces.forced
     level set from the particles, redistanced           levelset.LevelSet.build
     pressure projection (ghost fluid, solid weights)    pressure.*, multigrid / amg
     extrapolate into the air, free slip at solids       extrapolation, boundaries
-    faces -> particles (FLIP/PIC blend or APIC)         transfer.grid_to_particles
-    advect particles (RK2), push out of solids          advection.advect_particles
+    faces -> particles (FLIP/PIC blend or APIC),        advection.advance_particles
+      advected (RK2), pushed out of solids, max speed
     spread packed particles apart                       density.*
 
 Units: SI. Time step from ``stable_dt``: dt = cfl dx / (u_max + sqrt(dx a_max)), with
@@ -32,7 +32,7 @@ from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from . import amg
 from . import state as carried_state
-from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
+from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advance_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
 from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
 from .extrapolation import extrapolate, valid_where_mass
@@ -44,7 +44,7 @@ from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles,
 from .particles import ParticleSet, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
 from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
-from .transfer import grid_to_particles, particles_to_faces
+from .transfer import faces, keep_extrapolated, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
 # The particles pack over seconds, not steps: correcting their density every few steps
@@ -112,6 +112,7 @@ class FlipSolver:
             self.mass = [zeros(s) for s in face_shapes]
             self.rest = [zeros(s) for s in face_shapes]
             self.valid = [zeros(s, wp.int8) for s in face_shapes]
+            self._faces = [faces(*a) for a in zip(self.vel, self.mass, self.rest, self.vel_old, self.valid)]
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
             self.levelset = LevelSet(g, gs.band_cells + 2, device)
@@ -177,15 +178,23 @@ class FlipSolver:
     def _components(self):
         return (0, 1, 2) if self.dim == 3 else (0, 2)
 
-    def _particles_to_faces(self):
+    def _forces_in_transfer(self):
+        # the narrow band fills faces after the gather: its forces come after that
+        return self.band is None
+
+    def _particles_to_faces(self, with_forces=False):
+        """P2G: velocity, mass and rest height of every face, with the body forces if asked
+        (then vel_old and valid too: the velocity before the force, and where it has mass)."""
         pt = self.flip_particles
-        for c in self._components():
-            self._launch(particles_to_faces, self.vel[c].shape,
-                         [self.grid, c, int(self.apic), pt.x, pt.v, pt.z0, pt.c[c], pt.cell_start, pt.cell_end,
-                          self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
-            if self.band is not None:
+        g = self.grid
+        cells = (g.nx + 1, g.ny + 1 if self.dim == 3 else 1, g.nz + 1)
+        self._launch(particles_to_faces, cells,
+                     [g, int(self.apic), pt.x, pt.v, pt.z0, *pt.c, pt.cell_start, pt.cell_end, int(with_forces),
+                      self.clock, self.gravity_vector, self.wave_table, self.sponges, *self._faces])  # fmt: skip
+        if self.band is not None:
+            for c in self._components():
                 self._launch(fill_faces_without_particles, self.vel[c].shape,
-                             [self.grid, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
+                             [g, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
                               self.vel[c], self.rest[c]])  # fmt: skip
 
     def _advance_deep_water(self):
@@ -256,22 +265,20 @@ class FlipSolver:
                          [self.grid, c, self.weights[c], self.nodes, self._scratch[0], self._scratch[1],
                           self._scratch[2], self.vel[c]])  # fmt: skip
 
-    def _grid_to_particles(self):
+    def _advance_particles(self, dt):
+        """G2P, advection, the blow-up checks and the largest speed, one pass (advection.py)."""
         pt = self.flip_particles
-        u, v, w = self.vel
-        uo, vo, wo = self.vel_old
-        self._launch(grid_to_particles, pt.count,
-                     [self.grid, self.flip_ratio, int(self.apic), u, v, w, uo, vo, wo, pt.x, pt.v,
-                      pt.c[0], pt.c[1], pt.c[2]])  # fmt: skip
-
-    def _advect(self, dt):
-        pt = self.flip_particles
-        u, v, w = self.vel
         self.flags.zero_()
         self.offender.zero_()
-        self._launch(advect_particles, pt.count,
-                     [self.grid, dt, u, v, w, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound,
-                      pt.x, pt.v, self.flags, self.offender])  # fmt: skip
+        self.speed.zero_()
+        if pt.count == 0:
+            return
+        blocks, chunk = reduce.chunks(pt.count)
+        wp.launch_tiled(advance_particles, dim=[blocks],
+                        inputs=[self.grid, chunk, pt.count, dt, self.flip_ratio, int(self.apic), *self.vel,
+                                *self.vel_old, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound, pt.x, pt.v,
+                                *pt.c, self.flags, self.offender, self.speed],
+                        block_dim=reduce.BLOCK, device=self.device)  # fmt: skip
 
     def _correct_density(self):
         """Spread packed particles apart (see density.py): a second solve with this step's matrix."""
@@ -304,6 +311,12 @@ class FlipSolver:
         # the FLIP increment u_new - u_old must compare like with like near the surface,
         # so u_old is the particle velocity extrapolated as u_new will be
         for c in self._components():
+            if self._forces_in_transfer():
+                # P2G wrote vel_old and valid; the faces without mass take the extrapolation
+                extrapolate(self.grid, self.vel_old[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                            EXTRAPOLATION_LAYERS)  # fmt: skip
+                self._launch(keep_extrapolated, self.mass[c].shape, [self.mass[c], self.vel_old[c], self.vel[c]])
+                continue
             self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
             extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
                         EXTRAPOLATION_LAYERS)  # fmt: skip
@@ -312,11 +325,12 @@ class FlipSolver:
     def _before_pressure(self):
         """Transfers, forces, level set and the pressure system: fixed work on fixed arrays."""
         with self._phase("transfer"):
-            self._particles_to_faces()
+            self._particles_to_faces(with_forces=self._forces_in_transfer())
         with self._phase("extrapolate"):
             self._keep_u_old()
-        with self._phase("forces"):
-            self._add_body_forces()
+        if not self._forces_in_transfer():
+            with self._phase("forces"):
+                self._add_body_forces()
         with self._phase("level_set"):
             merge = self._merge_deep_level_set if self.band is not None else None
             self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
@@ -363,15 +377,11 @@ class FlipSolver:
             with self._phase("pressure"):
                 self._solve_pressure()
             self._run_recorded("after", self._after_pressure)
-            with self._phase("transfer"):
-                self._grid_to_particles()
             with self._phase("advect"):
-                self._advect(dt)
+                self._advance_particles(dt)
             if self.step_index % DENSITY_EVERY == 0:
                 with self._phase("density"):
                     self._correct_density()
-            with self._phase("advect"):
-                self._measure_speed()
         for name, seconds in self._step_seconds.items():
             self.phase_seconds[name].append(seconds)
         self.time += dt

@@ -39,7 +39,7 @@ def test_max_norm_finds_the_largest_vector_anywhere(n):
 
 def test_chunks_cover_the_array_within_the_block_cap():
     for n in LENGTHS + [10**8]:
-        blocks, chunk = reduce._chunks(n)
+        blocks, chunk = reduce.chunks(n)
         assert 1 <= blocks <= reduce.MAX_BLOCKS
         assert blocks * chunk >= n > (blocks - 1) * chunk
         assert chunk >= min(n, reduce.MIN_CHUNK)
