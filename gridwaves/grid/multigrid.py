@@ -23,6 +23,15 @@ Launches, not bytes, bound a V-cycle's small levels, so:
   (``wp.capture_while``: a conditional node of one CUDA graph for the whole solve), so a
   solve reads the host once, at its end. Without conditional graph nodes (CUDA < 12.4)
   the same loop reads its flag from the host each iteration.
+
+Bytes: the air above the water is no unknown (diagonal 0) but was swept like water.
+``set_matrix`` finds the top, the lowest k from which up no fine cell is an unknown
+(on coarse levels halved, rounding up, per level), and the fine and middle levels'
+kernels skip those cells: in a tank filled to a third, about two thirds of each pass.
+What skipped cells hold (anything left by earlier solves) only ever meets a zero
+coupling, so it changes nothing, and r and Ap, which the dot products read in full,
+are cleared at the start of each solve.
+
 Reference: McAdams, Sifakis and Teran 2010, "A parallel multigrid Poisson solver for
 fluids simulation on large grids" (the structure; the coarse operator here differs).
 """
@@ -79,10 +88,39 @@ def neighbour_sum(g: Grid, cx: wp.array3d(dtype=float), cy: wp.array3d(dtype=flo
     return s
 
 
+@wp.func
+def level_top(top: wp.array(dtype=wp.int32), level: int):
+    """The lowest k from which up no cell of the level is an unknown: top[0] on the fine
+    grid, halved (rounding up) per level, as coarsening halves z."""
+    t = top[0]
+    for _l in range(level):
+        t = (t + 1) // 2
+    return t
+
+
+@wp.kernel
+def find_top(diag: wp.array(dtype=float), nz: int, chunk: int, top: wp.array(dtype=wp.int32)):
+    """top[0] = max(top[0], 1 + the highest k of a cell with a non-zero diagonal), one block a chunk."""
+    blk, lane = wp.tid()
+    stop = wp.min(blk * chunk + chunk, diag.shape[0])
+    m = int(0)
+    n = blk * chunk + lane
+    while n < stop:
+        if diag[n] != 0.0:
+            m = wp.max(m, n % nz + 1)
+        n += wp.block_dim()
+    t = wp.tile_max(wp.tile(m))
+    if lane == 0:
+        wp.atomic_max(top, 0, t[0])
+
+
 @wp.kernel
 def apply_stencil(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float), cy: wp.array3d(dtype=float),
-                  cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float), out: wp.array3d(dtype=float)):  # fmt: skip
+                  cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32),
+                  out: wp.array3d(dtype=float)):  # fmt: skip
     i, j, k = wp.tid()
+    if k >= top[0]:
+        return
     d = diag[i, j, k]
     if d == 0.0:
         out[i, j, k] = 0.0
@@ -93,8 +131,10 @@ def apply_stencil(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=f
 @wp.kernel
 def residual(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float), cy: wp.array3d(dtype=float),
              cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
-             r: wp.array3d(dtype=float)):  # fmt: skip
+             top: wp.array(dtype=wp.int32), r: wp.array3d(dtype=float)):  # fmt: skip
     i, j, k = wp.tid()
+    if k >= top[0]:
+        return
     d = diag[i, j, k]
     if d == 0.0:
         r[i, j, k] = 0.0
@@ -105,8 +145,10 @@ def residual(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float)
 @wp.kernel
 def gauss_seidel_colour(g: Grid, colour: int, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
                         cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
-                        x: wp.array3d(dtype=float)):  # fmt: skip
+                        top: wp.array(dtype=wp.int32), level: int, x: wp.array3d(dtype=float)):  # fmt: skip
     i, j, k = wp.tid()
+    if k >= level_top(top, level):
+        return
     d = diag[i, j, k]
     if (i + j + k) % 2 == colour and d != 0.0:
         x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
@@ -184,9 +226,12 @@ def residual_at(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=flo
 @wp.kernel
 def restrict_residual(fine: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
                       cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float),
-                      b: wp.array3d(dtype=float), out: wp.array3d(dtype=float)):  # fmt: skip
-    """out = P^T (b - A x): each coarse cell sums the residuals of its fine cells."""
+                      b: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32), level: int,
+                      out: wp.array3d(dtype=float)):  # fmt: skip
+    """out = P^T (b - A x): each coarse cell (of level + 1) sums the residuals of its fine cells."""
     I, J, K = wp.tid()
+    if K >= level_top(top, level + 1):
+        return
     ny = 2
     if fine.dim == 2:
         ny = 1
@@ -200,9 +245,11 @@ def restrict_residual(fine: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(
 
 @wp.kernel
 def gauss_seidel_from_zero(g: Grid, diag: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
-                           x: wp.array3d(dtype=float)):  # fmt: skip
+                           top: wp.array(dtype=wp.int32), level: int, x: wp.array3d(dtype=float)):  # fmt: skip
     """The first (red) sweep from x = 0: x = b / d on red cells, 0 on black ones."""
     i, j, k = wp.tid()
+    if k >= level_top(top, level):
+        return
     d = diag[i, j, k]
     if (i + j + k) % 2 == 0 and d != 0.0:
         x[i, j, k] = (b[i, j, k] + 0.0) / d
@@ -211,8 +258,11 @@ def gauss_seidel_from_zero(g: Grid, diag: wp.array3d(dtype=float), b: wp.array3d
 
 
 @wp.kernel
-def prolong_add(fine: Grid, coarse: wp.array3d(dtype=float), x: wp.array3d(dtype=float)):
+def prolong_add(fine: Grid, coarse: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32), level: int,
+                x: wp.array3d(dtype=float)):  # fmt: skip
     i, j, k = wp.tid()
+    if k >= level_top(top, level):
+        return
     jc = j // 2
     if fine.dim == 2:
         jc = j
@@ -221,26 +271,30 @@ def prolong_add(fine: Grid, coarse: wp.array3d(dtype=float), x: wp.array3d(dtype
 
 @wp.kernel
 def cg_update_x_r(alpha_num: wp.array(dtype=wp.float64), alpha_den: wp.array(dtype=wp.float64),
-                  p: wp.array(dtype=float), ap: wp.array(dtype=float), x: wp.array(dtype=float),
-                  r: wp.array(dtype=float)):  # fmt: skip
-    i = wp.tid()
+                  p: wp.array3d(dtype=float), ap: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32),
+                  x: wp.array3d(dtype=float), r: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    if k >= top[0]:
+        return
     den = alpha_den[0]
     alpha = float(0.0)
     if den != wp.float64(0.0):
         alpha = float(alpha_num[0] / den)
-    x[i] = x[i] + alpha * p[i]
-    r[i] = r[i] - alpha * ap[i]
+    x[i, j, k] = x[i, j, k] + alpha * p[i, j, k]
+    r[i, j, k] = r[i, j, k] - alpha * ap[i, j, k]
 
 
 @wp.kernel
-def cg_update_p(rz_new: wp.array(dtype=wp.float64), rz_old: wp.array(dtype=wp.float64), z: wp.array(dtype=float),
-                p: wp.array(dtype=float)):  # fmt: skip
-    i = wp.tid()
+def cg_update_p(rz_new: wp.array(dtype=wp.float64), rz_old: wp.array(dtype=wp.float64),
+                z: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32), p: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    if k >= top[0]:
+        return
     old = rz_old[0]
     beta = float(0.0)
     if old != wp.float64(0.0):
         beta = float(rz_new[0] / old)
-    p[i] = z[i] + beta * p[i]
+    p[i, j, k] = z[i, j, k] + beta * p[i, j, k]
 
 
 # ---- the bottom of the V-cycle in one block -----------------------------------------
@@ -389,11 +443,11 @@ def cg_check(scalars: wp.array(dtype=wp.float64), tol: wp.float64, max_iteration
 
 
 @wp.kernel
-def zero_without_rhs(scalars: wp.array(dtype=wp.float64), x: wp.array(dtype=float)):
+def zero_without_rhs(scalars: wp.array(dtype=wp.float64), x: wp.array3d(dtype=float)):
     """x = 0 when b = 0 (the solution, whatever the guess)."""
-    i = wp.tid()
+    i, j, k = wp.tid()
     if scalars[S_BB] == wp.float64(0.0):
-        x[i] = 0.0
+        x[i, j, k] = 0.0
 
 
 class Level:
@@ -460,29 +514,35 @@ class MultigridPCG:
         shape = self.levels[0].shape
         self.n = shape[0] * shape[1] * shape[2]
         self.r, self.z, self.p, self.ap = (zeros(shape) for _ in range(4))
-        self._flat = None
+        self.top = wp.zeros(1, dtype=wp.int32, device=device)  # see level_top
         self.scalars = wp.zeros(7, dtype=wp.float64, device=device)
         self.go = wp.zeros(1, dtype=wp.int32, device=device)
         self._graphs = {}
 
     def set_matrix(self, diag, cx, cy, cz):
-        """Take the fine stencil (kept by reference: the solve reads it) and build the coarse levels."""
+        """Take the fine stencil (kept by reference: the solve reads it), find its top and
+        build the coarse levels."""
         fine = self.levels[0]
         fine.diag, fine.cx, fine.cy, fine.cz = diag, cx, cy, cz
+        self.top.zero_()
+        blocks, chunk = reduce.chunks(self.n)
+        wp.launch_tiled(find_top, dim=[blocks], inputs=[diag.flatten(), fine.grid.nz, chunk, self.top],
+                        block_dim=reduce.BLOCK, device=self.device)  # fmt: skip
         for lo, hi in zip(self.levels[:-1], self.levels[1:]):
             wp.launch(coarsen_stencil, dim=hi.shape,
                       inputs=[lo.grid, lo.diag, lo.cx, lo.cy, lo.cz, GALERKIN_SCALE, hi.diag, hi.cx, hi.cy, hi.cz],
                       device=self.device)  # fmt: skip
 
-    def _sweeps(self, lvl: Level, b, x, sweeps, order, from_zero=False):
+    def _sweeps(self, level, b, x, sweeps, order, from_zero=False):
+        lvl = self.levels[level]
         for s in range(sweeps):
             for n, colour in enumerate(order):
                 if from_zero and s == 0 and n == 0:
-                    wp.launch(gauss_seidel_from_zero, dim=lvl.shape, inputs=[lvl.grid, lvl.diag, b, x],
+                    wp.launch(gauss_seidel_from_zero, dim=lvl.shape, inputs=[lvl.grid, lvl.diag, b, self.top, level, x],
                               device=self.device)  # fmt: skip
                     continue
                 wp.launch(gauss_seidel_colour, dim=lvl.shape,
-                          inputs=[lvl.grid, colour, lvl.diag, lvl.cx, lvl.cy, lvl.cz, b, x],
+                          inputs=[lvl.grid, colour, lvl.diag, lvl.cx, lvl.cy, lvl.cz, b, self.top, level, x],
                           device=self.device)  # fmt: skip
 
     def precondition(self, r, z):
@@ -491,9 +551,9 @@ class MultigridPCG:
         vectors = [(r, z)] + [(lvl.b, lvl.x) for lvl in self.levels[1:]]
         for n, lvl in enumerate(above[:-1] if len(above) == len(self.levels) else above):
             b, x = vectors[n]
-            self._sweeps(lvl, b, x, PRE_SMOOTH, (0, 1), from_zero=True)
+            self._sweeps(n, b, x, PRE_SMOOTH, (0, 1), from_zero=True)
             wp.launch(restrict_residual, dim=self.levels[n + 1].shape,
-                      inputs=[lvl.grid, lvl.diag, lvl.cx, lvl.cy, lvl.cz, x, b, vectors[n + 1][0]],
+                      inputs=[lvl.grid, lvl.diag, lvl.cx, lvl.cy, lvl.cz, x, b, self.top, n, vectors[n + 1][0]],
                       device=self.device)  # fmt: skip
         if self.first_bottom < len(self.levels):
             threads = self._bottom_threads
@@ -503,51 +563,57 @@ class MultigridPCG:
                       block_dim=threads, device=self.device)  # fmt: skip
             ascend = above
         else:  # a grid too small for the bottom kernel: its single level is the coarsest
-            last = self.levels[-1]
             b, x = vectors[-1]
-            self._sweeps(last, b, x, COARSEST_SWEEPS, (0, 1), from_zero=True)
-            self._sweeps(last, b, x, COARSEST_SWEEPS, (1, 0))
+            self._sweeps(len(self.levels) - 1, b, x, COARSEST_SWEEPS, (0, 1), from_zero=True)
+            self._sweeps(len(self.levels) - 1, b, x, COARSEST_SWEEPS, (1, 0))
             ascend = above[:-1]
         for n in reversed(range(len(ascend))):
             lvl = ascend[n]
             b, x = vectors[n]
-            wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, vectors[n + 1][1], x], device=self.device)
-            self._sweeps(lvl, b, x, PRE_SMOOTH, (1, 0))
+            wp.launch(prolong_add, dim=lvl.shape, inputs=[lvl.grid, vectors[n + 1][1], self.top, n, x],
+                      device=self.device)  # fmt: skip
+            self._sweeps(n, b, x, PRE_SMOOTH, (1, 0))
 
     def _dot(self, a, b, slot):
         reduce.dot(a.flatten(), b.flatten(), self.scalars[slot : slot + 1])
 
     def _start(self, b, x, tol, max_iterations):
-        """r = b - A x, z = M r, p = z; ||b||^2, ||r||^2 and r.z; x = 0 if b = 0; the first test."""
-        top = self.levels[0]
+        """r = b - A x, z = M r, p = z; ||b||^2, ||r||^2 and r.z; x = 0 if b = 0; the first test.
+        The kernels leave the cells from the top up alone, so r and Ap start at zero there."""
+        fine = self.levels[0]
+        dev = self.device
         self.scalars.zero_()
+        self.r.zero_()
+        self.ap.zero_()
         self._dot(b, b, S_BB)
-        wp.launch(residual, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, x, b, self.r],
-                  device=self.device)  # fmt: skip
+        wp.launch(residual, dim=fine.shape, inputs=[fine.grid, fine.diag, fine.cx, fine.cy, fine.cz, x, b, self.top,
+                                                    self.r], device=dev)  # fmt: skip
         self._dot(self.r, self.r, S_RR)
         self.precondition(self.r, self.z)
         wp.copy(self.p, self.z)
         self._dot(self.r, self.z, S_RZ)
-        wp.launch(zero_without_rhs, dim=self.n, inputs=[self.scalars, self._flat[0]], device=self.device)
-        wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 0, self.go], device=self.device)
+        wp.launch(zero_without_rhs, dim=fine.shape, inputs=[self.scalars, x], device=dev)
+        wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 0, self.go], device=dev)
 
-    def _iterate(self, tol, max_iterations):
+    def _iterate(self, x, tol, max_iterations):
         """One CG iteration: x and r updated (||r||^2), the next search direction, the test."""
-        top = self.levels[0]
+        fine = self.levels[0]
         dev = self.device
-        xf, rf, zf, pf, apf = self._flat
         self.scalars[S_PAP : S_RR + 1].zero_()
-        wp.launch(apply_stencil, dim=top.shape, inputs=[top.grid, top.diag, top.cx, top.cy, top.cz, self.p, self.ap],
+        wp.launch(apply_stencil, dim=fine.shape,
+                  inputs=[fine.grid, fine.diag, fine.cx, fine.cy, fine.cz, self.p, self.top, self.ap],
                   device=dev)  # fmt: skip
         self._dot(self.p, self.ap, S_PAP)
-        wp.launch(cg_update_x_r, dim=self.n,
-                  inputs=[self.scalars[S_RZ : S_RZ + 1], self.scalars[S_PAP : S_PAP + 1], pf, apf, xf, rf],
+        wp.launch(cg_update_x_r, dim=fine.shape,
+                  inputs=[self.scalars[S_RZ : S_RZ + 1], self.scalars[S_PAP : S_PAP + 1], self.p, self.ap, self.top,
+                          x, self.r],
                   device=dev)  # fmt: skip
         self._dot(self.r, self.r, S_RR)
         self.precondition(self.r, self.z)
         self._dot(self.r, self.z, S_RZ_NEW)
-        wp.launch(cg_update_p, dim=self.n,
-                  inputs=[self.scalars[S_RZ_NEW : S_RZ_NEW + 1], self.scalars[S_RZ : S_RZ + 1], zf, pf],
+        wp.launch(cg_update_p, dim=fine.shape,
+                  inputs=[self.scalars[S_RZ_NEW : S_RZ_NEW + 1], self.scalars[S_RZ : S_RZ + 1], self.z, self.top,
+                          self.p],
                   device=dev)  # fmt: skip
         wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 1, self.go], device=dev)
 
@@ -560,9 +626,8 @@ class MultigridPCG:
         one for the whole solve where the device can loop on its own flag, else the start
         and one iteration. The arrays stay put, so the graphs replay every step."""
         saved = wp.clone(x)
-        self._flat = (x.flatten(), self.r.flatten(), self.z.flatten(), self.p.flatten(), self.ap.flatten())
         self._start(b, x, tol, max_iterations)
-        self._iterate(tol, max_iterations)  # loads every module before the capture
+        self._iterate(x, tol, max_iterations)  # loads every module before the capture
         wp.copy(x, saved)
         tol = wp.float64(tol)
 
@@ -574,11 +639,11 @@ class MultigridPCG:
         if self._device_loop():
             def whole():
                 self._start(b, x, tol, max_iterations)
-                wp.capture_while(self.go, self._iterate, tol=tol, max_iterations=max_iterations)
+                wp.capture_while(self.go, self._iterate, x=x, tol=tol, max_iterations=max_iterations)
 
             return (capture(whole),)
         return capture(lambda: self._start(b, x, tol, max_iterations)), capture(
-            lambda: self._iterate(tol, max_iterations))
+            lambda: self._iterate(x, tol, max_iterations))
 
     def solve(self, b, x, tol, max_iterations):
         """Solve A x = b to ||r|| <= tol ||b|| (x holds the initial guess and the result).

@@ -143,3 +143,38 @@ def test_the_device_loop_and_the_host_loop_solve_alike(cpu):
     s.q.fill_(1.0)
     assert s.mg.solve(wp.zeros_like(s.rhs), s.q, 1e-6, 200) == (0, 0.0)
     assert not s.q.numpy().any()
+
+
+def test_the_solve_leaves_the_cells_above_the_water_alone(cpu):
+    """Cells from the highest unknown up are skipped by every kernel of the solve: what
+    they hold from earlier solves (here: noise) changes nothing below, bit for bit."""
+    import warp as wp
+
+    from gridwaves.grid import multigrid
+    from gridwaves.grid.layout import make_grid
+
+    shape = (32, 32, 32)
+    (diag, cx, cy, cz), b = poisson_stencil(shape, seed=1)
+    above = np.arange(32) >= 20
+    for a in (diag, cx, cy, cz):
+        a[:, :, above] = 0.0
+    cz[:, :, 19] = 0.0  # no coupling into the air above
+    rng = np.random.default_rng(2)
+    solutions = []
+    for noisy in (False, True):
+        mg = multigrid.MultigridPCG(make_grid(shape, 0.1, 3), cpu)
+        mg.set_matrix(*(wp.array(a, dtype=float, device=cpu) for a in (diag, cx, cy, cz)))
+        if noisy:
+            for arr in [mg.r, mg.z, mg.p, mg.ap] + [a for lvl in mg.levels[1:] for a in (lvl.x, lvl.b)]:
+                arr.assign(rng.standard_normal(arr.shape).astype(np.float32))
+            z_before = mg.z.numpy()
+        q = wp.zeros(shape, dtype=float, device=cpu)
+        its, rel = mg.solve(wp.array(b * (diag != 0), dtype=float, device=cpu), q, 1e-6, 200)
+        assert rel <= 1e-6 and its > 2
+        if noisy:  # the preconditioned residual was never written above the top
+            np.testing.assert_array_equal(mg.z.numpy()[:, :, above], z_before[:, :, above])
+        solutions.append((its, q.numpy()))
+    assert int(mg.top.numpy()[0]) == 20
+    assert solutions[0][0] == solutions[1][0]
+    water = diag != 0
+    np.testing.assert_array_equal(solutions[0][1][water], solutions[1][1][water])
