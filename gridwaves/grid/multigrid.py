@@ -29,8 +29,8 @@ Bytes: the air above the water is no unknown (diagonal 0) but was swept like wat
 (on coarse levels halved, rounding up, per level), and the fine and middle levels'
 kernels skip those cells: in a tank filled to a third, about two thirds of each pass.
 What skipped cells hold (anything left by earlier solves) only ever meets a zero
-coupling, so it changes nothing, and r and Ap, which the dot products read in full,
-are cleared at the start of each solve.
+coupling, so it changes nothing; r and Ap are cleared at the start of each solve, so
+the dot products, which add only the cells below the top, lose nothing.
 
 Reference: McAdams, Sifakis and Teran 2010, "A parallel multigrid Poisson solver for
 fluids simulation on large grids" (the structure; the coarse operator here differs).
@@ -114,18 +114,56 @@ def find_top(diag: wp.array(dtype=float), nz: int, chunk: int, top: wp.array(dty
         wp.atomic_max(top, 0, t[0])
 
 
+@wp.func
+def chunk_cell(g: Grid, n: int):
+    """(i, j, k) of the n-th cell in storage order (k fastest)."""
+    return wp.vec3i(n // (g.ny * g.nz), (n // g.nz) % g.ny, n % g.nz)
+
+
+# The CG's vector kernels run a chunk of cells a block (``reduce.chunks``) and add their
+# dot product as they go: the same sums, in the same order, as ``reduce.dot`` after them.
 @wp.kernel
-def apply_stencil(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float), cy: wp.array3d(dtype=float),
-                  cz: wp.array3d(dtype=float), x: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32),
-                  out: wp.array3d(dtype=float)):  # fmt: skip
-    i, j, k = wp.tid()
-    if k >= top[0]:
-        return
-    d = diag[i, j, k]
-    if d == 0.0:
-        out[i, j, k] = 0.0
-    else:
-        out[i, j, k] = d * x[i, j, k] - neighbour_sum(g, cx, cy, cz, x, i, j, k)
+def apply_stencil_dot(g: Grid, chunk: int, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
+                      cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), p: wp.array3d(dtype=float),
+                      top: wp.array(dtype=wp.int32), ap: wp.array3d(dtype=float),
+                      p_ap: wp.array(dtype=wp.float64)):  # fmt: skip
+    """ap = A p below the top; p_ap[0] += p . ap."""
+    blk, lane = wp.tid()
+    stop = wp.min(blk * chunk + chunk, g.nx * g.ny * g.nz)
+    t = top[0]
+    acc = wp.float64(0.0)
+    n = blk * chunk + lane
+    while n < stop:
+        c = chunk_cell(g, n)
+        if c[2] < t:
+            i = c[0]
+            j = c[1]
+            k = c[2]
+            d = diag[i, j, k]
+            out = float(0.0)
+            if d != 0.0:
+                out = d * p[i, j, k] - neighbour_sum(g, cx, cy, cz, p, i, j, k)
+            ap[i, j, k] = out
+            acc += wp.float64(p[i, j, k]) * wp.float64(out)
+        n += wp.block_dim()
+    wp.tile_atomic_add(p_ap, wp.tile_sum(wp.tile(acc)))
+
+
+@wp.kernel
+def dot_below_top(g: Grid, chunk: int, a: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
+                  top: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.float64)):  # fmt: skip
+    """out[0] += a . b over the cells below the top (above it, one of them is zero)."""
+    blk, lane = wp.tid()
+    stop = wp.min(blk * chunk + chunk, g.nx * g.ny * g.nz)
+    t = top[0]
+    acc = wp.float64(0.0)
+    n = blk * chunk + lane
+    while n < stop:
+        c = chunk_cell(g, n)
+        if c[2] < t:
+            acc += wp.float64(a[c[0], c[1], c[2]]) * wp.float64(b[c[0], c[1], c[2]])
+        n += wp.block_dim()
+    wp.tile_atomic_add(out, wp.tile_sum(wp.tile(acc)))
 
 
 @wp.kernel
@@ -270,18 +308,31 @@ def prolong_add(fine: Grid, coarse: wp.array3d(dtype=float), top: wp.array(dtype
 
 
 @wp.kernel
-def cg_update_x_r(alpha_num: wp.array(dtype=wp.float64), alpha_den: wp.array(dtype=wp.float64),
+def cg_update_x_r(g: Grid, chunk: int, alpha_num: wp.array(dtype=wp.float64), alpha_den: wp.array(dtype=wp.float64),
                   p: wp.array3d(dtype=float), ap: wp.array3d(dtype=float), top: wp.array(dtype=wp.int32),
-                  x: wp.array3d(dtype=float), r: wp.array3d(dtype=float)):  # fmt: skip
-    i, j, k = wp.tid()
-    if k >= top[0]:
-        return
+                  x: wp.array3d(dtype=float), r: wp.array3d(dtype=float), rr: wp.array(dtype=wp.float64)):  # fmt: skip
+    """x += alpha p, r -= alpha Ap below the top; rr[0] += r . r."""
+    blk, lane = wp.tid()
+    stop = wp.min(blk * chunk + chunk, g.nx * g.ny * g.nz)
+    t = top[0]
     den = alpha_den[0]
     alpha = float(0.0)
     if den != wp.float64(0.0):
         alpha = float(alpha_num[0] / den)
-    x[i, j, k] = x[i, j, k] + alpha * p[i, j, k]
-    r[i, j, k] = r[i, j, k] - alpha * ap[i, j, k]
+    acc = wp.float64(0.0)
+    n = blk * chunk + lane
+    while n < stop:
+        c = chunk_cell(g, n)
+        if c[2] < t:
+            i = c[0]
+            j = c[1]
+            k = c[2]
+            x[i, j, k] = x[i, j, k] + alpha * p[i, j, k]
+            rn = r[i, j, k] - alpha * ap[i, j, k]
+            r[i, j, k] = rn
+            acc += wp.float64(rn) * wp.float64(rn)
+        n += wp.block_dim()
+    wp.tile_atomic_add(rr, wp.tile_sum(wp.tile(acc)))
 
 
 @wp.kernel
@@ -577,6 +628,15 @@ class MultigridPCG:
     def _dot(self, a, b, slot):
         reduce.dot(a.flatten(), b.flatten(), self.scalars[slot : slot + 1])
 
+    def _tiled(self, kernel, *inputs):
+        """Launch one of the CG's chunked vector kernels (with a dot product) over the fine cells."""
+        blocks, chunk = reduce.chunks(self.n)
+        wp.launch_tiled(kernel, dim=[blocks], inputs=[self.levels[0].grid, chunk, *inputs], block_dim=reduce.BLOCK,
+                        device=self.device)  # fmt: skip
+
+    def _slot(self, slot):
+        return self.scalars[slot : slot + 1]
+
     def _start(self, b, x, tol, max_iterations):
         """r = b - A x, z = M r, p = z; ||b||^2, ||r||^2 and r.z; x = 0 if b = 0; the first test.
         The kernels leave the cells from the top up alone, so r and Ap start at zero there."""
@@ -588,10 +648,10 @@ class MultigridPCG:
         self._dot(b, b, S_BB)
         wp.launch(residual, dim=fine.shape, inputs=[fine.grid, fine.diag, fine.cx, fine.cy, fine.cz, x, b, self.top,
                                                     self.r], device=dev)  # fmt: skip
-        self._dot(self.r, self.r, S_RR)
+        self._tiled(dot_below_top, self.r, self.r, self.top, self._slot(S_RR))
         self.precondition(self.r, self.z)
         wp.copy(self.p, self.z)
-        self._dot(self.r, self.z, S_RZ)
+        self._tiled(dot_below_top, self.r, self.z, self.top, self._slot(S_RZ))
         wp.launch(zero_without_rhs, dim=fine.shape, inputs=[self.scalars, x], device=dev)
         wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 0, self.go], device=dev)
 
@@ -600,21 +660,14 @@ class MultigridPCG:
         fine = self.levels[0]
         dev = self.device
         self.scalars[S_PAP : S_RR + 1].zero_()
-        wp.launch(apply_stencil, dim=fine.shape,
-                  inputs=[fine.grid, fine.diag, fine.cx, fine.cy, fine.cz, self.p, self.top, self.ap],
-                  device=dev)  # fmt: skip
-        self._dot(self.p, self.ap, S_PAP)
-        wp.launch(cg_update_x_r, dim=fine.shape,
-                  inputs=[self.scalars[S_RZ : S_RZ + 1], self.scalars[S_PAP : S_PAP + 1], self.p, self.ap, self.top,
-                          x, self.r],
-                  device=dev)  # fmt: skip
-        self._dot(self.r, self.r, S_RR)
+        self._tiled(apply_stencil_dot, fine.diag, fine.cx, fine.cy, fine.cz, self.p, self.top, self.ap,
+                    self._slot(S_PAP))  # fmt: skip
+        self._tiled(cg_update_x_r, self._slot(S_RZ), self._slot(S_PAP), self.p, self.ap, self.top, x, self.r,
+                    self._slot(S_RR))  # fmt: skip
         self.precondition(self.r, self.z)
-        self._dot(self.r, self.z, S_RZ_NEW)
+        self._tiled(dot_below_top, self.r, self.z, self.top, self._slot(S_RZ_NEW))
         wp.launch(cg_update_p, dim=fine.shape,
-                  inputs=[self.scalars[S_RZ_NEW : S_RZ_NEW + 1], self.scalars[S_RZ : S_RZ + 1], self.z, self.top,
-                          self.p],
-                  device=dev)  # fmt: skip
+                  inputs=[self._slot(S_RZ_NEW), self._slot(S_RZ), self.z, self.top, self.p], device=dev)  # fmt: skip
         wp.launch(cg_check, dim=1, inputs=[self.scalars, tol, max_iterations, 1, self.go], device=dev)
 
     def _device_loop(self):

@@ -460,7 +460,8 @@ class FlipSolver:
     def velocity(self):
         out, solid = self._cell_arrays()
         self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
-        return tuple(a.numpy().copy() for a in out)  # the buffers are reused
+        # the buffers are reused: on the CPU numpy() is a view of them, on a GPU already a copy
+        return tuple(a.numpy().copy() if a.device.is_cpu else a.numpy() for a in out)
 
     def pressure(self):
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``
