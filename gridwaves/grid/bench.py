@@ -6,7 +6,9 @@ phase to time it, then the same steps without those synchronisations for the tru
 time per step. Reports medians, like the seed paper's table 1, plus the pressure
 solver's iterations and throughput. The ``output`` phase is one frame's
 ``collect_frame``, warmed up once first (its first call loads the surface module) and
-the median of three timed calls.
+the median of three timed calls; ``output_file`` is what a run pays for a frame: the
+same arrays, the diagnostics and the NetCDF write, through a simulation's file output
+(in a temporary directory), median of three after one untimed.
 
 With ``profile`` (CUDA only) the same solver then runs two more sets of ``steps`` steps
 under Warp's activity timing (``gridwaves.profiling``): as it runs them, and with its
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,7 +33,8 @@ from ..simulation import Simulation
 from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
-OUTPUT_REPEATS = 3  # timed frames of the output phase (after one untimed)
+OUTPUT_REPEATS = 3  # timed frames of the output phases (after one untimed)
+OUTPUT_PHASES = {"output": "a frame's arrays, warmed up", "output_file": "a frame written to NetCDF, warmed up"}
 
 
 def bench_case(size, dim, overrides=()):
@@ -52,18 +56,27 @@ def uncaptured(solver):
         solver.timing = False
 
 
-def time_output(solver, case, device, repeats=OUTPUT_REPEATS):
-    """Median s of ``collect_frame`` on the solver's state, after one untimed call that
-    loads the modules and builds the caches a frame uses."""
-    sim = Simulation(case, "grid", solver=solver)
-    collect_frame(sim, case.spec.output.fields)
+def median_seconds(call, device, repeats=OUTPUT_REPEATS):
+    """Median s of ``call()``, after one untimed call (module loads, caches, a file's creation)."""
+    call()
     times = []
     for _ in range(repeats):
         wp.synchronize_device(device)
         t0 = time.perf_counter()
-        collect_frame(sim, case.spec.output.fields)
+        call()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def time_output(solver, case, device):
+    """(s of a frame's arrays, s of a frame written to a NetCDF file) on the solver's state."""
+    sim = Simulation(case, "grid", solver=solver)
+    fields = case.spec.output.fields
+    arrays = median_seconds(lambda: collect_frame(sim, fields), device)
+    with tempfile.TemporaryDirectory() as tmp:
+        output = sim.add_output(f"{tmp}/frames.nc", fields=fields)
+        written = median_seconds(lambda: output.write(sim), device)
+    return arrays, written
 
 
 def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=(), profile=False):
@@ -87,7 +100,7 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         wp.synchronize_device(device)
         per_step = (time.perf_counter() - t0) / steps
         phases = {k: 1e3 * statistics.median(v) for k, v in solver.phase_seconds.items() if v}
-        phases["output"] = 1e3 * time_output(solver, case, device)
+        phases["output"], phases["output_file"] = (1e3 * t for t in time_output(solver, case, device))
         kernels = None
         if profile:
             kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver),
@@ -110,7 +123,7 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "setup_s": setup,
         "ms_per_step": 1e3 * per_step,
         "phases_ms": phases,
-        "phases_sum_ms": sum(v for k, v in phases.items() if k != "output"),
+        "phases_sum_ms": sum(v for k, v in phases.items() if k not in OUTPUT_PHASES),
         "pressure_iterations_median": statistics.median(iterations),
         "pressure_iterations_max": max(iterations),
         "pressure_cells_per_s": cells / pressure_s,
@@ -128,8 +141,8 @@ def format_report(r):
         f"{r['phases_sum_ms']:.2f} ms)",
     ]
     for k, v in r["phases_ms"].items():
-        share = 100 * v / r["phases_sum_ms"] if k != "output" else float("nan")
-        note = f"  {share:5.1f}%" if k != "output" else "  (a frame's arrays, warmed up)"
+        share = 100 * v / r["phases_sum_ms"] if k not in OUTPUT_PHASES else float("nan")
+        note = f"  {share:5.1f}%" if k not in OUTPUT_PHASES else f"  ({OUTPUT_PHASES[k]})"
         lines.append(f"    {k:<12s} {v:9.3f} ms" + note)
     lines.append(f"  pressure: {r['pressure_solver']}, {r['pressure_iterations_median']} iterations (max "
                  f"{r['pressure_iterations_max']}), {r['pressure_cells_per_s'] / 1e6:.1f} M cells/s")  # fmt: skip

@@ -61,6 +61,8 @@ def test_flat_water_bench_reports_phases_and_a_warmed_frame(tmp_path):
                    "--json", str(out)])  # fmt: skip
     assert status == 0
     r = json.loads(out.read_text())
-    assert set(r["phases_ms"]) >= {"sort", "transfer", "pressure", "output"}
+    assert set(r["phases_ms"]) >= {"sort", "transfer", "pressure", "output", "output_file"}
+    # a frame in the file costs its arrays and more
+    assert r["phases_ms"]["output_file"] > r["phases_ms"]["output"]
     assert all(v > 0 for v in r["phases_ms"].values())
     assert r["ms_per_step"] > 0 and "profile" not in r  # per-kernel times only with --profile
