@@ -136,10 +136,13 @@ def particles_to_faces(
         for cj in range(jlo, jhi + 1):
             for ck in range(wp.max(k - 1, 0), wp.min(k + 1, g.nz - 1) + 1):
                 key = cell_key(g, wp.vec3i(ci, cj, ck))
-                # a face's kernel reaches one cell past it along its own axis
+                # a face's kernel reaches one cell past it along its own axis only, so
+                # the cell past all three (past both in 2D) is no face's
                 u_here = has_u and ci <= i
                 v_here = has_v and cj <= j
                 w_here = has_w and ck <= k
+                if not (u_here or v_here or w_here):
+                    continue
                 for p in range(cell_start[key], cell_end[key]):
                     xp = x[p]
                     vp = v[p]
