@@ -26,9 +26,10 @@ TOO_FAST = 1
 LEFT_DOMAIN = 2
 
 
-# Capped: uncapped it takes 102 registers a thread, two blocks an SM, too few to hide
-# the latency of its scattered trilinear loads; at 64 it spills a little (to L1).
-@wp.kernel(cuda_max_registers=64)
+# Capped: uncapped it takes 102 registers a thread, two blocks of 256 an SM, too few to
+# hide the latency of its scattered trilinear loads; at 80 it runs three (as G2P alone
+# did) and spills a little, to L1.
+@wp.kernel(cuda_max_registers=80)
 def advance_particles(
     g: Grid,
     chunk: int,
