@@ -29,6 +29,7 @@ import time as _time
 from pathlib import Path
 
 import numpy as np
+import pydantic
 
 from .errors import OutputError, SimulationUnstable, UserError
 from .schedules import Frames, Seconds, as_schedule, tolerance
@@ -148,6 +149,7 @@ class Simulation:
         retries: retries so far.
         frame_index: index of the latest frame of the frame clock (0: the initial state).
         at_frame: whether the current state is a frame of the frame clock.
+        frame_started: time (s) of the solver's last ``start_frame()``, where its pressure means begin.
 
     Raises:
         UserError: an invalid case, backend or device.
@@ -189,6 +191,7 @@ class Simulation:
         self._dt_scale = 1.0
         self._in_a_row = 0
         self._unwritten = None  # a frame an output failed to write: written first when the run goes on
+        self.frame_started = 0.0  # time of the solver's last start_frame(): its pressure means begin there
 
     def _build_solver(self):
         from .solvers import make_solver
@@ -252,8 +255,27 @@ class Simulation:
         """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
         return self._cached("velocity", self.solver.velocity)
 
+    def obstacle_loads(self):
+        """(bodies, 2, 3): the force (N) and moment (N m) of the water on each block and mesh
+        obstacle in the last step (``gridwaves.loads``)."""
+        return self._cached("loads", self.solver.obstacle_loads)
+
+    def face_velocity(self):
+        """(u, v, w) on the faces normal to x, y, z (``gridwaves.output.faces``), NaN at faces
+        with no water on either side: the solver's own faces where it has them, else its
+        cell-centre velocity interpolated to the faces."""
+        from .output.faces import faces_from_centres, mask_dry_faces
+
+        def read():
+            own = getattr(self.solver, "face_velocity", None)
+            faces = own() if own is not None else [faces_from_centres(c, a) for a, c in enumerate(self.velocity())]
+            water = np.isfinite(self.velocity()[0])  # water cells: where the centre velocity is defined
+            return tuple(mask_dry_faces(f, water, a) for a, f in enumerate(faces))
+
+        return self._cached("face_velocity", read)
+
     def particles(self):
-        """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,) on SPH."""
+        """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,), persistent."""
         return self._cached("particles", self.solver.particles)
 
     def pressure(self):
@@ -265,9 +287,12 @@ class Simulation:
         """water_volume, kinetic_energy, max_speed, particle_count, density_error (a dict)."""
         return dict(self._cached("diagnostics", self.solver.diagnostics))
 
-    def gauge_eta(self):
-        """eta at the case's gauges now (m), one value per gauge."""
+    def gauge_eta(self, on_device=False):
+        """eta at the case's gauges now (m), one value per gauge (a Warp array on the solver's
+        device with ``on_device``, NumPy otherwise)."""
         xy = self.surface.gauge_xy
+        if on_device:
+            return self.surface.gauges(self.solver.indicator_columns(xy, on_device=True), on_device=True)
         return self._cached("gauges", lambda: self.surface.gauges(self.solver.indicator_columns(xy)))
 
     def wall_clock(self):
@@ -349,8 +374,12 @@ class Simulation:
 
     # ---- outputs and callbacks --------------------------------------------------------
 
-    def add_output(self, path=None, fields=None, interval=None, resume=None, command=None):
+    def add_output(self, path=None, fields=None, interval=None, resume=None, command=None, region=None, slice=None,
+                   average=False):  # fmt: skip
         """Write frames to a NetCDF file (docs/output_format.md) as they are produced.
+
+        The first output of the whole tank at instants also holds the gauges, probes and
+        loads, sampled after every step (its group ``series``).
 
         Args:
             path: the file (replaced if it exists); None: a temporary file, read into
@@ -359,14 +388,31 @@ class Simulation:
             interval: simulated seconds between frames; default the case's output.interval.
             resume: a writer ``position()`` from a checkpoint: continue that file.
             command: the command line for the file's ``history``.
+            region: only the cells whose centres lie in this box: ``{"min": [...], "max": [...]}`` (m).
+            slice: only the plane of cells nearest to ``{"x" | "y" | "z": value}`` (m).
+            average: each frame is the mean over the steps of its interval.
 
         Returns:
             The ``gridwaves.output.frames.FileOutput``.
+
+        Raises:
+            UserError: the fields, region or slice do not fit the case (the message names which).
         """
+        from .case import Output, check_output_window
         from .output.frames import FileOutput
+        from .output.windows import cell_window
 
         spec = self.case.spec.output
-        output = FileOutput(self, path, tuple(fields or spec.fields), interval or spec.interval, resume, command)
+        try:
+            table = Output.model_validate({"fields": tuple(fields or spec.fields), "interval": interval or spec.interval,
+                                           "region": region, "slice": slice, "average": average})  # fmt: skip
+            check_output_window(self.case.spec.domain, table)
+        except (ValueError, pydantic.ValidationError) as exc:
+            raise UserError(f"add_output: {_one_line(exc)}") from None
+        whole = region is None and slice is None and not average
+        series = whole and not any(o.sampler is not None for o in self._outputs)
+        output = FileOutput(self, path, table.fields, table.interval, resume, command, series=series,
+                            window=cell_window(self.case, table), average=average)  # fmt: skip
         self._outputs.append(output)
         return output
 
@@ -463,13 +509,14 @@ class Simulation:
         return self.dataset() if load else None
 
     def dataset(self):
-        """The first output's frames so far, as an in-memory ``xarray.Dataset`` (None before any)."""
-        import xarray as xr
+        """The first output's frames so far, and its gauges and probes along ``series_time``
+        (``gridwaves.analysis.open_merged``), as an in-memory ``xarray.Dataset`` (None before any)."""
+        from .analysis.dataset import open_merged
 
         outputs = self._all_outputs()
         if not outputs:
             return None
-        return xr.load_dataset(outputs[0].path)
+        return open_merged(outputs[0].path)
 
     @contextlib.contextmanager
     def _running(self):
@@ -532,7 +579,7 @@ class Simulation:
         outputs = self._all_outputs()
         if initial:
             for output in outputs:
-                output.sample_gauges(self)
+                output.sample_series(self)
         self._frame_out([k for k, o in enumerate(outputs) if initial or o.schedule.due(self, previous)], previous,
                         initial)  # fmt: skip
 
@@ -565,6 +612,7 @@ class Simulation:
                 raise
         if due:
             self.solver.start_frame()
+            self.frame_started = self.time
 
     def _final_frame(self):
         """The end of a run is a frame of every output, and of the frame clock, if it was not one already."""
@@ -595,6 +643,7 @@ class Simulation:
         self._tables = tables
         self.frame_index = frame_index
         self.at_frame = True
+        self.frame_started = self.time
         self._cache.clear()
         note = (f"retry {self.retries}: back to t = {self.time:.6g} s with the step scaled by {self._dt_scale:g} "
                 f"after: {exc}")  # fmt: skip
@@ -625,6 +674,7 @@ class Simulation:
         self._cache.clear()
         self._started = True
         self.at_frame = True
+        self.frame_started = self.time
         if self.max_retries > 0:
             self._good = self._snapshot()
 
