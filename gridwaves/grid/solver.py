@@ -2,13 +2,13 @@
 
     [narrow band: resample particles, advect the deep water]   narrow_band.NarrowBand
     sort particles by cell
-    particles -> faces (velocity, rest height)          transfer.particles_to_faces
-    body forces: gravity, waves, sponges                forces.add_body_forces
+    particles -> faces (velocity, rest height),         transfer.particles_to_faces
+      with the body forces: gravity, waves, sponges     forces.forced
     level set from the particles, redistanced           levelset.LevelSet.build
     pressure projection (ghost fluid, solid weights)    pressure.*, multigrid / amg
     extrapolate into the air, free slip at solids       extrapolation, boundaries
-    faces -> particles (FLIP/PIC blend or APIC)         transfer.grid_to_particles
-    advect particles (RK2), push out of solids          advection.advect_particles
+    faces -> particles (FLIP/PIC blend or APIC),        advection.advance_particles
+      advected (RK2), pushed out of solids, max speed
     spread packed particles apart                       density.*
 
 Units: SI. Time step from ``stable_dt``: dt = cfl dx / (u_max + sqrt(dx a_max)), with
@@ -32,19 +32,21 @@ from ..waves import load_waves
 from ..waves.forcing import upload_waves
 from . import amg
 from . import state as carried_state
-from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advect_particles
+from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advance_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import RELAXATION, compression_rhs, displace_particles, limit_shift, splat_density
+from .density import NO_FLOOR, DensityCorrection, displace_particles, limit_shift
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
+from .loads import BodyLoads
 from .levelset import LevelSet
 from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
-from .particles import ParticleSet, seed_particles
+from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
-from .sampling import sample_columns, solid_cells, water_integrands, water_velocity
-from .transfer import grid_to_particles, particles_to_faces
+from .sampling import sample_columns, solid_cells, water_integrands, water_pressure, water_velocity
+from .tiles import ActiveTiles
+from .transfer import faces, keep_extrapolated, particles_to_faces
 
 EXTRAPOLATION_LAYERS = 4
 # The particles pack over seconds, not steps: correcting their density every few steps
@@ -100,7 +102,10 @@ class FlipSolver:
 
         with wp.ScopedDevice(device):
             self.nodes, self.weights = upload_solids(case, g, device)
-            x, v, z0 = seed_particles(case, g, case.particles_per_cell)
+            seeded = deep = None
+            if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
+                seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
+            x, v, z0 = seed_particles(case, g, case.particles_per_cell, seeded)
             self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
             ppc = case.particles_per_cell
             self.particle_volume = g.dx**self.dim / ppc
@@ -112,12 +117,14 @@ class FlipSolver:
             self.mass = [zeros(s) for s in face_shapes]
             self.rest = [zeros(s) for s in face_shapes]
             self.valid = [zeros(s, wp.int8) for s in face_shapes]
+            self._faces = [faces(*a) for a in zip(self.vel, self.mass, self.rest, self.vel_old, self.valid)]
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
-            self.levelset = LevelSet(g, gs.band_cells + 2, device)
+            self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
-            self.density, self.q_density = zeros(self.shape), zeros(self.shape)
+            self.density_correction = DensityCorrection(g, ppc, device, band=self.narrow_band)
             self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
             self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
@@ -139,23 +146,26 @@ class FlipSolver:
             self._graphs = {}
             self._waves_generation = 0
             self._out = None
+            self._mean_pressure = None
+            self.body_loads = None
             self._columns = None
-            # the state at t = 0: faces and level set from the seeded particles
+            # the state at t = 0: faces and level set from the seeded particles (and in
+            # narrow-band mode the deep water, from the case)
             self.band = None
-            self.flip_particles.sort_by_cell()
-            self._particles_to_faces()
-            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes)
             if self.narrow_band:
                 self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
-                self._advected = [zeros(s) for s in face_shapes]
-                # the deep water keeps the initial velocity that all particles gave the faces
+                self.band.start(case, deep)
+            self.flip_particles.sort_by_cell()
+            self._particles_to_faces()
+            merge = self._merge_deep_level_set if self.band is not None else None
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
+            if self.band is not None:
                 wp.copy(self.band.phi, self.levelset.phi)
-                for c in self._components():
-                    wp.copy(self._advected[c], self.vel[c])
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
                 self.flip_particles.fit()
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
+                self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------
@@ -177,15 +187,23 @@ class FlipSolver:
     def _components(self):
         return (0, 1, 2) if self.dim == 3 else (0, 2)
 
-    def _particles_to_faces(self):
+    def _forces_in_transfer(self):
+        # the narrow band fills faces after the gather: its forces come after that
+        return self.band is None
+
+    def _particles_to_faces(self, with_forces=False):
+        """P2G: velocity, mass and rest height of every face, with the body forces if asked
+        (then vel_old and valid too: the velocity before the force, and where it has mass)."""
         pt = self.flip_particles
-        for c in self._components():
-            self._launch(particles_to_faces, self.vel[c].shape,
-                         [self.grid, c, int(self.apic), pt.x, pt.v, pt.z0, pt.c[c], pt.cell_start, pt.cell_end,
-                          self.vel[c], self.mass[c], self.rest[c]])  # fmt: skip
-            if self.band is not None:
+        g = self.grid
+        cells = (g.nx + 1, g.ny + 1 if self.dim == 3 else 1, g.nz + 1)
+        self._launch(particles_to_faces, cells,
+                     [g, int(self.apic), pt.x, pt.v, pt.z0, *pt.c, pt.cell_start, pt.cell_end, int(with_forces),
+                      self.clock, self.gravity_vector, self.wave_table, self.sponges, *self._faces])  # fmt: skip
+        if self.band is not None:
+            for c in self._components():
                 self._launch(fill_faces_without_particles, self.vel[c].shape,
-                             [self.grid, c, self.band.phi, self.mass[c], self._advected[c], self.band.displacement,
+                             [g, c, self.band.phi, self.mass[c], self.band.faces[c], self.band.displacement,
                               self.vel[c], self.rest[c]])  # fmt: skip
 
     def _advance_deep_water(self):
@@ -196,7 +214,7 @@ class FlipSolver:
         band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, self.step_index)
         self.flip_particles.sort_by_cell()
         for c in self._components():
-            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], self._advected[c]])
+            self._launch(advect_faces, self.vel[c].shape, [self.grid, c, dt, u, v, w, self.vel[c], band.faces[c]])
         band.advect_level_set(dt, self.vel, self.levelset.phi)
         band.advect_displacement(dt, self.vel)
         band.finish_displacement(dt, self.vel, self.flip_particles)
@@ -231,11 +249,13 @@ class FlipSolver:
         x.assign(q)
         return its, rel
 
-    def _subtract_gradient(self, q, faces, valid):
-        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces."""
+    def _subtract_gradient(self, q, faces, valid, active=None):
+        """faces -= grad q on the face grids (ghost-fluid at the surface), marking valid faces;
+        ``active``: the unknowns of q (default: the pressure's)."""
+        active = self.active if active is None else active
         for c in self._components():
             self._launch(subtract_gradient, faces[c].shape,
-                         [self.grid, c, self.levelset.phi, self.active, self.weights[c], q, faces[c], valid[c]])
+                         [self.grid, c, self.levelset.phi, active, self.weights[c], q, faces[c], valid[c]])
 
     def _solve_pressure(self):
         self.last_iterations, self.last_residual = self._solve(self.q)
@@ -245,8 +265,8 @@ class FlipSolver:
 
     def _extrapolate_and_constrain(self):
         for c in self._components():
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
         u, v, w = self.vel
         for c in self._components():
             wp.copy(self._scratch[c], self.vel[c])
@@ -256,38 +276,46 @@ class FlipSolver:
                          [self.grid, c, self.weights[c], self.nodes, self._scratch[0], self._scratch[1],
                           self._scratch[2], self.vel[c]])  # fmt: skip
 
-    def _grid_to_particles(self):
+    def _advance_particles(self, dt):
+        """G2P, advection, the blow-up checks and the largest speed, one pass (advection.py)."""
         pt = self.flip_particles
-        u, v, w = self.vel
-        uo, vo, wo = self.vel_old
-        self._launch(grid_to_particles, pt.count,
-                     [self.grid, self.flip_ratio, int(self.apic), u, v, w, uo, vo, wo, pt.x, pt.v,
-                      pt.c[0], pt.c[1], pt.c[2]])  # fmt: skip
-
-    def _advect(self, dt):
-        pt = self.flip_particles
-        u, v, w = self.vel
         self.flags.zero_()
         self.offender.zero_()
-        self._launch(advect_particles, pt.count,
-                     [self.grid, dt, u, v, w, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound,
-                      pt.x, pt.v, self.flags, self.offender])  # fmt: skip
+        self.speed.zero_()
+        if pt.count == 0:
+            return
+        blocks, chunk = reduce.chunks(pt.count)
+        wp.launch_tiled(advance_particles, dim=[blocks],
+                        inputs=[self.grid, chunk, pt.count, dt, self.flip_ratio, int(self.apic), *self.vel,
+                                *self.vel_old, self.nodes, self.box_lo, self.box_hi, self.max_speed_bound, pt.x, pt.v,
+                                *pt.c, self.flags, self.offender, self.speed],
+                        block_dim=reduce.BLOCK, device=self.device)  # fmt: skip
 
     def _correct_density(self):
-        """Spread packed particles apart (see density.py): a second solve with this step's matrix."""
+        """Spread packed particles apart (see density.py): a second solve with this step's
+        matrix, in narrow-band mode closed at the band's floor and keeping the volume."""
         pt = self.flip_particles
         if pt.count == 0:
             return
-        self.density.zero_()
-        self._launch(splat_density, pt.count, [self.grid, self.per_cell, pt.x, self.density])
-        deepest = self.band.deep - 2.0 * self.dx if self.band is not None else 1.0e30
-        self._launch(compression_rhs, self.shape,
-                     [self.grid, RELAXATION, deepest, self.active, self.levelset.phi, *self.weights, self.density,
-                      self.rhs])  # fmt: skip
-        self._solve(self.q_density)
+        dc = self.density_correction
+        dc.splat(pt)
+        phi, unknowns, anchor, deepest = self.levelset.phi, self.active, dc.no_anchor, NO_FLOOR
+        if self.band is not None:
+            band = self.band
+            unknowns = dc.close_at_floor(phi, band.deep, self.active)
+            self._launch(build_system, self.shape, [self.grid, phi, unknowns, *self.weights, self.diag, self.cx,
+                                                    self.cy, self.cz])  # fmt: skip
+            if self.mg is not None:
+                self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
+            # the band's particle count is not the water's volume (the band gains and loses
+            # particles), so the correction keeps the volume itself
+            deepest, anchor = 0.5 * band.deep, band.anchor
+            band.measure_volume(phi, self.nodes, unknowns, deepest, self.rhs)
+        dc.right_hand_side(phi, unknowns, self.weights, deepest, anchor, self.rhs)
+        self._solve(dc.q)
         for c in self._components():
             self._scratch[c].zero_()
-        self._subtract_gradient(self.q_density, self._scratch, self._valid_scratch)
+        self._subtract_gradient(dc.q, self._scratch, self._valid_scratch, unknowns)
         for c in self._components():
             self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
@@ -304,19 +332,30 @@ class FlipSolver:
         # the FLIP increment u_new - u_old must compare like with like near the surface,
         # so u_old is the particle velocity extrapolated as u_new will be
         for c in self._components():
+            if self._forces_in_transfer():
+                # P2G wrote vel_old and valid; the faces without mass take the extrapolation
+                extrapolate(self.grid, c, self.vel_old[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                            EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
+                self._launch(keep_extrapolated, self.mass[c].shape, [self.mass[c], self.vel_old[c], self.vel[c]])
+                continue
             self._launch(valid_where_mass, self.mass[c].shape, [self.mass[c], self.valid[c]])
-            extrapolate(self.grid, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
-                        EXTRAPOLATION_LAYERS)  # fmt: skip
+            extrapolate(self.grid, c, self.vel[c], self.valid[c], self._scratch[c], self._valid_scratch[c],
+                        EXTRAPOLATION_LAYERS, self.tiles)  # fmt: skip
             wp.copy(self.vel_old[c], self.vel[c])
 
     def _before_pressure(self):
         """Transfers, forces, level set and the pressure system: fixed work on fixed arrays."""
+        with self._phase("level_set"):
+            # from the last step's level set, which a checkpoint carries: a resumed run
+            # flags the same tiles
+            self.levelset.flag_tiles()
         with self._phase("transfer"):
-            self._particles_to_faces()
+            self._particles_to_faces(with_forces=self._forces_in_transfer())
         with self._phase("extrapolate"):
             self._keep_u_old()
-        with self._phase("forces"):
-            self._add_body_forces()
+        if not self._forces_in_transfer():
+            with self._phase("forces"):
+                self._add_body_forces()
         with self._phase("level_set"):
             merge = self._merge_deep_level_set if self.band is not None else None
             self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
@@ -363,15 +402,11 @@ class FlipSolver:
             with self._phase("pressure"):
                 self._solve_pressure()
             self._run_recorded("after", self._after_pressure)
-            with self._phase("transfer"):
-                self._grid_to_particles()
             with self._phase("advect"):
-                self._advect(dt)
+                self._advance_particles(dt)
             if self.step_index % DENSITY_EVERY == 0:
                 with self._phase("density"):
                     self._correct_density()
-            with self._phase("advect"):
-                self._measure_speed()
         for name, seconds in self._step_seconds.items():
             self.phase_seconds[name].append(seconds)
         self.time += dt
@@ -431,13 +466,13 @@ class FlipSolver:
     def indicator(self):
         return self.levelset.phi
 
-    def indicator_columns(self, xy):
+    def indicator_columns(self, xy, on_device=False):
         if self._columns is None or self._columns.shape[0] != len(xy):
             self._columns = wp.zeros((len(xy), self.grid.nz), dtype=float, device=self.device)
             self._column_xy = wp.array(np.asarray(xy, dtype=np.float32), dtype=wp.vec2, device=self.device)
         wp.launch(sample_columns, dim=self._columns.shape, inputs=[self.grid, self.levelset.phi, self._column_xy,
                                                                     self._columns], device=self.device)  # fmt: skip
-        return self._columns.numpy().copy()  # the buffer is reused next step
+        return self._columns if on_device else self._columns.numpy().copy()  # the buffer is reused next step
 
     def _cell_arrays(self):
         """Scratch cell arrays for output (allocated on first use) and the solid cells."""
@@ -447,19 +482,38 @@ class FlipSolver:
             self._launch(solid_cells, self.shape, [self.grid, self.nodes, self._solid])
         return self._out, self._solid
 
-    def velocity(self):
+    def velocity(self, on_device=False):
         out, solid = self._cell_arrays()
         self._launch(water_velocity, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, *out])
-        return tuple(a.numpy().copy() for a in out)  # the buffers are reused
+        if on_device:
+            return tuple(out)
+        # the buffers are reused: on the CPU numpy() is a view of them, on a GPU already a copy
+        return tuple(a.numpy().copy() if a.device.is_cpu else a.numpy() for a in out)
 
-    def pressure(self):
+    def obstacle_loads(self, on_device=False):
+        """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
+        step (``gridwaves.loads``)."""
+        if self.body_loads is None:  # its cells are found once, on first use
+            self.body_loads = BodyLoads(self.case, self.grid, self.device)
+        return self.body_loads.measure(self.active, self.q, self.rho / max(self.last_dt, 1e-30), on_device)
+
+    def face_velocity(self):
+        """(u, v, w) on the faces normal to x, y, z, as the step left them (m/s): (nx + 1, ny, nz),
+        (nx, ny + 1, nz), (nx, ny, nz + 1); extrapolated a few cells into the air."""
+        return tuple(a.numpy().copy() for a in self.vel)
+
+    def pressure(self, on_device=False):
         """Pressure at the cell centres (Pa), the mean over the steps since ``start_frame()``
         (before the frame's first step, the last step's): NaN outside the water."""
+        if self._mean_pressure is None:
+            self._mean_pressure = wp.zeros(self.shape, dtype=float, device=self.device)
         if self._pressure_elapsed > 0.0:
-            p = self.pressure_sum.numpy() / self._pressure_elapsed
+            source, factor, divisor = self.pressure_sum, 1.0, self._pressure_elapsed
         else:
-            p = self.q.numpy() * self.rho / max(self.last_dt, 1e-30)
-        return np.where(self.active.numpy() == 1, p, np.nan).astype(np.float32)
+            source, factor, divisor = self.q, self.rho, max(self.last_dt, 1e-30)
+        self._launch(water_pressure, self.shape, [self.active, source, float(factor), float(divisor),
+                                                  self._mean_pressure])  # fmt: skip
+        return self._mean_pressure if on_device else self._mean_pressure.numpy().copy()  # the buffer is reused
 
     def start_frame(self):
         """Begin the next frame's mean pressure."""
@@ -467,8 +521,9 @@ class FlipSolver:
         self._pressure_elapsed = 0.0
 
     def particles(self):
-        n = self.flip_particles.count
-        return {"position": self.flip_particles.x.numpy()[:n], "velocity": self.flip_particles.v.numpy()[:n]}
+        pt = self.flip_particles
+        n = pt.count
+        return {"position": pt.x.numpy()[:n], "velocity": pt.v.numpy()[:n], "id": pt.ident.numpy()[:n].copy()}
 
     def diagnostics(self):
         (fraction, speed2, _), solid = self._cell_arrays()

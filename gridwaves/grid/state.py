@@ -20,22 +20,24 @@ import numpy as np
 
 CARRIED = {  # state() key: path
     "vel0": "vel.0", "vel1": "vel.1", "vel2": "vel.2", "phi": "levelset.phi", "q": "q",
-    "q_density": "q_density", "speed": "speed", "pressure_sum": "pressure_sum",
+    "q_density": "density_correction.q", "speed": "speed", "pressure_sum": "pressure_sum",
 }  # fmt: skip
-CARRIED_BAND = {"band_phi": "band.phi", "band_displacement": "band.displacement"}
-PARTICLES = {"particle_x": "flip_particles.x", "particle_v": "flip_particles.v", "particle_z0": "flip_particles.z0"}
+CARRIED_BAND = {"band_phi": "band.phi", "band_displacement": "band.displacement", "band_anchor": "band.anchor"}
+PARTICLES = {"particle_x": "flip_particles.x", "particle_v": "flip_particles.v", "particle_z0": "flip_particles.z0",
+             "particle_id": "flip_particles.ident"}  # fmt: skip
 AFFINE = {"affine0": "flip_particles.c.0", "affine1": "flip_particles.c.1", "affine2": "flip_particles.c.2"}
 SCALARS = {"time": "time", "step_index": "step_index", "last_dt": "last_dt", "pressure_elapsed": "_pressure_elapsed"}
 
 REBUILT = (
-    "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "_advected", "active", "diag", "cx", "cy", "cz",
-    "rhs", "density", "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1",
-    "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys", "flip_particles.order",
-    "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
-    "flip_particles._scratch_float", "mg",
+    "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "active", "diag", "cx", "cy", "cz", "rhs",
+    "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1", "tiles",
+    "density_correction.density", "density_correction.unknowns", "density_correction.no_anchor",
+    "band.faces", "band._scalar", "band.counts", "band.missing", "band.offset", "flip_particles.keys",
+    "flip_particles.order", "flip_particles.cell_start", "flip_particles.cell_end", "flip_particles._scratch_vec",
+    "flip_particles._scratch_float", "flip_particles._scratch_int", "mg",
 )  # fmt: skip
 FIXED = ("nodes", "weights", "wave_table", "sponges")
-OUTPUT = ("_out", "_solid", "_columns", "_column_xy")
+OUTPUT = ("_out", "_solid", "_columns", "_column_xy", "_mean_pressure", "body_loads")
 
 
 def resolve(solver, path):
@@ -64,6 +66,7 @@ def save(solver):
     out = {key: getattr(solver, attr) for key, attr in SCALARS.items()}
     out.update({key: resolve(solver, path).numpy().copy() for key, path in _arrays(solver).items()})
     out.update({key: resolve(solver, path).numpy()[:n].copy() for key, path in _particle_arrays(solver).items()})
+    out["particle_next_id"] = solver.flip_particles.next_ident
     if solver.band is not None:
         out["band_counters"] = np.array([solver.band.spawned, solver.band.removed])
     return out
@@ -75,6 +78,7 @@ def load(solver, state):
     n = len(state["particle_x"])
     pt.reserve(n)
     pt.count = n
+    pt.next_ident = int(state["particle_next_id"])
     for key, path in _particle_arrays(solver).items():
         values = state[key]
         padded = np.zeros((pt.capacity,) + values.shape[1:], values.dtype)
