@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
+from scipy.signal import find_peaks
 
 import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
 from gridwaves.analysis import breaking_onset, seconds
@@ -122,22 +123,56 @@ def test_opposite_waves_cross_and_move_apart_at_their_own_speeds(backend, cpu, t
     assert a[-1, 1] - b[-1, 1] > a[0, 1] - b[0, 1] + 0.5  # more than half a metre further apart
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.xfail(strict=True, reason="grid backend: the 3 m/s forcing outruns the water it lifts (alone, its "
-                                        "crest runs at 1.5 m/s, below the slow wave's 1.7 m/s), so the fast wave "
-                                        "makes no crest of its own: one crest, no overtaking")
-def test_the_fast_wave_overtakes_merges_with_and_separates_from_the_slow_one(backend, cpu, tmp_path):
-    ds, _ = run_scene("overtaking_2d.toml", backend, cpu, tmp_path, CPU_2D)
-    slow, fast = (ds.gridwaves.crest_path(i).values for i in (0, 1))
+def held_crests(ds, waves, behind=0.6, ahead=0.15, floor=0.015, prominence=0.01):
+    """The crest each wave of a 2D file holds, per frame: the highest maximum of eta
+    within ``behind`` (m, a crest width) behind its forcing crest and ``ahead`` (m) in
+    front of it (a held hump lags its force), above ``floor`` (m) and ``prominence`` (m)
+    above the troughs on either side (scipy's find_peaks).
+
+    Returns:
+        (time, wave) arrays of the crests' x and eta (m); NaN where a wave holds none.
+        Two waves holding the same crest have the same x.
+    """
     t = seconds(ds)
-    both = np.isfinite(slow) & np.isfinite(fast)
-    gap = np.where(both, fast - slow, np.nan)  # < 0: the fast crest behind
-    cell = 0.02
-    behind = np.nonzero(gap < -0.3)[0]
-    merged = np.nonzero(np.abs(gap) <= 2 * cell)[0]
-    ahead = np.nonzero(gap > 0.3)[0]
-    assert behind.size and merged.size and ahead.size, (behind, merged, ahead)
-    assert t[behind[0]] < t[merged[0]] < t[ahead[-1]] and t[merged].min() < t[ahead].min()
+    x = ds.x.values
+    eta = ds.eta.isel(y=0).values
+    where = np.full((t.size, len(waves)), np.nan)
+    height = np.full_like(where, np.nan)
+    for k, tk in enumerate(t):
+        peaks, props = find_peaks(np.nan_to_num(eta[k], nan=-1.0), height=floor, prominence=prominence)
+        for i, w in enumerate(waves):
+            s = x[peaks] - float(w.crest_position(tk))
+            mine = np.nonzero((s >= -behind) & (s <= ahead))[0]
+            if mine.size:
+                j = mine[np.argmax(props["peak_heights"][mine])]
+                where[k, i], height[k, i] = x[peaks[j]], props["peak_heights"][j]
+    return where, height
+
+
+@pytest.mark.parametrize("backend", BOTH)
+def test_the_small_fast_wave_overtakes_merges_with_and_separates_from_the_high_slow_one(backend, cpu, tmp_path):
+    # SPH at 5 cm cells (2.5 cm spacing, 10k particles) to keep its CPU time near a minute
+    cell = {"grid": 0.02, "sph": 0.05}[backend]
+    ds, case = run_scene("overtaking_2d.toml", backend, cpu, tmp_path, f"domain.cell_size={cell}")
+    waves = slow, fast = load_waves(case)
+    t = seconds(ds)
+    (x_slow, x_fast), (h_slow, h_fast) = (a.T for a in held_crests(ds, waves))
+    found = np.isfinite(x_slow) & np.isfinite(x_fast)
+    one = np.nonzero(found & (x_slow == x_fast))[0]
+    assert one.size >= 3, "the two waves never made a single crest"
+    # two crests, the small fast one behind; then one; then two, the fast one in front
+    before = np.nonzero(found & (x_fast < x_slow) & (t < t[one[0]]))[0]
+    after = np.nonzero(found & (x_fast > x_slow) & (t > t[one[-1]]))[0]
+    assert before.size >= 6 and after.size >= 6, (before, one, after)
+    assert not np.any(found & (x_fast > x_slow) & (t < t[one[0]]))  # no passing before the merging
+    # the overtaking one is the smaller: its crest at least 30 % lower than the high one's
+    assert np.median(h_fast[before]) <= 0.7 * np.median(h_slow[before]), (h_fast[before], h_slow[before])
+    # the fast one gains on the high one while its hump builds up (behind its force),
+    # and after they part each runs on at its own force's speed
+    speed = lambda x_crest, frames: np.polyfit(t[frames], x_crest[frames], 1)[0]  # noqa: E731
+    assert speed(x_fast, before) > speed(x_slow, before) + 0.3, (speed(x_fast, before), speed(x_slow, before))
+    for x_crest, wave in ((x_slow, slow), (x_fast, fast)):
+        assert abs(speed(x_crest, after) / wave.celerity - 1.0) < 0.35, (wave.name, speed(x_crest, after))
 
 
 def crest_direction(ds, t0, t1, margin):
