@@ -1,6 +1,9 @@
 """eta(x, t) of one run as a PNG, with the tracked crest of each wave and the breaking onset.
 
-    python postprocess/eta_xt.py plunging_2d_grid.nc [--out eta.png]
+    python postprocess/eta_xt.py plunging_2d_grid.nc [--out eta.png] [--forcing] [--no-tracks]
+
+--forcing draws each wave's forcing crest x_c(t) as well; --no-tracks leaves out the
+tracked crests, which follow the higher crest where two waves' crests meet (overtaking).
 
 3D runs are drawn along the middle of the tank (2D runs have a single y).
 """
@@ -23,6 +26,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("file", help="a gridwaves output file (NetCDF)")
     parser.add_argument("--out", help="PNG to write (default: <file>_eta_xt.png beside the file)")
+    parser.add_argument("--forcing", action="store_true", help="draw each wave's forcing crest x_c(t)")
+    parser.add_argument("--no-tracks", action="store_true", help="leave out the tracked crests")
     args = parser.parse_args()
     out = Path(args.out or Path(args.file).with_name(Path(args.file).stem + "_eta_xt.png"))
 
@@ -32,10 +37,13 @@ def main():
     fig, ax = plt.subplots(figsize=(9, 6), layout="constrained")
     eta.plot(x="x", y="t", ax=ax, cmap="RdBu_r", center=0.0, cbar_kwargs={"label": "eta (m)"})
     for i, wave in enumerate(ds.gridwaves.waves):
-        # the crest path is a distance along the wave's direction: back to x
-        path = ds.gridwaves.crest_path(i)
-        x = wave.origin[0] + path * math.cos(math.radians(wave.direction))
-        ax.plot(x, path.t, "k--", label=f"{wave.name} crest")
+        along = math.cos(math.radians(wave.direction))  # crest positions are along the wave's direction: back to x
+        if args.forcing:
+            ax.plot(wave.origin[0] + wave.crest_position(eta.t.values) * along, eta.t, ":", color=f"C{i}",
+                    label=f"{wave.name} forcing crest")  # fmt: skip
+        if not args.no_tracks:
+            path = ds.gridwaves.crest_path(i)
+            ax.plot(wave.origin[0] + path * along, path.t, "k--", label=f"{wave.name} crest")
     onset = ds.gridwaves.breaking_onset() if "surface_crossings" in ds else None
     if onset is not None:
         ax.plot(onset.x, onset.time, "y*", ms=14, mec="k", label=f"breaking onset, t = {onset.time:.2f} s")

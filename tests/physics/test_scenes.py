@@ -4,8 +4,8 @@ Every test takes a backend name. The 2D scenes run at 2 cm (10 cells per depth; 
 its default spacing, half a cell, the coarsest at which its plunger still overturns),
 the 3D ones at 5 to 8 cm on a shortened tank where the scene allows it; docs/scenes.md
 lists what shows at which size. SPH runs the plunger, the opposite waves (about 100 s
-each on one CPU core) and the blocks here; its swell passes too (130 s) but stays out of
-CI's time.
+each on one CPU core), the overtaking (at 5 cm, about 45 s) and the blocks here; its
+swell passes too (130 s) but stays out of CI's time.
 """
 
 import math

@@ -44,6 +44,15 @@ def test_eta_xt(runs, tmp_path):
     assert_png(tmp_path / "eta.png")
 
 
+def test_eta_xt_draws_the_forcing_crests_instead_of_the_tracks(runs, tmp_path):
+    done = script("eta_xt.py", runs[0], "--forcing", "--no-tracks", "--out", tmp_path / "eta.png")
+    assert done.returncode == 0, done.stderr
+    assert_png(tmp_path / "eta.png")
+    forcing = matplotlib.image.imread(tmp_path / "eta.png")
+    script("eta_xt.py", runs[0], "--out", tmp_path / "tracks.png")
+    assert not np.array_equal(forcing, matplotlib.image.imread(tmp_path / "tracks.png"))
+
+
 def test_eta_xt_default_output_lies_beside_the_file(runs):
     done = script("eta_xt.py", runs[1])
     assert done.returncode == 0, done.stderr
