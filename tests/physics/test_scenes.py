@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-import xarray as xr
 from scipy.signal import find_peaks
 
 import gridwaves.analysis  # noqa: F401  (registers ds.gridwaves)
@@ -151,7 +150,7 @@ def held_crests(ds, waves, behind=0.6, ahead=0.15, floor=0.015, prominence=0.01)
 
 @pytest.mark.parametrize("backend", BOTH)
 def test_the_small_fast_wave_overtakes_merges_with_and_separates_from_the_high_slow_one(backend, cpu, tmp_path):
-    # SPH at 5 cm cells (2.5 cm spacing, 10k particles) to keep its CPU time near a minute
+    # SPH at 5 cm cells (2.5 cm spacing, about 4k particles) keeps its CPU time under a minute
     cell = {"grid": 0.02, "sph": 0.05}[backend]
     ds, case = run_scene("overtaking_2d.toml", backend, cpu, tmp_path, f"domain.cell_size={cell}")
     waves = slow, fast = load_waves(case)
@@ -167,9 +166,12 @@ def test_the_small_fast_wave_overtakes_merges_with_and_separates_from_the_high_s
     assert not np.any(found & (x_fast > x_slow) & (t < t[one[0]]))  # no passing before the merging
     # the overtaking one is the smaller: its crest at least 30 % lower than the high one's
     assert np.median(h_fast[before]) <= 0.7 * np.median(h_slow[before]), (h_fast[before], h_slow[before])
+
     # the fast one gains on the high one while its hump builds up (behind its force),
     # and after they part each runs on at its own force's speed
-    speed = lambda x_crest, frames: np.polyfit(t[frames], x_crest[frames], 1)[0]  # noqa: E731
+    def speed(x_crest, frames):
+        return np.polyfit(t[frames], x_crest[frames], 1)[0]
+
     assert speed(x_fast, before) > speed(x_slow, before) + 0.3, (speed(x_fast, before), speed(x_slow, before))
     for x_crest, wave in ((x_slow, slow), (x_fast, fast)):
         assert abs(speed(x_crest, after) / wave.celerity - 1.0) < 0.35, (wave.name, speed(x_crest, after))
