@@ -48,6 +48,7 @@ from ..geometry import initial_velocity
 from .density import corrected_cells, water_fraction
 from .layout import Grid, axis_offset, cell_key, cell_of, sample, sample_velocity
 from .levelset import FAR
+from .particles import compact
 
 wp.set_module_options({"enable_backward": False})
 
@@ -126,22 +127,6 @@ def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, x: wp.array(dt
               keep: wp.array(dtype=wp.int32)):  # fmt: skip
     p = wp.tid()
     keep[p] = wp.where(sample(phi, g, 3, x[p]) >= -deep, 1, 0)
-
-
-@wp.kernel
-def compact_vec3(src: wp.array(dtype=wp.vec3), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
-                 dst: wp.array(dtype=wp.vec3)):  # fmt: skip
-    p = wp.tid()
-    if keep[p] == 1:
-        dst[slot[p]] = src[p]
-
-
-@wp.kernel
-def compact_float(src: wp.array(dtype=float), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
-                  dst: wp.array(dtype=float)):  # fmt: skip
-    p = wp.tid()
-    if keep[p] == 1:
-        dst[slot[p]] = src[p]
 
 
 @wp.kernel
@@ -301,9 +286,9 @@ class NarrowBand:
             kept = int(slots[n - 1 : n].numpy()[0] + flags[n - 1 : n].numpy()[0])
             vectors = [particles.x, particles.v] + (particles.c if particles.apic else [])
             for arr in vectors:
-                self._launch(compact_vec3, n, [arr, flags, slots, particles._scratch_vec])
+                self._launch(compact, n, [arr, flags, slots, particles._scratch_vec])
                 wp.copy(arr, particles._scratch_vec, count=kept)
-            self._launch(compact_float, n, [particles.z0, flags, slots, particles._scratch_float])
+            self._launch(compact, n, [particles.z0, flags, slots, particles._scratch_float])
             wp.copy(particles.z0, particles._scratch_float, count=kept)
             particles.compact_ident(flags, slots, kept)
             self.removed += n - kept

@@ -14,6 +14,8 @@ gather from neighbouring cells without atomics.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import warp as wp
 
@@ -170,11 +172,16 @@ def gather_int(src: wp.array(dtype=wp.int32), order: wp.array(dtype=wp.int32), d
 
 
 @wp.kernel
-def compact_int(src: wp.array(dtype=wp.int32), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
-                dst: wp.array(dtype=wp.int32)):  # fmt: skip
+def compact(src: wp.array(dtype=Any), keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32),
+            dst: wp.array(dtype=Any)):  # fmt: skip
+    """Move the entries flagged in ``keep`` to their ``slot``: one kernel for every particle array."""
     p = wp.tid()
     if keep[p] == 1:
         dst[slot[p]] = src[p]
+
+
+for _dtype in (wp.vec3, float, wp.int32):  # compiled with the module, not at a first launch
+    wp.overload(compact, {"src": wp.array(dtype=_dtype), "dst": wp.array(dtype=_dtype)})
 
 
 @wp.kernel
@@ -252,7 +259,7 @@ class ParticleSet:
     def compact_ident(self, keep, slot, kept):
         """Keep the ids of the particles flagged in ``keep`` (1), moved to their ``slot``, as a
         compaction of the other arrays does; ``kept`` of them remain."""
-        wp.launch(compact_int, dim=self.count, inputs=[self.ident, keep, slot, self._scratch_int], device=self.device)
+        wp.launch(compact, dim=self.count, inputs=[self.ident, keep, slot, self._scratch_int], device=self.device)
         wp.copy(self.ident, self._scratch_int, count=kept)
 
     def number_new(self, new):
