@@ -64,8 +64,12 @@ def test_both_backends_write_the_same_variables_on_the_same_grid(tmp_path, capsy
         assert grid.backend == "grid" and sph.backend == "sph"
         assert set(grid.variables) == set(sph.variables)
         assert all(grid[name].dims == sph[name].dims for name in grid.variables)
-        for name in ("x", "y", "z", "time", "station"):
+        for name in ("x", "y", "z", "time"):
             np.testing.assert_array_equal(grid[name].values, sph[name].values)
+    # the gauges: the same stations and variables (each backend steps at its own times)
+    with xr.open_dataset(files["grid"], group="series") as grid, xr.open_dataset(files["sph"], group="series") as sph:
+        assert set(grid.variables) == set(sph.variables)
+        np.testing.assert_array_equal(grid["station"].values, sph["station"].values)
 
 
 @pytest.mark.parametrize("scene", ["plunging_2d", "oblique_3d"])

@@ -63,7 +63,8 @@ def test_postprocess_script_by_name(tmp_path, capsys):
     assert main(["postprocess", "eta_xt", str(tmp_path / "missing.nc")]) == 2
     assert "missing.nc not found" in capsys.readouterr().err
     assert main(["postprocess", "eta_zt", str(run)]) == 2
-    assert "shipped scripts: compare_backends, dam_break, eta_xt" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "shipped scripts: " in err and "compare_backends, dam_break, eta_xt" in err
 
 
 def test_a_sweep_by_name_is_the_shipped_file(tmp_path, monkeypatch):

@@ -177,9 +177,16 @@ def test_a_huge_grid_is_refused_or_estimated_at_once(capsys):
     import time
 
     began = time.perf_counter()
-    # 3D at 3.2 mm: 1.9e9 cells, valid, about 74 GiB for the grid backend
-    assert main(["check", str(CASES / "blocks_3d.toml"), "--set", "domain.cell_size=0.0032"]) == 0
-    assert "memory      grid: about 74 GiB" in capsys.readouterr().out
+    # 3D at 3.2 mm: 1.9e9 cells, valid, about 74 GiB for the grid backend with full FLIP; the
+    # water is 78 cells deep there, so auto turns the narrow band on and its particles need less
+    estimates = {}
+    for band in ("off", "auto"):
+        case = ["--set", "domain.cell_size=0.0032", "--set", f'grid.narrow_band="{band}"']
+        assert main(["check", str(CASES / "blocks_3d.toml"), *case]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("memory"))
+        estimates[band] = float(line.split("about")[1].split("GiB")[0])
+    assert estimates["off"] == 74
+    assert estimates["auto"] < 0.7 * estimates["off"]
     # 3D at 0.4 mm: 9.4e10 cells (about 20 TB), past what the solvers can index
     assert main(["check", str(CASES / "blocks_3d.toml"), "--set", "domain.cell_size=0.0004"]) == 2
     assert "93,750,000,000 cells" in capsys.readouterr().err
