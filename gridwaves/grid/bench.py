@@ -120,6 +120,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "narrow_band": solver.narrow_band,
         # the share of the box's tiles that the level set and the extrapolation work on
         "active_tiles": solver.tiles.active_fraction(),
+        # and the share that the density correction and the frame sums work on
+        "wet_tiles": solver.tiles.wet_fraction(),
         "device_memory_high_gb": (wp.get_mempool_used_mem_high(device) / 1e9
                                   if device.is_cuda and wp.is_mempool_enabled(device) else None),
         "dt": dt,
@@ -141,7 +143,7 @@ def format_report(r):
     lines = [
         f"grid backend, {r['dimensions']}D, {r['size']} cells per side ({r['cells']:,} cells, "
         f"{r['water_cells']:,} water, {r['particles']:,} particles, {100 * r['active_tiles']:.0f} % of the tiles "
-        f"active) on {r['device_name']}"
+        f"active, {100 * r['wet_tiles']:.0f} % wet) on {r['device_name']}"
         + (f", {r['device_memory_high_gb']:.1f} GB device memory at most" if r.get("device_memory_high_gb") else ""),
         f"  {r['ms_per_step']:.2f} ms per step (median phases below, each synchronised; sum "
         f"{r['phases_sum_ms']:.2f} ms)",

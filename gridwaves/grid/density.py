@@ -26,6 +26,7 @@ import warp as wp
 from .boundaries import push_out_of_solids
 from .layout import Grid, sample, sample_velocity
 from .levelset import mirror_index
+from .tiles import Tiling, tile_cell
 
 wp.set_module_options({"enable_backward": False})
 
@@ -114,11 +115,14 @@ def band_unknowns(phi: wp.array3d(dtype=float), floor: float, active: wp.array3d
 
 
 @wp.kernel
-def water_fraction(g: Grid, phi: wp.array3d(dtype=float), nodes: wp.array3d(dtype=float),
+def water_fraction(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                   phi: wp.array3d(dtype=float), nodes: wp.array3d(dtype=float),
                    out: wp.array3d(dtype=float)):  # fmt: skip
     """The water volume's integrand in cells: clamp(1/2 - phi/dx, 0, 1), 0 in solids (as
-    the solver's diagnostics count it)."""
-    i, j, k = wp.tid()
+    the solver's diagnostics count it). Over the wet tiles; the caller zeroes ``out``."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
     if g.dim == 2:
         xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
@@ -127,22 +131,30 @@ def water_fraction(g: Grid, phi: wp.array3d(dtype=float), nodes: wp.array3d(dtyp
 
 
 @wp.kernel
-def corrected_cells(active: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float), deepest: float,
+def corrected_cells(t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                    active: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float), deepest: float,
                     out: wp.array3d(dtype=float)):  # fmt: skip
-    i, j, k = wp.tid()
+    """1 in the cells the correction reads (all water: in the wet tiles); the caller zeroes ``out``."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     out[i, j, k] = wp.where(corrected(active, phi, deepest, i, j, k), 1.0, 0.0)
 
 
 @wp.kernel
-def compression_rhs(g: Grid, relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8),
+def compression_rhs(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                    relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8),
                     phi: wp.array3d(dtype=float),
                     wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
                     density: wp.array3d(dtype=float), anchor: wp.array(dtype=wp.float64),
                     b: wp.array3d(dtype=float)):  # fmt: skip
     """b = relaxation dx^2 (rho - E + a): ``anchor`` = [target volume, volume, cells read],
     in cells, gives a = (target - volume) / cells, the density excess that, pushed out of
-    the cells read, brings the volume back to its target (0 where no cell is counted)."""
-    i, j, k = wp.tid()
+    the cells read, brings the volume back to its target (0 where no cell is counted).
+    Over the wet tiles only: b is 0 in every other cell, as none of them holds water."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     e = float(0.0)
     if corrected(active, phi, deepest, i, j, k):
         e = density[i, j, k] - expected_density(-phi[i, j, k] * g.inv_dx)
@@ -158,10 +170,15 @@ def compression_rhs(g: Grid, relaxation: float, deepest: float, active: wp.array
 
 
 @wp.kernel
-def limit_shift(g: Grid, shift: wp.array3d(dtype=float)):
+def limit_shift(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                shift: wp.array3d(dtype=float)):  # fmt: skip
     """Clamp a face's displacement to MAX_SHIFT cells. Interpolated between a closed face
-    (0) and this one, no particle then moves more than half its distance to a wall."""
-    i, j, k = wp.tid()
+    (0) and this one, no particle then moves more than half its distance to a wall. The
+    low faces of the wet tiles' cells: the gradient of q is 0 on every other face (it is
+    set only next to water, and never on the box's high walls)."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     limit = MAX_SHIFT * g.dx
     shift[i, j, k] = wp.clamp(shift[i, j, k], -limit, limit)
 
@@ -184,12 +201,14 @@ class DensityCorrection:
 
     The driver runs it as: ``splat``; in narrow-band mode ``close_at_floor`` and a matrix
     built over those unknowns; ``right_hand_side``; a solve for ``q``; the gradient of q on
-    the faces, ``limit_shift``; ``displace_particles``."""
+    the faces, ``limit``; ``displace_particles``. The cell passes run over the wet tiles only
+(tiles.py); the splat and the displacement run over the particles, which are in the water."""
 
-    def __init__(self, grid: Grid, per_cell, device, band=False):
+    def __init__(self, grid: Grid, per_cell, device, tiles, band=False):
         shape = (grid.nx, grid.ny, grid.nz)
         self.grid = grid
         self.device = device
+        self.tiles = tiles
         self.per_cell = float(per_cell)
         self.density = wp.zeros(shape, dtype=float, device=device)
         self.q = wp.zeros(shape, dtype=float, device=device)
@@ -207,6 +226,15 @@ class DensityCorrection:
         return self.unknowns
 
     def right_hand_side(self, phi, unknowns, weights, deepest, anchor, b):
-        wp.launch(compression_rhs, dim=phi.shape,
-                  inputs=[self.grid, RELAXATION, deepest, unknowns, phi, *weights, self.density, anchor, b],
+        t = self.tiles
+        b.zero_()  # the cells outside the wet tiles: air, b = 0
+        wp.launch(compression_rhs, dim=t.cells(),
+                  inputs=[self.grid, t.tiling, t.wet_list, t.wet_count, RELAXATION, deepest, unknowns, phi, *weights,
+                          self.density, anchor, b],
+                  device=self.device)  # fmt: skip
+
+    def limit(self, shift):
+        """``limit_shift`` on one component's faces."""
+        t = self.tiles
+        wp.launch(limit_shift, dim=t.cells(), inputs=[self.grid, t.tiling, t.wet_list, t.wet_count, shift],
                   device=self.device)  # fmt: skip

@@ -202,11 +202,12 @@ def narrow_band_choice(case):
 class NarrowBand:
     """The grid-side state of narrow-band mode and its resampling of the particles."""
 
-    def __init__(self, grid: Grid, band_cells, per_cell, seed, device):
+    def __init__(self, grid: Grid, band_cells, per_cell, seed, device, tiles):
         shape = (grid.nx, grid.ny, grid.nz)
         n = grid.nx * grid.ny * grid.nz
         self.grid = grid
         self.device = device
+        self.tiles = tiles  # the volume sums run over the wet tiles
         self.deep = band_cells * grid.dx
         self.per_cell = per_cell
         self.seed = seed
@@ -249,9 +250,14 @@ class NarrowBand:
                 pos[1] = np.full(arr.shape, 0.5 * g.dx)
             arr.assign(initial_velocity(case, *pos)[c].astype(np.float32))
 
+    def _wet_tiles(self):
+        t = self.tiles
+        return [t.tiling, t.wet_list, t.wet_count]
+
     def _volume(self, phi, nodes, scratch, out):
         out.zero_()
-        self._launch(water_fraction, phi.shape, [self.grid, phi, nodes, scratch])
+        scratch.zero_()
+        self._launch(water_fraction, self.tiles.cells(), [self.grid, *self._wet_tiles(), phi, nodes, scratch])
         reduce.total(scratch.flatten(), out)
 
     def keep_volume(self, phi, nodes, scratch):
@@ -262,7 +268,8 @@ class NarrowBand:
         """The volume now, and the cells the density correction reads, into the anchor."""
         self._volume(phi, nodes, scratch, self.anchor[1:2])
         self.anchor[2:3].zero_()
-        self._launch(corrected_cells, phi.shape, [active, phi, deepest, scratch])
+        scratch.zero_()
+        self._launch(corrected_cells, self.tiles.cells(), [*self._wet_tiles(), active, phi, deepest, scratch])
         reduce.total(scratch.flatten(), self.anchor[2:3])
 
     def advect_displacement(self, dt, vel):

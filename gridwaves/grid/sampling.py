@@ -9,6 +9,7 @@ from __future__ import annotations
 import warp as wp
 
 from .layout import Grid, sample
+from .tiles import Tiling, tile_cell
 
 wp.set_module_options({"enable_backward": False})
 
@@ -68,12 +69,16 @@ def water_pressure(active: wp.array3d(dtype=wp.int8), source: wp.array3d(dtype=f
 
 
 @wp.kernel
-def water_integrands(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
+def water_integrands(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+                     u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
                      phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), fraction: wp.array3d(dtype=float),
                      speed2: wp.array3d(dtype=float)):  # fmt: skip
     """Per cell: the water fraction, a smeared Heaviside clamp(1/2 - phi/dx, 0, 1) (0 in
-    solids), and that fraction times |u|^2, for the volume and kinetic-energy sums."""
-    i, j, k = wp.tid()
+    solids), and that fraction times |u|^2, for the volume and kinetic-energy sums. Over
+    the wet tiles only; the caller zeroes both arrays: every other cell is air."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     f = wp.clamp(0.5 - phi[i, j, k] * g.inv_dx, 0.0, 1.0)
     if solid[i, j, k] == wp.int8(1):
         f = 0.0

@@ -34,7 +34,7 @@ from . import amg
 from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advance_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
-from .density import NO_FLOOR, DensityCorrection, displace_particles, limit_shift
+from .density import NO_FLOOR, DensityCorrection, displace_particles
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
@@ -124,7 +124,7 @@ class FlipSolver:
             self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
-            self.density_correction = DensityCorrection(g, ppc, device, band=self.narrow_band)
+            self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)
             self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
             self.per_cell = float(ppc)
             self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
@@ -153,7 +153,7 @@ class FlipSolver:
             # narrow-band mode the deep water, from the case)
             self.band = None
             if self.narrow_band:
-                self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device)
+                self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device, self.tiles)
                 self.band.start(case, deep)
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
@@ -317,7 +317,7 @@ class FlipSolver:
             self._scratch[c].zero_()
         self._subtract_gradient(dc.q, self._scratch, self._valid_scratch, unknowns)
         for c in self._components():
-            self._launch(limit_shift, self._scratch[c].shape, [self.grid, self._scratch[c]])
+            dc.limit(self._scratch[c])
         self._launch(displace_particles, pt.count, [self.grid, *self._scratch, self.nodes, self.box_lo, self.box_hi,
                                                     pt.x])  # fmt: skip
 
@@ -527,7 +527,11 @@ class FlipSolver:
 
     def diagnostics(self):
         (fraction, speed2, _), solid = self._cell_arrays()
-        self._launch(water_integrands, self.shape, [self.grid, *self.vel, self.levelset.phi, solid, fraction, speed2])
+        t = self.tiles
+        fraction.zero_()  # outside the wet tiles: air, no water and no kinetic energy
+        speed2.zero_()
+        self._launch(water_integrands, t.cells(), [self.grid, t.tiling, t.wet_list, t.wet_count, *self.vel,
+                                                  self.levelset.phi, solid, fraction, speed2])  # fmt: skip
         sums = wp.zeros(2, dtype=wp.float64, device=self.device)
         reduce.total(fraction.flatten(), sums[0:1])
         reduce.total(speed2.flatten(), sums[1:2])

@@ -7,6 +7,10 @@ that redistancing puts on far cells) and the tiles next to those (the surface mo
 a cell per step, a tile is TILE cells), then lists the flagged tiles at the front of
 ``list`` and their number in ``count``, all on the device: nothing is read back, so the
 same launches are recorded into graphs (an atomic counter, no scan, for the same reason).
+It flags and lists in the same way the wet tiles (``wet_flags``, ``wet_list``, ``wet_count``):
+those holding a cell with phi below the same bound, and their neighbours, i.e. the water
+and the near-surface tiles above it; the density correction and the output sums need
+every water cell, deep ones included, and nothing in the air above.
 
 A kernel over the active cells is launched over every cell of the box (``cells()``), and
 each thread takes the cell ``tile_cell`` gives it: the first ``count * TILE^3`` threads
@@ -14,9 +18,9 @@ cover the active tiles and the rest return at once. The launch is the same size 
 step (graphs replay it), and on a GPU a thread that returns at once costs a few cycles
 where one that reads its neighbours costs their memory traffic. The CPU runs the same code.
 
-Interface for other phases (pressure, multigrid, sampling):
-    tiles.update(phi)                  once per step, after the level set
-    wp.launch(k, dim=tiles.cells(), inputs=[tiles.grid_of_tiles(), tiles.list, tiles.count, ...])
+Interface for other phases (the wet tiles in the same way, with ``wet_list``, ``wet_count``):
+    tiles.update(phi, near)            once per step, at its start
+    wp.launch(k, dim=tiles.cells(), inputs=[tiles.tiling, tiles.list, tiles.count, ...])
     inside k:  ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
     tiles.flags[tile_index(t, i, j, k)]  whether the tile of a cell is active
 """
@@ -85,10 +89,12 @@ def tile_cell(t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.arr
 
 
 @wp.kernel
-def flag_tiles(g: Grid, t: Tiling, phi: wp.array3d(dtype=float), near: float, flags: wp.array(dtype=wp.int32)):
-    """1 for a tile holding a cell with |phi| < near."""
+def flag_tiles(g: Grid, t: Tiling, phi: wp.array3d(dtype=float), near: float, flags: wp.array(dtype=wp.int32),
+               wet: wp.array(dtype=wp.int32)):  # fmt: skip
+    """1 in ``flags`` for a tile holding a cell with |phi| < near, in ``wet`` for one with phi < near."""
     a, b, c = wp.tid()
     hit = int(0)
+    low = int(0)
     for di in range(TILE):
         i = a * TILE + di
         for dj in range(t.ey):
@@ -98,7 +104,10 @@ def flag_tiles(g: Grid, t: Tiling, phi: wp.array3d(dtype=float), near: float, fl
                 if i < g.nx and j < g.ny and k < g.nz:
                     if wp.abs(phi[i, j, k]) < near:
                         hit = 1
+                    if phi[i, j, k] < near:
+                        low = 1
     flags[(a * t.ty + b) * t.tz + c] = hit
+    wet[(a * t.ty + b) * t.tz + c] = low
 
 
 @wp.kernel
@@ -141,6 +150,10 @@ class ActiveTiles:
         self._near = wp.zeros(n, dtype=wp.int32, device=device)
         self.list = wp.array(range(n), dtype=wp.int32, device=device)
         self.count = wp.array([n], dtype=wp.int32, device=device)
+        self.wet_flags = wp.ones(n, dtype=wp.int32, device=device)
+        self._wet = wp.zeros(n, dtype=wp.int32, device=device)
+        self.wet_list = wp.array(range(n), dtype=wp.int32, device=device)
+        self.wet_count = wp.array([n], dtype=wp.int32, device=device)
 
     def cells(self):
         """The launch size of a kernel over the active cells: every cell of every tile."""
@@ -148,13 +161,21 @@ class ActiveTiles:
         return t.tx * t.ty * t.tz * TILE * t.ey * TILE
 
     def update(self, phi, near):
-        """Flag the tiles with a cell of |phi| < near, and their neighbours; list them."""
+        """Flag the tiles with a cell of |phi| < near, and the wet tiles (a cell of phi < near),
+        each with their neighbours; list them."""
         dev = self.device
-        wp.launch(flag_tiles, dim=self.shape, inputs=[self.grid, self.tiling, phi, near, self._near], device=dev)
-        wp.launch(dilate_tiles, dim=self.shape, inputs=[self.tiling, self._near, self.flags], device=dev)
-        self.count.zero_()
-        wp.launch(list_tiles, dim=self.flags.shape[0], inputs=[self.flags, self.list, self.count], device=dev)
+        wp.launch(flag_tiles, dim=self.shape, inputs=[self.grid, self.tiling, phi, near, self._near, self._wet],
+                  device=dev)  # fmt: skip
+        for seed, flags, tile_list, count in ((self._near, self.flags, self.list, self.count),
+                                              (self._wet, self.wet_flags, self.wet_list, self.wet_count)):  # fmt: skip
+            wp.launch(dilate_tiles, dim=self.shape, inputs=[self.tiling, seed, flags], device=dev)
+            count.zero_()
+            wp.launch(list_tiles, dim=flags.shape[0], inputs=[flags, tile_list, count], device=dev)
 
     def active_fraction(self):
         """The share of tiles active now (reads the count back: for reports, not the step)."""
         return float(self.count.numpy()[0]) / self.flags.shape[0]
+
+    def wet_fraction(self):
+        """The share of tiles wet now (as ``active_fraction``)."""
+        return float(self.wet_count.numpy()[0]) / self.flags.shape[0]

@@ -1,5 +1,6 @@
 """Active tiles (grid backend): the level set and the extrapolation skip the tiles far from
-the surface, and give there what a pass over every cell gives."""
+the surface, the density correction and the output sums the tiles of air, and all give
+there what a pass over every cell gives."""
 
 import numpy as np
 
@@ -18,25 +19,37 @@ def every_tile(solver):
     """Keep every tile active from now on."""
     tiles = solver.tiles
     tiles.update = lambda phi, near: None
-    tiles.flags.fill_(1)
     n = tiles.flags.shape[0]
-    tiles.list.assign(np.arange(n, dtype=np.int32))
-    tiles.count.assign(np.array([n], dtype=np.int32))
+    for flags, tile_list, count in ((tiles.flags, tiles.list, tiles.count),
+                                    (tiles.wet_flags, tiles.wet_list, tiles.wet_count)):  # fmt: skip
+        flags.fill_(1)
+        tile_list.assign(np.arange(n, dtype=np.int32))
+        count.assign(np.array([n], dtype=np.int32))
 
 
 def run(solver, steps):
     for _ in range(steps):
         solver.step(0.004)
-    return solver.levelset.phi.numpy(), [solver.vel[c].numpy() for c in (0, 2)]
+    n = solver.flip_particles.count
+    return solver.levelset.phi.numpy(), [solver.vel[c].numpy() for c in (0, 2)], solver.flip_particles.x.numpy()[:n]
 
 
 def test_skipped_tiles_change_nothing(cpu):
     for band in ("off", "on"):
         tiled, full = tall_breaker(cpu, band), tall_breaker(cpu, band)
         every_tile(full)
-        phi_t, vel_t = run(tiled, 20)
-        phi_f, vel_f = run(full, 20)
+        phi_t, vel_t, x_t = run(tiled, 20)
+        phi_f, vel_f, x_f = run(full, 20)
         assert tiled.tiles.active_fraction() < 0.6, tiled.tiles.active_fraction()
+        # the top half of the box is air: its tiles are dry
+        assert tiled.tiles.wet_fraction() < 0.6, tiled.tiles.wet_fraction()
         np.testing.assert_array_equal(phi_t, phi_f)
         for a, b in zip(vel_t, vel_f):
             np.testing.assert_array_equal(a, b)
+        # the density correction moved the same particles by the same displacements
+        np.testing.assert_array_equal(x_t, x_f)
+        # the frame sums over the wet tiles are those over the box
+        d_t, d_f = tiled.diagnostics(), full.diagnostics()
+        assert d_t["water_volume"] > 0.0
+        assert d_t["water_volume"] == d_f["water_volume"]
+        assert d_t["kinetic_energy"] == d_f["kinetic_energy"]
