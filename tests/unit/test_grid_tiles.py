@@ -10,8 +10,10 @@ from tests.conftest import case_with
 def tall_breaker(cpu, band):
     from gridwaves.grid.solver import FlipSolver
 
-    # the plunging breaker at 2 cm in a box twice as tall: half the box is air
-    case = case_with("plunging_2d.toml", "domain.cell_size=0.02", "domain.height=1.2", f'grid.narrow_band="{band}"')
+    # the plunging breaker at 2 cm over 0.5 m of water in a box 1.6 m tall: most of the box
+    # is air, and the bottom tiles are deep water, wet but not near the surface
+    case = case_with("plunging_2d.toml", "domain.cell_size=0.02", "domain.height=1.6", "water.level=0.5",
+                     f'grid.narrow_band="{band}"')  # fmt: skip
     return FlipSolver(case, cpu)
 
 
@@ -41,8 +43,10 @@ def test_skipped_tiles_change_nothing(cpu):
         phi_t, vel_t, x_t = run(tiled, 20)
         phi_f, vel_f, x_f = run(full, 20)
         assert tiled.tiles.active_fraction() < 0.6, tiled.tiles.active_fraction()
-        # the top half of the box is air: its tiles are dry
-        assert tiled.tiles.wet_fraction() < 0.6, tiled.tiles.wet_fraction()
+        # the top of the box is air: its tiles are dry; the deep ones are wet, and the
+        # density correction reads them (without the band)
+        wet = tiled.tiles.wet_fraction()
+        assert tiled.tiles.active_fraction() < wet < 0.6, (tiled.tiles.active_fraction(), wet)
         np.testing.assert_array_equal(phi_t, phi_f)
         for a, b in zip(vel_t, vel_f):
             np.testing.assert_array_equal(a, b)
