@@ -118,11 +118,14 @@ def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_c
             page.get_by_role("button", name="start recording").click()
             _wait(page, lambda: session.recording, "recording to start")
 
-            # the view follows the run
+            # the view follows the run; paused by the solver's time, not the page's (which lags under
+            # load), so that two frames are left to step before the end
             page.get_by_role("button", name="play", exact=True).click()
-            _wait(page, lambda: _shown_time(page) >= 0.3, "the page to show t >= 0.3 s")
+            _wait(page, lambda: session.time >= 0.3, "the solver to reach t >= 0.3 s")
             page.get_by_role("button", name="pause", exact=True).click()
             _wait(page, lambda: session.status == "paused", "the run to pause")
+            _wait(page, lambda: _shown_time(page) >= 0.3, "the page to show t >= 0.3 s")
+            assert session.time < 0.8
             page.wait_for_timeout(1000)
             assert np.abs(_scene(page) - at_start).sum(axis=2).astype(bool).mean() > 0.002  # the water moved on screen
 
@@ -145,8 +148,10 @@ def test_the_studio_in_a_browser_edits_a_running_wave_and_exports_a_replayable_c
             height.fill("-0.1")
             height.press("Tab")
             page.get_by_text(message).wait_for(timeout=30_000)
+            before_step = session.time
             page.get_by_role("button", name="step frame").click()
-            _wait(page, lambda: session.status == "paused", "a frame stepped after the bad value")
+            _wait(page, lambda: session.status == "paused" and session.time > before_step,
+                  "a frame stepped after the bad value")  # fmt: skip
             assert session.waves[0]["height"] == NEW_HEIGHT and session.solver_waves[0].height == NEW_HEIGHT
             assert len(session.control.changes) == 1
             height.fill(str(NEW_HEIGHT))
