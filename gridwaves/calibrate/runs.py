@@ -77,25 +77,26 @@ def needed_duration(case, targets):
     return min(need, case.spec.time.duration)
 
 
-def achieved_values(path, targets):
-    """Target -> what the run in ``path`` gave (a float, a breaker type, or None where it shows none)."""
+def achieved_values(path, targets, recorded=None):
+    """Target -> what the run in ``path`` gave (a float, a breaker type, or None where it shows none).
+
+    ``recorded``: the member record's ``response`` (wave 0, crest height as the peak), which the
+    member measured as it ended; the targets it covers are read from it, not measured again.
+    """
     import xarray as xr
 
     from ..analysis.response import measure_response
 
-    out, responses = {}, {}
-    with xr.open_dataset(path) as ds:
-        for t in targets:
-            at_x = t.at_x if t.quantity.name == "crest_height" else None
-            key = (t.wave, at_x)
-            if key not in responses:
-                responses[key] = measure_response(ds, t.wave, at_x)
-            r = responses[key]
-            value = {"crest_height": r.crest_height, "crest_speed": r.crest_speed, "break_x": r.break_x,
-                     "break_t": r.break_t, "breaker": r.breaker_type}[t.quantity.name]  # fmt: skip
-            if isinstance(value, float) and not math.isfinite(value):
-                value = None
-            out[t] = value
+    responses = {} if recorded is None else {(0, None): recorded}
+    for t in targets:
+        key = (t.wave, t.at_x if t.quantity.name == "crest_height" else None)
+        if key not in responses:
+            with xr.open_dataset(path) as ds:
+                responses[key] = measure_response(ds, t.wave, key[1]).as_record()
+    out = {}
+    for t in targets:
+        r = responses[(t.wave, t.at_x if t.quantity.name == "crest_height" else None)]
+        out[t] = r["breaker_type" if t.quantity.name == "breaker" else t.quantity.name]  # as_record: NaN as None
     return out
 
 
@@ -158,7 +159,7 @@ class Runs:
             if record["status"] not in (S.COMPLETED, S.BROKE):
                 raise UserError(f"the short run with {_label(values)} {record['status']}: {record.get('reason')}; "
                                 f"its case is {f['case']}, its log {f['log']}")  # fmt: skip
-            achieved = achieved_values(f["output"], self.targets)
+            achieved = achieved_values(f["output"], self.targets, record.get("response"))
             self._log(values, achieved, record, f)
             self.count += 1
             self.echo(f"run {self.count}: {_label(values)}: "

@@ -58,6 +58,22 @@ def test_a_crest_height_at_a_place_is_reached_within_its_tolerance(tmp, capsys):
     assert f"wave.0.height = {height:.6g} m (start: 0.24" in printed
 
 
+def test_the_measures_a_member_recorded_are_those_of_its_file(tmp):
+    """The search reads wave 0's measures from the member's record, measured as the run ended:
+    they are what measuring its file gives (the first test's runs)."""
+    from gridwaves.calibrate.runs import achieved_values
+    from gridwaves.calibrate.targets import parse_targets
+
+    record = next((tmp / "runs" / "members").glob("*.json"))
+    output = record.with_suffix(".nc")
+    case = load_case(record.with_suffix(".toml"))
+    targets = parse_targets(["crest_height=0.1", "crest_speed=1.2", "break_x=2", "breaker=plunging",
+                             f"crest_height=0.07@x={PLACE}"], case)  # fmt: skip
+    recorded = json.loads(record.read_text())["response"]
+    assert recorded["crest_height"] > 0.05  # the peak of a crest 0.24 m forced
+    assert achieved_values(output, targets, recorded) == achieved_values(output, targets)
+
+
 def test_a_crest_the_forcing_cannot_raise_is_refused_at_the_bound(tmp, capsys):
     code = calibrate(tmp, "--target", f"crest_height=0.2@x={PLACE}", "--out", str(tmp / "never.toml"))
     assert code == EXIT_BAD_INPUT
