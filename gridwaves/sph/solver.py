@@ -149,6 +149,7 @@ class SphSolver:
         self._divergence = int(spec.sph.solver == "dfsph")
         self._pressure = wp.zeros(n, dtype=float, device=self.device)
         self._pressure_elapsed = 0.0  # s of steps in fluid.pressure_sum
+        self._sampled = None  # _device_fields of the state at hand (velocity and pressure share one sampling)
 
         nx, ny, nz = dom.shape
         h = dom.cell_size
@@ -197,6 +198,7 @@ class SphSolver:
         self.time += dt
         self.step_index += 1
         self._pressure_elapsed += dt
+        self._sampled = None
         iterations = self._read_counters()
         n = int(iterations[DENSITY + NOMINAL])  # to the unscaled tolerance (pressure.py)
         if n >= self.pressure_solver.max_iterations:
@@ -406,6 +408,7 @@ class SphSolver:
         self._dt_proposed = float(state["dt_proposed"])
         self._dt_previous = float(state["dt_previous"])
         self._pressure_elapsed = float(state["pressure_elapsed"])
+        self._sampled = None
         self.neighbours.lists.overflow.zero_()
         self._update_neighbourhoods()
         self._compute_density()
@@ -444,9 +447,11 @@ class SphSolver:
         return self._sample_grid()[2]
 
     def _device_fields(self):
-        f = self.fluid
-        return self.sampler.device_fields(f.x, f.v, self._particle_pressures(), self.fluid_grid.grid,
-                                          self.fluid_volume, self.kernel)  # fmt: skip
+        if self._sampled is None:
+            f = self.fluid
+            self._sampled = self.sampler.device_fields(f.x, f.v, self._particle_pressures(), self.fluid_grid.grid,
+                                                       self.fluid_volume, self.kernel)  # fmt: skip
+        return self._sampled
 
     def obstacle_loads(self, on_device=False):
         """(bodies, 2, 3): the force (N) and moment (N m) of the water on each body in the last
@@ -461,6 +466,7 @@ class SphSolver:
         """Begin the next frame's mean pressure."""
         self.fluid.pressure_sum.zero_()
         self._pressure_elapsed = 0.0
+        self._sampled = None
 
     def particles(self):
         """Positions and velocities, (N, 3) in the particles' initial order, and their
