@@ -52,6 +52,10 @@ EXTRAPOLATION_LAYERS = 4
 # The particles pack over seconds, not steps: correcting their density every few steps
 # keeps the volume (tests/physics/test_grid_long_run.py) at a fraction of the cost.
 DENSITY_EVERY = 4
+# Its solve stops at this relative residual, not the pressure's: the correction is a
+# relaxation (density.RELAXATION) of errors beyond density.TOLERATED, which a residual of
+# 1e-2 leaves unchanged, and the potential it warm-starts from is last correction's.
+DENSITY_TOLERANCE = 1.0e-2
 # Particle radius of the Zhu-Bridson level set, in cells: calibrated so that a still pool
 # seeded 2^dim per cell puts phi = 0 at its true surface (tests/physics/test_grid_rest.py).
 PARTICLE_RADIUS = {2: 0.457, 3: 0.46}
@@ -239,13 +243,14 @@ class FlipSolver:
         if self.mg is not None:
             self.mg.set_matrix(self.diag, self.cx, self.cy, self.cz)
 
-    def _solve(self, x):
-        """Solve this step's pressure matrix for x (warm-started from it) against self.rhs;
-        returns (iterations, relative residual)."""
+    def _solve(self, x, tolerance=None):
+        """Solve this step's pressure matrix for x (warm-started from it) against self.rhs to
+        ``tolerance`` (default: the pressure's); returns (iterations, relative residual)."""
+        tolerance = self.tolerance if tolerance is None else tolerance
         if self.mg is not None:
-            return self.mg.solve(self.rhs, x, self.tolerance, self.max_iterations)
+            return self.mg.solve(self.rhs, x, tolerance, self.max_iterations)
         q, its, rel = amg.solve(self.diag.numpy(), self.cx.numpy(), self.cy.numpy(), self.cz.numpy(),
-                                self.rhs.numpy(), x.numpy(), self.tolerance, self.max_iterations)  # fmt: skip
+                                self.rhs.numpy(), x.numpy(), tolerance, self.max_iterations)  # fmt: skip
         x.assign(q)
         return its, rel
 
@@ -312,7 +317,7 @@ class FlipSolver:
             deepest, anchor = 0.5 * band.deep, band.anchor
             band.measure_volume(phi, self.nodes, unknowns, deepest, self.rhs)
         dc.right_hand_side(phi, unknowns, self.weights, deepest, anchor, self.rhs)
-        self._solve(dc.q)
+        self._solve(dc.q, DENSITY_TOLERANCE)
         for c in self._components():
             self._scratch[c].zero_()
         self._subtract_gradient(dc.q, self._scratch, self._valid_scratch, unknowns)
