@@ -5,7 +5,9 @@ old one, so a crash while writing never leaves a broken checkpoint under the fin
 name. It holds the solver's ``state()`` arrays, the waves in use (live control may have
 changed them), the driver's counters, the output writer's position, and the resolved
 case as TOML, so that ``gridwaves run CASE --resume CHECKPOINT`` can check that it
-continues the same run.
+continues the same run. Frames that the output's writer could not write yet (a failed
+write: ``gridwaves.output.background``) are kept beside the state, as arrays, and the
+resumed run writes them first.
 """
 
 from __future__ import annotations
@@ -23,8 +25,9 @@ from . import __version__
 from .errors import UserError
 from .waves import Wave
 
-# 4: the writer keeps the series (gauges, probes, loads), the grid state its particle ids
-FORMAT = 4
+# 5: the frames a failed write held, as arrays under frames/ (4: the writer keeps the series,
+# the grid state its particle ids)
+FORMAT = 5
 
 
 def checkpoint_path(out_path):
@@ -33,7 +36,7 @@ def checkpoint_path(out_path):
     return out.with_name(out.stem + ".checkpoint.npz")
 
 
-def save_checkpoint(path, case, backend, solver, driver, writer_position):
+def save_checkpoint(path, case, backend, solver, driver, writer_position, frames=None):
     """Write a checkpoint atomically.
 
     Args:
@@ -43,6 +46,8 @@ def save_checkpoint(path, case, backend, solver, driver, writer_position):
         solver: the solver (its ``state()`` and ``waves`` are saved).
         driver: JSON-ready dict of the time loop's own counters.
         writer_position: ``NetCDFWriter.position()``.
+        frames: the arrays of the frames the outputs hold unwritten, ``"<output>/<frame>/<name>"``
+            (``Simulation.held_arrays()``).
     """
     path = Path(path)
     meta = {
@@ -55,6 +60,7 @@ def save_checkpoint(path, case, backend, solver, driver, writer_position):
         "waves": [dataclasses.asdict(w) for w in solver.waves],
     }
     arrays = {f"solver/{k}": np.asarray(v) for k, v in solver.state().items()}
+    arrays.update({f"frames/{k}": np.asarray(v) for k, v in (frames or {}).items()})
     meta["arrays"] = sorted(arrays)  # a damaged member name would otherwise drop an array unseen
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -69,7 +75,8 @@ def save_checkpoint(path, case, backend, solver, driver, writer_position):
 
 
 def load_checkpoint(path):
-    """Read a checkpoint; returns dict(meta=..., state=..., waves=[Wave, ...])."""
+    """Read a checkpoint; returns dict(meta=..., state=..., waves=[Wave, ...], frames=...), frames
+    the arrays of the held frames as ``save_checkpoint`` took them."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"--resume {path}: no such checkpoint file")
@@ -84,10 +91,13 @@ def load_checkpoint(path):
             if listed is not None and sorted(k for k in data.files if k != "meta") != listed:
                 raise ValueError("its arrays are not the ones it lists")
             state = {k.split("/", 1)[1]: data[k] for k in data.files if k.startswith("solver/")}
+            frames = {k.split("/", 1)[1]: data[k] for k in data.files if k.startswith("frames/")}
         if not isinstance(meta, dict):
             raise ValueError("its metadata is not a table")
         if meta.get("format") != FORMAT:
-            raise UserError(f"--resume {path}: checkpoint format {meta.get('format')!r} is not {FORMAT}")
+            raise UserError(f"--resume {path}: checkpoint format {meta.get('format')!r} is not {FORMAT} (another "
+                            "gridwaves version wrote it); resume with that version, or run the case again "
+                            "without --resume")  # fmt: skip
         waves = [Wave(**{**w, "origin": tuple(w["origin"]), "crest_profile": _points(w["crest_profile"]),
                          "curves": {k: _points(v) for k, v in w["curves"].items()}})
                  for w in meta["waves"]]  # fmt: skip
@@ -98,7 +108,7 @@ def load_checkpoint(path):
         raise UserError(f"--resume {path}: damaged or not a gridwaves checkpoint ({type(exc).__name__}: {exc}); "
                         "resume from an intact one, or run the case again without --resume") from None  # fmt: skip
     state = {k: (v.item() if v.ndim == 0 else v) for k, v in state.items()}
-    return {"meta": meta, "state": state, "waves": waves}
+    return {"meta": meta, "state": state, "waves": waves, "frames": frames}
 
 
 def _points(value):

@@ -65,7 +65,8 @@ class Checkpoints:
     def save(self, sim):
         from .checkpoint import save_checkpoint
 
-        save_checkpoint(self.path, sim.case, sim.backend, sim.solver, sim.driver_state(), self.output.position())
+        driver = sim.driver_state()  # first: it waits for the frames taken
+        save_checkpoint(self.path, sim.case, sim.backend, sim.solver, driver, self.output.position(), sim.held_arrays())
 
     def run(self, sim):
         """``sim.run()``; a frame that cannot be written leaves a checkpoint at that frame,
@@ -84,7 +85,7 @@ class Checkpoints:
         for path in (Path(self.path), Path(tempfile.gettempdir()) / Path(self.path).name):
             try:
                 save_checkpoint(path, sim.case, sim.backend, sim.solver, sim.driver_state(),
-                                self.output.position())  # fmt: skip
+                                self.output.position(), sim.held_arrays())  # fmt: skip
             except UserError:
                 continue  # the write error stays the one to tell
             exc.checkpoint = path

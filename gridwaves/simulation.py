@@ -10,7 +10,9 @@ export, live control, progress, a user's function. The loop
 - checks the solver's health after every step, and goes back to the last frame with
   half the step when ``max_retries`` allows it;
 - keeps a frame clock at the case's output.interval: ``every="frame"`` callbacks, the
-  retry point and ``frame_index`` follow it.
+  retry point and ``frame_index`` follow it;
+- hands the outputs' frames to the writer thread (``gridwaves.output.background``) and
+  waits for them at the end of a run, so a run returns with its files complete.
 
 Example (docs/python_api.md)::
 
@@ -191,6 +193,7 @@ class Simulation:
         self._dt_scale = 1.0
         self._in_a_row = 0
         self._unwritten = None  # a frame an output failed to write: written first when the run goes on
+        self._until = None  # the end of the run in progress (s)
         self.frame_started = 0.0  # time of the solver's last start_frame(): its pressure means begin there
 
     def _build_solver(self):
@@ -243,16 +246,23 @@ class Simulation:
             return raw
         return self._cached("indicator_host", lambda: raw.numpy() if hasattr(raw, "numpy") else np.asarray(raw))
 
-    def surface_fields(self):
-        """(eta, h, crossings), (nx, ny) arrays: see ``gridwaves.surface``."""
+    def surface_fields(self, on_device=False):
+        """(eta, h, crossings), (nx, ny) arrays: see ``gridwaves.surface`` (Warp arrays on the
+        device with ``on_device``, reused by the next such call)."""
+        if on_device:
+            return self.surface.fields(self.indicator(on_device=True), on_device=True)
         return self._cached("surface", lambda: self.surface.fields(self.indicator(on_device=True)))
 
     def eta(self):
         """Free-surface elevation above still water (nx, ny), m, NaN where dry."""
         return self.surface_fields()[0]
 
-    def velocity(self):
-        """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids."""
+    def velocity(self, on_device=False):
+        """(u, v, w) at cell centres, (nx, ny, nz) NumPy arrays in m/s, NaN in air and solids
+        (with ``on_device``, as the solver holds them on its device: see ``Solver.velocity``)."""
+        if on_device:
+            with self._scope(self.device):
+                return self.solver.velocity(on_device=True)
         return self._cached("velocity", self.solver.velocity)
 
     def obstacle_loads(self):
@@ -278,9 +288,13 @@ class Simulation:
         """The solver's particles: "position" and "velocity", (N, 3) arrays; "id" (N,), persistent."""
         return self._cached("particles", self.solver.particles)
 
-    def pressure(self):
+    def pressure(self, on_device=False):
         """(nx, ny, nz) pressure (Pa), the mean over the steps since the previous frame; read
-        once per frame, before the outputs begin the next frame's mean."""
+        once per frame, before the outputs begin the next frame's mean (``on_device``: as
+        ``velocity``)."""
+        if on_device:
+            with self._scope(self.device):
+                return self.solver.pressure(on_device=True)
         return self._cached("pressure", self.solver.pressure)
 
     def diagnostics(self):
@@ -418,6 +432,7 @@ class Simulation:
 
     def remove_output(self, output):
         """Stop writing ``output`` (one ``add_output`` returned); its file keeps the frames written."""
+        output.drain()
         self._outputs.remove(output)
 
     def add_callback(self, fn, every="frame", before_step=False):
@@ -494,7 +509,7 @@ class Simulation:
             self._scratch = tempfile.TemporaryDirectory(prefix="gridwaves_")
             spec = self.case.spec.output
             self._memory = FileOutput(self, Path(self._scratch.name) / "run.nc", spec.fields, spec.interval)
-        with self._running():
+        with self._running(), self._waiting_for_outputs(until):
             self._start()
             while self.time < until - tolerance(until):
                 self._before_step()
@@ -513,10 +528,13 @@ class Simulation:
         (``gridwaves.analysis.open_merged``), as an in-memory ``xarray.Dataset`` (None before any)."""
         from .analysis.dataset import open_merged
 
+        from .output.background import on_writer
+
         outputs = self._all_outputs()
         if not outputs:
             return None
-        return open_merged(outputs[0].path)
+        outputs[0].drain()
+        return on_writer(open_merged, outputs[0].path)
 
     @contextlib.contextmanager
     def _running(self):
@@ -527,6 +545,18 @@ class Simulation:
         finally:
             self._wall_spent += _time.perf_counter() - self._run_start
             self._run_start = None
+
+    @contextlib.contextmanager
+    def _waiting_for_outputs(self, until):
+        """A run to ``until``: however it ends (an error, Ctrl-C), the frames it took are in
+        their files, or held by a failed write, when it returns."""
+        self._until = until
+        try:
+            yield
+        finally:
+            self._until = None
+            for output in self._all_outputs():
+                output.wait()
 
     def _largest_step(self):
         return self._dt_scale * min(self.solver.stable_dt(), self.case.spec.time.max_dt)
@@ -546,7 +576,10 @@ class Simulation:
             self._started = True
             self.at_frame = True
             self._after(math.nan, initial=True)
-        elif self._unwritten is not None:
+            return
+        for output in self._all_outputs():
+            output.write_held()  # frames a failed write held, before any later one
+        if self._unwritten is not None:
             pending, self._unwritten = self._unwritten, None
             self._frame_out(pending["outputs"], pending["previous"], pending["initial"])
         else:
@@ -602,10 +635,15 @@ class Simulation:
                 self._good = self._snapshot()
 
     def _write_outputs(self, due, previous, initial):
-        """Write the outputs numbered ``due`` (see ``_frame_out`` for a failure)."""
+        """Write the outputs numbered ``due`` (see ``_frame_out`` for a failure). The frame at
+        the end of a run is taken once the output's earlier frames are written, so that one
+        of them that failed is told as the run's frame left unwritten."""
         outputs = self._all_outputs()
+        last = self._until is not None and self.time >= self._until - tolerance(self._until)
         for n, k in enumerate(due):
             try:
+                if last:
+                    outputs[k].drain()
                 outputs[k].write(self)
             except OutputError:
                 self._unwritten = {"outputs": due[n:], "previous": previous, "initial": initial}
@@ -619,6 +657,8 @@ class Simulation:
         due = [k for k, o in enumerate(self._all_outputs())
                if o.frames_written == 0 or abs(o.last_time - self.time) > tolerance(self.time)]  # fmt: skip
         self._write_outputs(due, self.time, False)
+        for output in self._all_outputs():
+            output.drain()
         if self.at_frame:
             return
         self.at_frame = True
@@ -655,6 +695,11 @@ class Simulation:
         return {"frame_index": self.frame_index, "retries": self.retries, "wall_before": self.wall_clock(),
                 "outputs": [o.state() for o in self._all_outputs()], "frame_unwritten": self._unwritten}  # fmt: skip
 
+    def held_arrays(self):
+        """The arrays of the frames the outputs hold after a failed write (``driver_state()``
+        describes them): ``"<output>/<frame>/<name>"``, for a checkpoint."""
+        return {f"{k}/{name}": a for k, o in enumerate(self._all_outputs()) for name, a in o.held_arrays().items()}
+
     def resume(self, checkpoint):
         """Continue from a loaded checkpoint (``gridwaves.checkpoint.load_checkpoint``).
 
@@ -668,8 +713,10 @@ class Simulation:
         self.frame_index = driver["frame_index"]
         self.retries = driver["retries"]
         self._wall_spent = driver["wall_before"]
-        for output, state in zip(self._all_outputs(), driver["outputs"]):
-            output.load_stats(state)
+        frames = checkpoint.get("frames", {})
+        for k, (output, state) in enumerate(zip(self._all_outputs(), driver["outputs"])):
+            output.load_stats(state, {name.split("/", 1)[1]: a for name, a in frames.items()
+                                      if name.split("/", 1)[0] == str(k)})  # fmt: skip
         self._unwritten = driver.get("frame_unwritten")
         self._cache.clear()
         self._started = True

@@ -123,9 +123,10 @@ class Surface:
         # copies: on the CPU device .numpy() is a view of buffers reused for the next call
         return eta.numpy().copy(), h.numpy().copy(), crossings.numpy().astype(np.int16)
 
-    def fields(self, indicator):
-        """(eta, h, crossings) per column, (nx, ny) NumPy arrays, from an (nx, ny, nz) indicator."""
-        return self._run(indicator, self._solid, self._bed, self._out)
+    def fields(self, indicator, on_device=False):
+        """(eta, h, crossings) per column, (nx, ny) NumPy arrays, from an (nx, ny, nz) indicator;
+        with ``on_device``, Warp arrays on the device, reused by the next call."""
+        return self._run(indicator, self._solid, self._bed, self._out, on_device)
 
     def gauges(self, columns, on_device=False):
         """eta at the gauges from their (n, nz) indicator columns (NumPy, or a Warp array on

@@ -4,11 +4,13 @@ Runs ``cases/bench_3d.toml`` (or its 2D slice) at N cells per side: a few warm-u
 steps (kernel compilation), then ``steps`` steps with a synchronisation around each
 phase to time it, then the same steps without those synchronisations for the true
 time per step. Reports medians, like the seed paper's table 1, plus the pressure
-solver's iterations and throughput. The ``output`` phase is one frame's
-``collect_frame``, warmed up once first (its first call loads the surface module) and
-the median of three timed calls; ``output_file`` is what a run pays for a frame: the
-same arrays, the diagnostics and the NetCDF write, through a simulation's file output
-(in a temporary directory), median of three after one untimed.
+solver's iterations and throughput. The output phases then take frames through a
+simulation's file output (in a temporary directory), after a warm-up frame outside
+timing (the first launch of the frame kernels, the file's creation), each timed frame
+after a step: ``output`` is a frame's ``collect_frame``; ``output_file`` is what the
+step waits for a frame written to NetCDF (the main thread blocked: the arrays, the
+diagnostics, the hand-over to the writer thread); ``output_writer`` is the writer
+thread's time for that frame, which overlaps the next steps. Medians of three.
 
 With ``profile`` (CUDA only) the same solver then runs two more sets of ``steps`` steps
 under Warp's activity timing (``gridwaves.profiling``): as it runs them, and with its
@@ -34,7 +36,8 @@ from .solver import FlipSolver
 
 BENCH_CASE = Path(__file__).resolve().parents[2] / "cases" / "bench_3d.toml"
 OUTPUT_REPEATS = 3  # timed frames of the output phases (after one untimed)
-OUTPUT_PHASES = {"output": "a frame's arrays, warmed up", "output_file": "a frame written to NetCDF, warmed up"}
+OUTPUT_PHASES = {"output": "a frame's arrays", "output_file": "the step blocked by a frame written to NetCDF",
+                 "output_writer": "the writer thread's time per frame, beside the steps"}  # fmt: skip
 
 
 def bench_case(size, dim, overrides=()):
@@ -56,27 +59,33 @@ def uncaptured(solver):
         solver.timing = False
 
 
-def median_seconds(call, device, repeats=OUTPUT_REPEATS):
-    """Median s of ``call()``, after one untimed call (module loads, caches, a file's creation)."""
+def _seconds(call, device):
+    """Wall s of ``call()`` from a synchronised device (what the calling thread waits)."""
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
     call()
-    times = []
-    for _ in range(repeats):
-        wp.synchronize_device(device)
-        t0 = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return time.perf_counter() - t0
 
 
-def time_output(solver, case, device):
-    """(s of a frame's arrays, s of a frame written to a NetCDF file) on the solver's state."""
+def time_output(solver, case, device, dt):
+    """(s of a frame's arrays, s the step is blocked by a frame written to a NetCDF file,
+    s of the writer thread per frame), medians over frames each taken after a step of ``dt``."""
     sim = Simulation(case, "grid", solver=solver)
     fields = case.spec.output.fields
-    arrays = median_seconds(lambda: collect_frame(sim, fields), device)
+    arrays, blocked = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        output = sim.add_output(f"{tmp}/frames.nc", fields=fields)
-        written = median_seconds(lambda: output.write(sim), device)
-    return arrays, written
+        # no frame falls due in the steps taken here but the ones asked for
+        output = sim.add_output(f"{tmp}/frames.nc", fields=fields, interval=case.spec.time.duration)
+        sim.step(dt)  # warm-up outside timing: frame 0 (module loads, the file's creation), and a step
+        output.drain()
+        for _ in range(OUTPUT_REPEATS):
+            sim.step(dt)
+            arrays.append(_seconds(lambda: collect_frame(sim, fields), device))
+            sim.step(dt)
+            blocked.append(_seconds(lambda: output.write(sim), device))
+            output.drain()
+        writer = output.writer_seconds()[1:]  # after the warm-up frame's
+    return statistics.median(arrays), statistics.median(blocked), statistics.median(writer)
 
 
 def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver=None, overrides=(), profile=False):
@@ -100,7 +109,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         wp.synchronize_device(device)
         per_step = (time.perf_counter() - t0) / steps
         phases = {k: 1e3 * statistics.median(v) for k, v in solver.phase_seconds.items() if v}
-        phases["output"], phases["output_file"] = (1e3 * t for t in time_output(solver, case, device))
+        output = time_output(solver, case, device, dt)
+        phases["output"], phases["output_file"], phases["output_writer"] = (1e3 * t for t in output)
         kernels = None
         if profile:
             kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver),

@@ -7,8 +7,9 @@ holds the file open (xarray in a notebook) never stands in the way of the next f
 HDF5 file locking is off in gridwaves processes (see ``gridwaves/__init__.py``) and an
 open that fails anyway is retried for a few seconds. One run writes a file at a time
 (``gridwaves.output.guard`` holds a lock file beside it). The series of gauges and
-probes (``gridwaves.output.series``), sampled every step, are buffered and written with
-each frame into the file's group ``series``.
+probes (``gridwaves.output.series``), sampled every step, are handed over with each frame
+(its ``series`` rows) and written into the file's group ``series``. The writer is called
+from one thread at a time (``gridwaves.output.background`` runs every call on its thread).
 
 Particles go to a file of their own per frame, ``<stem>_particle_frames/frame_NNNNNN.nc``,
 written under a temporary name and renamed into place before the frame enters the main
@@ -387,8 +388,6 @@ class NetCDFWriter:
         self.variables = [v for f in self.fields for v in FIELD_GROUPS.get(f, ()) if not (average and v == N.CROSSINGS)]
         self.window = window if window is not None else tuple(slice(0, n) for n in case.spec.domain.shape)
         self.series = series_variables(case) if series else []
-        self._series_t = []  # samples taken since the last frame: times and {name: values}
-        self._series_values = []
         self.nx, self.ny, self.nz = (w.stop - w.start for w in self.window)
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
@@ -427,20 +426,16 @@ class NetCDFWriter:
         self._restore(position)
 
     def _restore(self, position):
-        position = dict(position)
-        pending = position.pop("pending_series", ())
-        self._series_t[:] = [t for t, _ in pending]
-        self._series_values[:] = [{k: np.asarray(v, dtype=np.float32) for k, v in row.items()} for _, row in pending]
         self._next = {"frame": position["frame"], "series": position["series"]}
 
-    def _check_room(self, frame, particles):
+    def _check_room(self, frame, series, particles):
         """Stop before a frame that might not fit: HDF5 leaves a file it failed to extend
         unreadable, so a full disk or a file-size limit must be met before the write."""
         import resource
         import shutil
 
         need = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
-        need += sum(v.nbytes + 8 for row in self._series_values for v in row.values())
+        need += sum(np.asarray(v).nbytes + 8 for _, row in series for v in row.values())
         if particles is not None and "particles" in self.fields:
             need += particles["position"].nbytes + particles["velocity"].nbytes
         need = int(1.1 * need) + 2**15  # uncompressed and a tenth, plus room for HDF5 metadata
@@ -458,8 +453,8 @@ class NetCDFWriter:
                           "written so far (free some space, or write fewer fields with output.fields)")
 
     def rewind(self, position, note):
-        """Go back to a ``position()`` (a retry after an instability): buffered series samples
-        are dropped, later frames will be written over, and ``note`` goes into the history."""
+        """Go back to a ``position()`` (a retry after an instability): later frames will be
+        written over, and ``note`` goes into the history."""
         self._restore(position)
         ds = open_for_append(self.path)
         try:
@@ -469,11 +464,8 @@ class NetCDFWriter:
             ds.close()
 
     def position(self):
-        """Where the next frame and series sample go, and the series samples not yet written
-        (for checkpoints: JSON-ready)."""
-        pending = [(t, {k: [float(x) for x in v] for k, v in row.items()})
-                   for t, row in zip(self._series_t, self._series_values)]  # fmt: skip
-        return {**self._next, "pending_series": pending}
+        """Where the next frame and series sample go (for checkpoints: JSON-ready)."""
+        return dict(self._next)
 
     # ---- file layout -------------------------------------------------------------
 
@@ -617,13 +609,8 @@ class NetCDFWriter:
 
     # ---- appending -----------------------------------------------------------------
 
-    def sample_series(self, time, values):
-        """Buffer one sample of the series (every step): {name: values}; written out with the next frame."""
-        if self.series:
-            self._series_t.append(float(time))
-            self._series_values.append({k: np.asarray(v, dtype=np.float32) for k, v in values.items()})
-
-    def write_frame(self, time, frame, diagnostics, particles=None, since=None, cut_already=False):
+    def write_frame(self, time, frame, diagnostics, series=(), particles=None, since=None, cut_already=False,
+                    file_order=()):  # fmt: skip
         """Append one frame and close the file again.
 
         Args:
@@ -632,12 +619,16 @@ class NetCDFWriter:
                 (nx, ny, nz) for volume variables; keys from the case's fields. NaN
                 is stored as missing.
             diagnostics: dict with keys of ``DIAGNOSTICS`` (missing ones are filled).
+            series: the series' samples since the previous frame, [(time, {name: values})]
+                (ignored by a file without the group ``series``).
             particles: dict with "position" and "velocity", (N, 3) arrays, or None
                 (stored as a frame of no particles).
             since: an averaged output's start of the frame's interval (s), for ``time_bnds``.
             cut_already: the arrays of ``frame`` are already cut to the writer's window.
+            file_order: names of arrays of ``frame`` already cut and in file order ((z, y, x), (y, x)).
         """
-        self._check_room(frame, particles)
+        series = list(series) if self.series else []
+        self._check_room(frame, series, particles)
         n = self._next["frame"]
         count = None
         if "particles" in self.fields:
@@ -652,16 +643,20 @@ class NetCDFWriter:
             if self.average:
                 ds[N.TIME_BOUNDS][n, :] = [time if since is None else since, time]
             for name in self.variables:
-                ds[name][n] = _to_file_order(frame[name] if cut_already else self.cut(name, frame[name]))
+                if name in file_order:
+                    a = np.asarray(frame[name]).astype(ds[name].dtype, copy=False)
+                    ds[name][n] = np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
+                else:
+                    ds[name][n] = _to_file_order(frame[name] if cut_already else self.cut(name, frame[name]))
             for name in DIAGNOSTICS:
                 value = diagnostics.get(name)
                 if value is not None and np.isfinite(value):
                     ds[name][n] = value
-            if self._series_t:
-                g, m, k = ds.groups[N.SERIES], self._next["series"], len(self._series_t)
-                g[N.SERIES_TIME][m : m + k] = self._series_t
+            if series:
+                g, m, k = ds.groups[N.SERIES], self._next["series"], len(series)
+                g[N.SERIES_TIME][m : m + k] = [t for t, _ in series]
                 for name in self.series:
-                    g[name][m : m + k, :] = np.ma.masked_invalid(np.stack([row[name] for row in self._series_values]))
+                    g[name][m : m + k, :] = np.ma.masked_invalid(np.stack([row[name] for _, row in series]))
             if count is not None:
                 ds[N.FRAME_COUNT][n] = count
             ds.sync()
@@ -670,7 +665,5 @@ class NetCDFWriter:
             raise OutputError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
                               f"the file keeps the {n} frame(s) written before") from None
         _close(ds, self.path)
-        self._next["series"] += len(self._series_t)
-        self._series_t.clear()
-        self._series_values.clear()
+        self._next["series"] += len(series)
         self._next["frame"] = n + 1

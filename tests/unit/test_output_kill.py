@@ -29,12 +29,22 @@ CASE = Path(__file__).resolve().parents[2] / "cases" / "plunging_2d.toml"
 CHILD = textwrap.dedent("""
     import sys
     from gridwaves.case import load_case
-    from gridwaves.synthetic import solitary_surface, write_run
+    from gridwaves.simulation import Simulation
+    from gridwaves.synthetic import PrescribedSolver, solitary_surface
 
     case = load_case(sys.argv[1], ["time.duration=30.0", "time.max_dt=0.01", "output.interval=0.02"])
-    write_run(sys.argv[2], case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), step_delay=0.2,
-              on_frame=lambda sim: print("frame", sim.time, flush=True))
+    sim = Simulation(case, solver=PrescribedSolver(case, solitary_surface(0.2, 0.08, 0.2, 1.3, 1.2), step_delay=0.2))
+    writer = sim.add_output(sys.argv[2], command="test").writer
+    write_frame = writer.write_frame
+
+    def reported(time, *args, **kwargs):  # on the writer thread: the frame is in the file
+        write_frame(time, *args, **kwargs)
+        print("frame", time, flush=True)
+
+    writer.write_frame = reported
+    sim.run(load=False)
 """)
+
 FRAMES_BEFORE_KILL = 4
 
 
