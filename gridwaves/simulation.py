@@ -527,7 +527,6 @@ class Simulation:
         """The first output's frames so far, and its gauges and probes along ``series_time``
         (``gridwaves.analysis.open_merged``), as an in-memory ``xarray.Dataset`` (None before any)."""
         from .analysis.dataset import open_merged
-
         from .output.background import on_writer
 
         outputs = self._all_outputs()

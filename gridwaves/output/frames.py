@@ -8,9 +8,11 @@ with ``average`` sums its fields over every step (weighted by the step's length,
 they are defined) and writes their means over its interval.
 
 A frame is taken as host arrays and written on the writer thread
-(``gridwaves.output.background``) while the run steps on; ``position()``, and so every
-checkpoint, waits for the frames handed over before it, and a checkpoint keeps the
-frames a failed write left unwritten (``state()``, ``held_arrays()``).
+(``gridwaves.output.background``) while the run steps on; on a Warp device its fields are
+snapshotted there in file order and copied to the host beside the steps
+(``gridwaves.output.host_copies``). ``position()``, and so every checkpoint, waits for the
+frames handed over before it, and a checkpoint keeps the frames a failed write left
+unwritten (``state()``, ``held_arrays()``).
 """
 
 from __future__ import annotations
@@ -98,8 +100,8 @@ class FileOutput:
     def restart(self, sim):
         """The same output begun again at t = 0 (the file is replaced)."""
         self._lane.drop()
-        return FileOutput(sim, self.path, self.fields, self.schedule.interval, command=self._command, series=self._series,
-                          window=self.window, average=self.average)  # fmt: skip
+        return FileOutput(sim, self.path, self.fields, self.schedule.interval, command=self._command,
+                          series=self._series, window=self.window, average=self.average)  # fmt: skip
 
     def after_step(self, sim, dt, stats):
         self._dts.append(dt)
@@ -174,7 +176,8 @@ class FileOutput:
             on_device = {name: frame[name] for name in self.writer.variables if _on_device(frame[name])}
             if on_device:
                 copies = self._copies.take(on_device)
-        frame = {name: _own(frame[name]) for name in self.writer.variables if copies is None or name not in copies.fields}
+        on_host = [name for name in self.writer.variables if copies is None or name not in copies.fields]
+        frame = {name: _own(frame[name]) for name in on_host}
         self._lane.submit(Frame(sim.time, frame, diagnostics, self._rows, particles, since, since is not None, copies))
         self._rows = []
         self._sums, self._since = {}, sim.time
@@ -186,7 +189,8 @@ class FileOutput:
         """Write one ``Frame`` (on the writer thread)."""
         frame.arrive()
         self.writer.write_frame(frame.time, frame.fields, frame.diagnostics, frame.series, frame.particles,
-                                since=frame.since, cut_already=frame.cut_already, file_order=frame.file_order)  # fmt: skip
+                                since=frame.since, cut_already=frame.cut_already,
+                                file_order=frame.file_order)  # fmt: skip
         frame.release()
 
     def write_held(self):

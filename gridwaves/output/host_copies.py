@@ -36,14 +36,16 @@ class HostFrame:
     """One frame's fields on their way to the host: ``fields`` (name -> NumPy view of a
     host buffer, in file order) hold their values once ``wait()`` returns."""
 
-    def __init__(self, fields, event, release):
+    def __init__(self, fields, device, event, release):
         self.fields = fields
+        self._device = device
         self._event = event
         self._release = release
 
     def wait(self):
         if self._event is not None:
-            wp.synchronize_event(self._event)
+            with wp.ScopedDevice(self._device):  # the writer thread makes the device's context its own
+                wp.synchronize_event(self._event)
             self._event = None
 
     def release(self):
@@ -85,7 +87,7 @@ class HostCopies:
                 wp.copy(host, snapshot, stream=self._stream)
             event = self._stream.record_event()
         fields = {name: host.numpy() for name, (_, host) in buffers.items()}
-        return HostFrame(fields, event, lambda: self._give_back(buffers))
+        return HostFrame(fields, self.device, event, lambda: self._give_back(buffers))
 
     def _file_shape(self, ndim):
         sizes = [w.stop - w.start for w in self.window[:ndim]]

@@ -61,7 +61,7 @@ def test_flat_water_bench_reports_phases_and_a_warmed_frame(tmp_path):
                    "--json", str(out)])  # fmt: skip
     assert status == 0
     r = json.loads(out.read_text())
-    assert set(r["phases_ms"]) >= {"sort", "transfer", "pressure", "output", "output_file"}
+    assert set(r["phases_ms"]) >= {"sort", "transfer", "pressure", "output", "output_file", "output_writer"}
     # a frame in the file costs its arrays and more
     assert r["phases_ms"]["output_file"] > r["phases_ms"]["output"]
     assert all(v > 0 for v in r["phases_ms"].values())

@@ -63,3 +63,18 @@ def test_every_bit_flip_is_refused_or_harmless(checkpoint, tmp_path):
         for k, v in whole["state"].items():
             np.testing.assert_array_equal(got["state"][k], v)
     assert refused > 150
+
+
+def test_a_checkpoint_of_an_earlier_format_is_refused_with_its_format_named(checkpoint, tmp_path, capsys):
+    import json
+
+    with np.load(checkpoint) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(bytes(arrays.pop("meta")).decode())
+    meta["format"] = 4  # before the frames a failed write held were kept beside the state
+    old = tmp_path / "old.checkpoint.npz"
+    np.savez(old, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **arrays)
+    (tmp_path / "bad.nc").write_bytes(b"")
+    status, err = resume(old, capsys)
+    assert status == 2 and "Traceback" not in err
+    assert "checkpoint format 4 is not 5" in err and "without --resume" in err

@@ -58,28 +58,33 @@ def assert_same_files(a, b):
         np.testing.assert_array_equal(got[name], want[name], err_msg=name)
 
 
-def test_a_grid_run_written_in_the_background_equals_one_that_waits_for_every_frame(tmp_path, monkeypatch):
+def test_a_grid_run_written_in_the_background_equals_one_written_from_host_arrays(tmp_path, monkeypatch):
     from gridwaves.output import netcdf
 
+    fields = 'output.fields=["eta", "h", "velocity", "phi", "pressure", "particles"]'
     case = load_case(CASES / "dam_break_2d.toml", ["domain.cell_size=0.02", "time.duration=0.06",
-                                                   "output.interval=0.01",
-                                                   'output.fields=["eta", "h", "velocity", "phi", "pressure", '
-                                                   '"particles"]'])  # fmt: skip
+                                                   "output.interval=0.01", fields])  # fmt: skip
+    region = {"min": [0.05, 0.02], "max": [0.3, 0.2]}  # a window that starts inside the grid
 
-    def run(path, wait_each_frame):
+    def run(folder, background):
+        folder.mkdir()
         sim = Simulation(case, "grid", device="cpu")
-        output = sim.add_output(path)
-        if wait_each_frame:
-            sim.add_callback(lambda s: output.drain(), every="step")
+        outputs = [sim.add_output(folder / "whole.nc"), sim.add_output(folder / "region.nc", region=region,
+                                                                  fields=["eta", "velocity", "phi", "pressure"])]
+        if not background:  # fields read to NumPy, cut and turned on the host; each frame in the file before a step
+            for output in outputs:
+                output._copies = None
+            sim.add_callback(lambda s: [output.drain() for output in outputs], every="step")
         sim.run(load=False)
 
-    run(tmp_path / "waited.nc", wait_each_frame=True)
+    run(tmp_path / "host", background=False)
     # each frame's write takes longer than the steps to the next: the solver's buffers
     # change while the frame waits, which must not reach the file
-    monkeypatch.setattr(netcdf, "netCDF4", SlowAppends(lambda n: time.sleep(0.2)))
-    run(tmp_path / "background.nc", wait_each_frame=False)
+    monkeypatch.setattr(netcdf, "netCDF4", SlowAppends(lambda n: time.sleep(0.1)))
+    run(tmp_path / "background", background=True)
     monkeypatch.undo()
-    assert_same_files(tmp_path / "waited.nc", tmp_path / "background.nc")
+    for name in ("whole.nc", "region.nc"):
+        assert_same_files(tmp_path / "host" / name, tmp_path / "background" / name)
 
 
 def test_a_write_that_fails_behind_queued_frames_is_told_and_the_checkpoint_completes_the_file(tmp_path, monkeypatch):
