@@ -118,7 +118,12 @@ class Lane:
         writer = _writer()
         with writer.idle:
             self._queued += 1
-        writer.queue.put((self, frame))
+        try:
+            writer.queue.put((self, frame))
+        except BaseException:  # Ctrl-C while it waited for room: the frame was not queued
+            with writer.idle:
+                self._queued -= 1
+            raise
 
     def wait(self):
         """Block until the thread has taken every frame handed over (written or held)."""
