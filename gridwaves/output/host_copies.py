@@ -5,8 +5,8 @@ in file order ((z, y, x), or (y, x) for a surface field): one small kernel per f
 launched in the solver's stream, so the next step may overwrite the solver's buffers at
 once. On a CUDA device these snapshots then go to pinned host memory on a stream of
 their own, which waits for the snapshots and nothing else; the writer thread waits for
-that copy (``HostFrame.wait``) before it writes. On the CPU the snapshot is already the
-host copy.
+that copy (``HostFrame.wait``) before it writes, making no other CUDA call. On the CPU the
+snapshot is already the host copy.
 
 The snapshots and their host buffers are reused: a set per frame in flight, handed back
 by the writer thread once its frame is in the file.
@@ -15,9 +15,12 @@ by the writer thread once its frame is in the file.
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 import warp as wp
+
+POLL_SECONDS = 2e-4  # between looks at a frame's copy to the host (it takes milliseconds)
 
 
 @wp.kernel
@@ -44,8 +47,12 @@ class HostFrame:
 
     def wait(self):
         if self._event is not None:
-            with wp.ScopedDevice(self._device):  # the writer thread makes the device's context its own
-                wp.synchronize_event(self._event)
+            # the device's context on this thread only (wp.ScopedDevice would change Warp's
+            # default device for every thread); the event polled, as synchronize_event
+            # refuses while the solver's thread records a graph on the device
+            self._device.make_current()
+            while not self._event.is_complete:
+                time.sleep(POLL_SECONDS)
             self._event = None
 
     def release(self):
