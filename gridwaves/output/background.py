@@ -139,7 +139,8 @@ class Lane:
             raise self._error
 
     def raise_failure(self):
-        """Raise a failed write the thread has met and not yet raised, without waiting."""
+        """Raise a failed write the thread has met and not yet raised; waits only then (for the
+        frames queued behind it to be held)."""
         if self._error is not None and not self._reported:
             self.drain()
 
@@ -156,6 +157,8 @@ class Lane:
     def drop(self):
         """Forget held frames and a failure (a rewind to before them, or a restart)."""
         self.wait()
+        for frame in self.held:
+            frame.arrive()  # no copy from the device may still write into buffers about to be freed
         self.held, self._error, self._reported = [], None, False
 
     def _take(self, frame):

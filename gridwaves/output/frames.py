@@ -194,7 +194,12 @@ class FileOutput:
         frame.release()
 
     def write_held(self):
-        """Hand the frames a failed write held over again (the run goes on), first, in order."""
+        """Hand the frames a failed write held over again (the run goes on), first, in order.
+
+        Raises:
+            OutputError: a failed write not yet told (the frames stay held).
+        """
+        self._lane.raise_failure()
         self._lane.resubmit()
 
     def drain(self):
