@@ -71,7 +71,7 @@ class Frame:
     def meta(self):
         """The frame without its arrays, JSON-ready (a checkpoint keeps the arrays beside it)."""
         return {"time": self.time, "fields": sorted(self.fields), "particles": self.particles is not None,
-                "diagnostics": {k: float(v) for k, v in self.diagnostics.items()},
+                "diagnostics": {k: None if v is None else float(v) for k, v in self.diagnostics.items()},
                 "series": [(t, {k: [float(x) for x in v] for k, v in row.items()}) for t, row in self.series],
                 "since": self.since, "cut_already": self.cut_already, "file_order": list(self.file_order)}  # fmt: skip
 
