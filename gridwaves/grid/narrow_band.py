@@ -5,8 +5,9 @@ simulations". Deep water moves smoothly, so it needs no particles: below the ban
 the face velocities, the level set and the vertical displacement dz (which the wave
 force needs) are advected on the grid by semi-Lagrangian steps. Each step
 
-1. particles that sank below the band are removed, and band cells that the flow
-   emptied get new particles, with the grid's velocity and displacement (z0 = z - dz);
+1. particles that sank below the band are removed, crowded band cells are thinned while
+   the band holds more particles than its share, and band cells that the flow emptied
+   get new particles, with the grid's velocity and displacement (z0 = z - dz);
 2. faces that gathered no particle take the advected grid velocity and dz;
 3. the level set is the union of the particles' one and the advected one, shrunk by
    a cell;
@@ -14,7 +15,7 @@ force needs) are advected on the grid by semi-Lagrangian steps. Each step
    particles' own dz where they are.
 
 The particles are seeded only in the band (``particles.band_seed_cells``); the grid's
-level set starts as water in the deep cells. Four rules keep the water's volume
+level set starts as water in the deep cells. Five rules keep the water's volume
 (docs/grid_solver.md, "Narrow band"):
 - The union in 3. The particles' level set alone has a second surface at the band's
   floor, where the particles end; wherever upwelling thins the floor faster than
@@ -27,6 +28,12 @@ level set starts as water in the deep cells. Four rules keep the water's volume
   the flow has its usual unevenness, and the density correction then spreads that
   surplus upwards as new water (+9 % in 2 s); an emptied cell near the surface is the
   FLIP unevenness the density correction evens out, as in full-particle mode.
+- The band keeps its particles per cell of water at the start (``share``): while it
+  holds more, the surplus is taken from its crowded cells below the surface cell. The
+  refill fills the cells FLIP's clustering empties and leaves the crowded ones as they
+  are, a ratchet: in the 2D plunging breaker the band's particles per cell of water
+  rose by 10 to 20 % in 8 s, which the density correction pushed out through the
+  surface as new water (+2.2 %).
 - The density correction reads the band's upper half and is closed at the band's
   floor (density.band_unknowns): it moves particles within the band and its surface,
   and draws none from the floor, which the refill would then make up.
@@ -122,11 +129,82 @@ def update_displacement(g: Grid, dt: float, w: wp.array3d(dtype=float), advected
         out[i, j, k] = advected[i, j, k] + dt * 0.5 * (w[i, j, k] + w[i, j, k + 1])
 
 
+@wp.func
+def centre(g: Grid, i: int, j: int, k: int):
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    return xc
+
+
+@wp.func
+def band_water(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
+               k: int):  # fmt: skip
+    """The water (in cells) of a cell whose centre is above the band's floor and outside
+    the solids, as the level set holds it; 0 in every other cell."""
+    ph = phi[i, j, k]
+    if ph < -deep or sample(nodes, g, 4, centre(g, i, j, k)) < 0.0:
+        return 0.0
+    return wp.clamp(0.5 - ph * g.inv_dx, 0.0, 1.0)
+
+
+@wp.func
+def refilled(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
+             k: int):  # fmt: skip
+    """A water cell of the band's lower half, clear of the solids: one the refill fills when it is empty."""
+    ph = phi[i, j, k]
+    return ph < -0.5 * deep and ph >= -deep and sample(nodes, g, 4, centre(g, i, j, k)) > 0.5 * g.dx
+
+
+@wp.func
+def thinned(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
+            k: int):  # fmt: skip
+    """A band cell below the surface's: one the band thins when it is crowded (not the
+    surface cell, whose particles draw the surface)."""
+    return phi[i, j, k] < -g.dx and band_water(g, phi, deep, nodes, i, j, k) > 0.0
+
+
 @wp.kernel
-def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, x: wp.array(dtype=wp.vec3),
+def band_water_cells(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
+                     out: wp.array3d(dtype=float)):  # fmt: skip
+    i, j, k = wp.tid()
+    out[i, j, k] = band_water(g, phi, deep, nodes, i, j, k)
+
+
+@wp.kernel
+def band_surplus(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), per_cell: int,
+                 share: float, counts: wp.array(dtype=wp.int32), surplus: wp.array3d(dtype=float),
+                 crowding: wp.array3d(dtype=float)):  # fmt: skip
+    """Per cell: its particles beyond ``share`` per cell of band water (``surplus``), and in
+    a cell the band thins, those beyond ``per_cell`` (``crowding``)."""
+    i, j, k = wp.tid()
+    n = counts[cell_key(g, wp.vec3i(i, j, k))]
+    water = band_water(g, phi, deep, nodes, i, j, k)
+    surplus[i, j, k] = wp.where(water > 0.0, float(n) - share * water, 0.0)
+    crowding[i, j, k] = 0.0
+    if n > per_cell and thinned(g, phi, deep, nodes, i, j, k):
+        crowding[i, j, k] = float(n - per_cell)
+
+
+@wp.kernel
+def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), per_cell: int,
+              seed: int, budget: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3),
+              ident: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
               keep: wp.array(dtype=wp.int32)):  # fmt: skip
+    """Keep the particles above the band's floor, but while the band holds a surplus
+    (``budget`` = [surplus, crowding], the sums of ``band_surplus``) take it from the crowded
+    cells: a particle of a crowded cell holding n goes with probability
+    (n - per_cell) / n * min(1, surplus / crowding), drawn from its id."""
     p = wp.tid()
-    keep[p] = wp.where(sample(phi, g, 3, x[p]) >= -deep, 1, 0)
+    ok = sample(phi, g, 3, x[p]) >= -deep
+    c = cell_of(g, x[p])
+    n = counts[cell_key(g, c)]
+    if ok and n > per_cell and budget[0] > wp.float64(0.0) and budget[1] > wp.float64(0.0):
+        if thinned(g, phi, deep, nodes, c[0], c[1], c[2]):
+            fraction = wp.min(float(budget[0] / budget[1]), 1.0)
+            state = wp.rand_init(seed, ident[p])
+            ok = wp.randf(state) * float(n) >= float(n - per_cell) * fraction
+    keep[p] = wp.where(ok, 1, 0)
 
 
 @wp.kernel
@@ -142,13 +220,8 @@ def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: 
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     need = int(0)
-    ph = phi[i, j, k]
-    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
-    if g.dim == 2:
-        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
-    if ph < -0.5 * deep and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
-        if counts[key] == 0:
-            need = per_cell
+    if counts[key] == 0 and refilled(g, phi, deep, nodes, i, j, k):
+        need = per_cell
     missing[key] = need
 
 
@@ -177,6 +250,7 @@ def spawn_particles(g: Grid, seed: int, start: int, missing: wp.array(dtype=wp.i
 # 3D scenes, 16 cells deep with a 4-cell band, ran no faster with it; the 128^3 and 256^3
 # benchmark tanks, 45 and 90 cells deep, did.
 AUTO_DEPTH_IN_BANDS = 10
+THINNING_STREAM = 1_000_003  # the thinning's random draws: a seed apart from the refill's
 
 
 def narrow_band_choice(case):
@@ -225,6 +299,27 @@ class NarrowBand:
         self.anchor = wp.zeros(3, dtype=wp.float64, device=device)
         self.spawned = 0
         self.removed = 0
+        # the band's particle budget: [surplus over its share, crowded cells' excess]
+        self.budget = wp.zeros(2, dtype=wp.float64, device=device)
+        self._crowding = wp.zeros(shape, dtype=float, device=device)
+        self.share = 0.0  # particles per cell of band water at the start (keep_share)
+
+    def keep_share(self, particles, phi, nodes):
+        """Take the band's particles per cell of its water now (t = 0: ``particles`` are all in
+        the band) as the share it keeps. Set from the case at every start, so a resumed run
+        has the same."""
+        self._launch(band_water_cells, phi.shape, [self.grid, phi, self.deep, nodes, self._scalar])
+        self.budget.zero_()
+        reduce.total(self._scalar.flatten(), self.budget[0:1])
+        self.share = particles.count / max(float(self.budget.numpy()[0]), 1.0)
+
+    def _measure_surplus(self, phi, nodes):
+        """``budget`` from ``counts`` (the particles per cell now)."""
+        self.budget.zero_()
+        self._launch(band_surplus, phi.shape, [self.grid, phi, self.deep, nodes, self.per_cell, self.share,
+                                              self.counts, self._scalar, self._crowding])  # fmt: skip
+        reduce.total(self._scalar.flatten(), self.budget[0:1])
+        reduce.total(self._crowding.flatten(), self.budget[1:2])
 
     def _launch(self, kernel, dim, inputs):
         wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
@@ -282,13 +377,19 @@ class NarrowBand:
                       particles.cell_end, self.displacement])  # fmt: skip
 
     def resample(self, particles, phi, nodes, vel, step_index):
-        """Remove particles below the band, fill band cells that the flow emptied (arrays stay dense)."""
+        """Remove particles below the band and the band's surplus from its crowded cells, fill
+        cells of its lower half that the flow emptied (arrays stay dense)."""
         g = self.grid
         n = particles.count
         keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots
         flags, slots = keep[:n], particles.order[:n]
         if n:
-            self._launch(mark_kept, n, [g, phi, self.deep, particles.x, flags])
+            self.counts.zero_()
+            self._launch(count_per_cell, n, [g, particles.x, self.counts])
+            self._measure_surplus(phi, nodes)
+            self._launch(mark_kept, n, [g, phi, self.deep, nodes, self.per_cell,
+                                        self.seed + step_index + THINNING_STREAM, self.budget, particles.x,
+                                        particles.ident, self.counts, flags])  # fmt: skip
             wp.utils.array_scan(flags, slots, inclusive=False)
             kept = int(slots[n - 1 : n].numpy()[0] + flags[n - 1 : n].numpy()[0])
             vectors = [particles.x, particles.v] + (particles.c if particles.apic else [])

@@ -166,6 +166,7 @@ class FlipSolver:
                 self.flip_particles.sort_by_cell()
                 self._particles_to_faces()
                 self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
+                self.band.keep_share(self.flip_particles, self.levelset.phi, self.nodes)
             self._measure_speed()
 
     # ---- phases --------------------------------------------------------------------

@@ -73,6 +73,39 @@ def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
     assert (new[:, 0] == 5).all() and (new[:, 1] == 5).all()
 
 
+def test_crowded_band_cells_are_thinned_to_the_band_share(cpu):
+    # FLIP's clustering empties cells, which the refill fills, and crowds others: unless the
+    # band gives back what it holds beyond its particles per cell of water at the start, its
+    # count ratchets up. Here 16 cells below the surface cell hold twice their share.
+    solver = band_pool(cpu)
+    band, dx = solver.band, solver.dx
+    pt = solver.flip_particles
+    before = pt.count
+    band.resample(pt, solver.levelset.phi, solver.nodes, solver.vel, 1)
+    assert pt.count == before, "a band at its share lost or gained particles"
+    state = solver.state()
+    x = state["particle_x"]
+    cell = np.floor(x / dx).astype(int)
+    crowded = (cell[:, 0] >= 10) & (cell[:, 0] < 14) & (cell[:, 1] >= 10) & (cell[:, 1] < 12) & (cell[:, 2] >= 8)
+    crowded &= cell[:, 2] <= 9  # 2 and 3 cells below the surface (0.35 m, in cell 11)
+    extra = int(crowded.sum())
+    assert extra == 16 * 8
+    copies = {key: state[key][crowded] for key in ("particle_x", "particle_v", "particle_z0")}
+    copies["particle_x"] = copies["particle_x"] + np.float32(0.1 * dx) * np.sign(0.5 - (x[crowded] / dx) % 1.0)
+    for key, values in copies.items():
+        state[key] = np.concatenate([state[key], values])
+    state["particle_id"] = np.concatenate([state["particle_id"], state["particle_next_id"] + np.arange(extra)])
+    state["particle_next_id"] += extra
+    solver.restore(state)
+    band.resample(pt, solver.levelset.phi, solver.nodes, solver.vel, 1)
+    removed = before + extra - pt.count
+    assert abs(removed - extra) < 0.25 * extra, (removed, extra)
+    left = np.floor(pt.x.numpy()[: pt.count] / dx).astype(int)
+    in_crowded = (left[:, 0] >= 10) & (left[:, 0] < 14) & (left[:, 1] >= 10) & (left[:, 1] < 12)
+    in_crowded &= (left[:, 2] >= 8) & (left[:, 2] <= 9)
+    assert pt.count - int(in_crowded.sum()) == before - extra, "particles outside the crowded cells were removed"
+
+
 def test_memory_estimate_counts_the_band_not_the_depth():
     # with the band, twice the depth of water adds no particles (the cells are the box's);
     # with full particles it adds one particle set per cell of the added water
@@ -102,11 +135,13 @@ def largest_drift(solver, until, every=0.1):
 
 def test_the_band_keeps_the_volume_of_a_plunging_breaker_in_2d(cpu):
     # the shipped plunging breaker at 2 cm cells, 10 per depth, a band of 4, through its
-    # breaking (full particles drift by 0.33 %, main's band gained 2.9 %)
+    # breaking (3 s) and 3 s of the churned water after it, where a band that does not keep
+    # its particles per cell of water gains about 0.3 % a second (full particles drift by
+    # 0.38 % over the 6 s, a band without the thinning by 1.3 %)
     from gridwaves.grid.solver import FlipSolver
 
     solver = FlipSolver(case_with("plunging_2d.toml", "domain.cell_size=0.02", 'grid.narrow_band="on"'), cpu)
-    drift = largest_drift(solver, 3.0)
+    drift = largest_drift(solver, 6.0)
     assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
 
 
