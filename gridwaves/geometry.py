@@ -13,7 +13,8 @@ import functools
 import numpy as np
 
 
-def _bed_points(case):
+def bed_polyline(case):
+    """The bed profile's points (n, 2), held level far beyond its ends, as the distance to it sees them."""
     prof = np.array(case.spec.bed.profile, dtype=float)
     far = 1.0e3 * (case.spec.domain.length + case.spec.domain.height)
     # Hold the profile beyond its ends, as Bed.elevation does.
@@ -24,7 +25,7 @@ def _bed_points(case):
 
 def bed_distance(case, x, z):
     """Signed distance (m) from (x, z) to the bed polyline, negative below the bed."""
-    pts = _bed_points(case)
+    pts = bed_polyline(case)
     x = np.asarray(x, dtype=float)
     z = np.asarray(z, dtype=float)
     best = np.full(np.broadcast(x, z).shape, np.inf)

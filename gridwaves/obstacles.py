@@ -5,8 +5,8 @@ the case's ``scale`` and ``translate`` place it, and it must be watertight, sinc
 inside and outside are only defined for a closed surface. The signed distance to it
 comes from Warp's mesh queries (``wp.mesh_query_point_sign_normal``: the closest point
 through the mesh's BVH, the sign from the angle-weighted pseudo-normal there), one
-``@wp.func`` that both the host (``gridwaves.geometry.solid_distance``, from which the
-grid backend's solid nodes, the previews and the initial water come) and the SPH
+``@wp.func`` that the host (``gridwaves.geometry.solid_distance``, from which the
+previews and the initial water come), the grid backend's solid nodes and the SPH
 backend's wall condition on the device call, so the backends see the same solid.
 
 In a 2D case the mesh is cut by the plane y = ``slice_y``; the distance is the 3D one

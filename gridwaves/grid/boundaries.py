@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from ..geometry import solid_distance
+from ..geometry import bed_polyline
+from ..obstacles import device_mesh, mesh_distance, mesh_solids
 from .layout import Grid, axis_offset, sample, sample_gradient, sample_velocity
 
 wp.set_module_options({"enable_backward": False})
@@ -27,26 +28,110 @@ SUBSAMPLES = 8  # per side of a 3D face when measuring its open fraction
 ON_THE_NODE = 1e-6
 
 
-def node_solid_distance(case, shape, dx, dim):
-    """Signed distance to the solids (m) at the grid nodes, (nx+1, ny+1, nz+1), float32;
-    exactly 0 on a solid's surface."""
-    nx, ny, nz = shape
-    xs = np.arange(nx + 1) * dx
-    ys = np.arange(ny + 1) * dx
-    zs = np.arange(nz + 1) * dx
-    out = np.empty((nx + 1, ny + 1, nz + 1), dtype=np.float32)
-    if dim == 2:
-        X, Z = np.meshgrid(xs, zs, indexing="ij")
-        out[:] = _snapped(solid_distance(case, X, 0.0, Z), dx)[:, None, :]
-        return out
-    Y, Z = np.meshgrid(ys, zs, indexing="ij")
-    for i, x in enumerate(xs):  # a slab at a time keeps host memory small on big grids
-        out[i] = _snapped(solid_distance(case, np.full_like(Y, x), Y, Z), dx)
+@wp.struct
+class NodeSolids:
+    """The case's solids for ``node_distances``: the bed polyline (held beyond its ends),
+    the blocks' corners (y unused in 2D), in float64 as ``geometry.solid_distance`` has
+    them, and the mesh obstacles' ids (with the plane y that cuts each in 2D)."""
+
+    three_d: int
+    bed: wp.array(dtype=wp.vec2d)
+    block_lo: wp.array(dtype=wp.vec3d)
+    block_hi: wp.array(dtype=wp.vec3d)
+    meshes: wp.array(dtype=wp.uint64)
+    mesh_slice_y: wp.array(dtype=float)
+
+
+@wp.func
+def bed_distance64(bed: wp.array(dtype=wp.vec2d), x: wp.float64, z: wp.float64):
+    """Signed distance to the bed polyline, negative below it (``geometry.bed_distance``)."""
+    best = wp.float64(1.0e300)
+    below_of = bed[0][1]  # the bed's elevation at x, numpy.interp's (the right value at a vertical step)
+    n = bed.shape[0]
+    for k in range(n - 1):
+        a = bed[k]
+        b = bed[k + 1]
+        ex = b[0] - a[0]
+        ez = b[1] - a[1]
+        length2 = ex * ex + ez * ez
+        if length2 > wp.float64(0.0):
+            u = wp.clamp(((x - a[0]) * ex + (z - a[1]) * ez) / length2, wp.float64(0.0), wp.float64(1.0))
+            dx = x - (a[0] + u * ex)
+            dz = z - (a[1] + u * ez)
+            best = wp.min(best, wp.sqrt(dx * dx + dz * dz))
+        if x >= a[0] and x <= b[0]:
+            below_of = wp.where(b[0] > a[0], (ez / ex) * (x - a[0]) + a[1], b[1])
+    if x > bed[n - 1][0]:
+        below_of = bed[n - 1][1]
+    return wp.where(z < below_of, -best, best)
+
+
+@wp.func
+def box_distance64(lo: wp.vec3d, hi: wp.vec3d, p: wp.vec3d, three_d: int):
+    """Signed distance to an axis-aligned box (``geometry.box_distance``); y ignored in 2D."""
+    zero = wp.float64(0.0)
+    half = wp.float64(0.5)
+    qx = wp.abs(p[0] - half * (lo[0] + hi[0])) - half * (hi[0] - lo[0])
+    qz = wp.abs(p[2] - half * (lo[2] + hi[2])) - half * (hi[2] - lo[2])
+    qy = wp.float64(-1.0e300)
+    if three_d == 1:
+        qy = wp.abs(p[1] - half * (lo[1] + hi[1])) - half * (hi[1] - lo[1])
+    ox = wp.max(qx, zero)
+    oy = wp.max(qy, zero)
+    oz = wp.max(qz, zero)
+    return wp.sqrt(ox * ox + oy * oy + oz * oz) + wp.min(wp.max(wp.max(qx, qy), qz), zero)
+
+
+@wp.kernel
+def node_distances(solids: NodeSolids, dx: wp.float64, snap: wp.float64, out: wp.array3d(dtype=float)):
+    """The signed distance to the solids (m) at node (i, j, k), 0 within ``snap`` of one."""
+    i, j, k = wp.tid()
+    p = wp.vec3d(wp.float64(i) * dx, wp.float64(j) * dx, wp.float64(k) * dx)
+    if solids.three_d == 0:
+        p = wp.vec3d(p[0], wp.float64(0.0), p[2])
+    d = bed_distance64(solids.bed, p[0], p[2])
+    for b in range(solids.block_lo.shape[0]):
+        d = wp.min(d, box_distance64(solids.block_lo[b], solids.block_hi[b], p, solids.three_d))
+    for m in range(solids.meshes.shape[0]):
+        q = wp.vec3(float(p[0]), float(p[1]), float(p[2]))
+        if solids.three_d == 0:
+            q = wp.vec3(q[0], solids.mesh_slice_y[m], q[2])
+        d = wp.min(d, wp.float64(mesh_distance(solids.meshes[m], q)))
+    if wp.abs(d) < snap:
+        d = wp.float64(0.0)
+    out[i, j, k] = float(d)
+
+
+def node_solids(case, device) -> NodeSolids:
+    """The case's bed, blocks and mesh obstacles as ``node_distances`` reads them, on ``device``."""
+    spec = case.spec
+    three_d = spec.domain.dimensions == 3
+    solids = NodeSolids()
+    solids.three_d = int(three_d)
+    solids.bed = wp.array(bed_polyline(case), dtype=wp.vec2d, device=device)
+    corners = [[box.min, box.max] if three_d else [(box.min[0], 0.0, box.min[1]), (box.max[0], 0.0, box.max[1])]
+               for box in spec.block]  # fmt: skip
+    corners = np.array(corners, dtype=np.float64).reshape(-1, 2, 3)
+    solids.block_lo = wp.array(corners[:, 0], dtype=wp.vec3d, device=device)
+    solids.block_hi = wp.array(corners[:, 1], dtype=wp.vec3d, device=device)
+    meshes = mesh_solids(case)
+    # device_mesh keeps each wp.Mesh alive for the process, so the ids stay valid
+    solids.meshes = wp.array(np.array([device_mesh(m, str(device)).id for m in meshes], dtype=np.uint64),
+                             dtype=wp.uint64, device=device)  # fmt: skip
+    solids.mesh_slice_y = wp.array(np.array([m.slice_y for m in meshes], dtype=np.float32), dtype=float,
+                                   device=device)  # fmt: skip
+    return solids
+
+
+def node_solid_distance(case, grid: Grid, device):
+    """Signed distance to the solids (m) at the grid nodes, (nx+1, ny+1, nz+1), on ``device``;
+    exactly 0 on a solid's surface. ``geometry.solid_distance`` at the nodes, computed on the
+    device (a 512^3 grid has 135 million nodes)."""
+    out = wp.zeros((grid.nx + 1, grid.ny + 1, grid.nz + 1), dtype=float, device=device)
+    dx = float(grid.dx)
+    wp.launch(node_distances, dim=out.shape, inputs=[node_solids(case, device), wp.float64(dx),
+                                                     wp.float64(ON_THE_NODE * dx), out], device=device)  # fmt: skip
     return out
-
-
-def _snapped(distance, dx):
-    return np.where(np.abs(distance) < ON_THE_NODE * dx, 0.0, distance)
 
 
 @wp.func
@@ -164,8 +249,7 @@ def push_out_of_solids(g: Grid, nodes: wp.array3d(dtype=float), p: wp.vec3, lo: 
 
 def upload_solids(case, grid: Grid, device):
     """Node distances and the face weights (wu, wv, ww) on the device."""
-    nodes_np = node_solid_distance(case, (grid.nx, grid.ny, grid.nz), grid.dx, grid.dim)
-    nodes = wp.array(nodes_np, dtype=float, device=device)
+    nodes = node_solid_distance(case, grid, device)
     shapes = [(grid.nx + 1, grid.ny, grid.nz), (grid.nx, grid.ny + 1, grid.nz), (grid.nx, grid.ny, grid.nz + 1)]
     weights = []
     for c, shape in enumerate(shapes):

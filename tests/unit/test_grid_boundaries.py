@@ -57,3 +57,36 @@ def test_a_block_at_decimal_coordinates_closes_all_its_faces(cpu):
     assert np.all(ww[columns, 3] == 0) and np.all(ww[columns, 8] == 0)  # bottom and top faces
     assert np.all(wu[99, rows] == 1) and np.all(wu[121, rows] == 1)  # the water beside them is open
     assert np.all(ww[columns, 2] == 1) and np.all(ww[columns, 9] == 1)
+
+
+def host_node_distance(case, g):
+    """``geometry.solid_distance`` at the grid's nodes on the host (float64), 0 within
+    ON_THE_NODE cells of a solid, as float32: what the device kernel must give."""
+    from gridwaves.geometry import solid_distance
+    from gridwaves.grid.boundaries import ON_THE_NODE
+
+    xs, ys, zs = (np.arange(n + 1) * g.dx for n in (g.nx, g.ny, g.nz))
+    X, Y, Z = np.meshgrid(xs, ys if g.dim == 3 else np.zeros(g.ny + 1), zs, indexing="ij")
+    d = solid_distance(case, X, Y, Z)
+    return np.where(np.abs(d) < ON_THE_NODE * g.dx, 0.0, d).astype(np.float32)
+
+
+def test_node_distances_on_the_device_are_the_hosts(cpu):
+    # a bed with a vertical step and a slope, a block on decimal node planes (2D); a sloped
+    # beach, a mesh breakwater and a block (3D): the node distances the face weights and the
+    # initial water come from, computed in one kernel, are geometry.solid_distance's
+    from gridwaves.grid.boundaries import node_solid_distance
+    from gridwaves.grid.layout import make_grid
+
+    cases = [
+        case_with("swell_2d.toml", "wave=[]", "domain.cell_size=0.02", "block=[{min=[2.0, 0.06], max=[2.4, 0.16]}]",
+                  "bed.profile=[[0.0, 0.0], [3.0, 0.0], [3.0, 0.05], [6.0, 0.21]]"),
+        case_with("breakwater_3d.toml", "domain.cell_size=0.1", "block=[{min=[1.0, 0.5, 0.0], max=[1.3, 1.1, 0.3]}]"),
+    ]  # fmt: skip
+    for case in cases:
+        dom = case.spec.domain
+        g = make_grid(dom.shape, dom.cell_size, dom.dimensions)
+        device = node_solid_distance(case, g, cpu).numpy()
+        host = host_node_distance(case, g)
+        assert (host == 0.0).any() and (host < 0.0).any() and (host > 0.0).any()
+        np.testing.assert_array_equal(device, host)
