@@ -214,6 +214,26 @@ def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=w
 
 
 @wp.kernel
+def uncount_removed(g: Grid, x: wp.array(dtype=wp.vec3), keep: wp.array(dtype=wp.int32),
+                    counts: wp.array(dtype=wp.int32)):  # fmt: skip
+    """Take the particles ``mark_kept`` removes out of their cells' counts."""
+    p = wp.tid()
+    if keep[p] == 0:
+        wp.atomic_sub(counts, cell_key(g, cell_of(g, x[p])), 1)
+
+
+@wp.kernel
+def tally(n: int, keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32),
+          offset: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):  # fmt: skip
+    """[particles kept, particles to spawn] from the two prefix sums, for one read by the host."""
+    m = missing.shape[0]
+    out[0] = 0
+    if n > 0:
+        out[0] = slot[n - 1] + keep[n - 1]
+    out[1] = offset[m - 1] + missing[m - 1]
+
+
+@wp.kernel
 def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
                      per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
     """per_cell for each empty water cell of the band's lower half, else 0."""
@@ -303,6 +323,7 @@ class NarrowBand:
         self.budget = wp.zeros(2, dtype=wp.float64, device=device)
         self._crowding = wp.zeros(shape, dtype=float, device=device)
         self.share = 0.0  # particles per cell of band water at the start (keep_share)
+        self._tally = wp.zeros(2, dtype=wp.int32, device=device)
 
     def keep_share(self, particles, phi, nodes):
         """Take the band's particles per cell of its water now (t = 0: ``particles`` are all in
@@ -383,31 +404,31 @@ class NarrowBand:
         n = particles.count
         keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots
         flags, slots = keep[:n], particles.order[:n]
+        self.counts.zero_()
         if n:
-            self.counts.zero_()
             self._launch(count_per_cell, n, [g, particles.x, self.counts])
             self._measure_surplus(phi, nodes)
             self._launch(mark_kept, n, [g, phi, self.deep, nodes, self.per_cell,
                                         self.seed + step_index + THINNING_STREAM, self.budget, particles.x,
                                         particles.ident, self.counts, flags])  # fmt: skip
+            self._launch(uncount_removed, n, [g, particles.x, flags, self.counts])
             wp.utils.array_scan(flags, slots, inclusive=False)
-            kept = int(slots[n - 1 : n].numpy()[0] + flags[n - 1 : n].numpy()[0])
+            # the kept particles move to their slots; past the last of them the arrays hold
+            # leftovers, which the count (read below) leaves out
             vectors = [particles.x, particles.v] + (particles.c if particles.apic else [])
             for arr in vectors:
                 self._launch(compact, n, [arr, flags, slots, particles._scratch_vec])
-                wp.copy(arr, particles._scratch_vec, count=kept)
+                wp.copy(arr, particles._scratch_vec, count=n)
             self._launch(compact, n, [particles.z0, flags, slots, particles._scratch_float])
-            wp.copy(particles.z0, particles._scratch_float, count=kept)
-            particles.compact_ident(flags, slots, kept)
-            self.removed += n - kept
-            particles.count = kept
-        self.counts.zero_()
-        if particles.count:
-            self._launch(count_per_cell, particles.count, [g, particles.x, self.counts])
+            wp.copy(particles.z0, particles._scratch_float, count=n)
+            particles.compact_ident(flags, slots)
         shape = (g.nx, g.ny, g.nz)
         self._launch(missing_per_cell, shape, [g, phi, self.deep, nodes, self.per_cell, self.counts, self.missing])
         wp.utils.array_scan(self.missing, self.offset, inclusive=False)
-        new = int(self.offset[-1:].numpy()[0] + self.missing[-1:].numpy()[0])
+        self._launch(tally, 1, [n, flags, slots, self.missing, self.offset, self._tally])
+        kept, new = (int(v) for v in self._tally.numpy())  # the step's one read of the host
+        self.removed += n - kept
+        particles.count = kept
         if new:
             particles.reserve(particles.count + new)
             self._launch(spawn_particles, shape,

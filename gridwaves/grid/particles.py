@@ -256,11 +256,11 @@ class ParticleSet:
         self.capacity = cap
         self.generation += 1
 
-    def compact_ident(self, keep, slot, kept):
+    def compact_ident(self, keep, slot):
         """Keep the ids of the particles flagged in ``keep`` (1), moved to their ``slot``, as a
-        compaction of the other arrays does; ``kept`` of them remain."""
+        compaction of the other arrays does (the caller then sets ``count`` to those kept)."""
         wp.launch(compact, dim=self.count, inputs=[self.ident, keep, slot, self._scratch_int], device=self.device)
-        wp.copy(self.ident, self._scratch_int, count=kept)
+        wp.copy(self.ident, self._scratch_int, count=self.count)
 
     def number_new(self, new):
         """Give the ``new`` particles after the first ``count`` the next unused ids."""

@@ -33,8 +33,9 @@ REBUILT = (
     "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1", "tiles",
     "density_correction.density", "density_correction.unknowns", "density_correction.no_anchor",
     "band.faces", "band._scalar", "band.counts", "band.missing", "band.offset", "band.budget", "band._crowding",
-    "flip_particles.keys", "flip_particles.order", "flip_particles.cell_start", "flip_particles.cell_end",
-    "flip_particles._scratch_vec", "flip_particles._scratch_float", "flip_particles._scratch_int", "mg",
+    "band._tally", "flip_particles.keys", "flip_particles.order", "flip_particles.cell_start",
+    "flip_particles.cell_end", "flip_particles._scratch_vec", "flip_particles._scratch_float",
+    "flip_particles._scratch_int", "mg",
 )  # fmt: skip
 FIXED = ("nodes", "weights", "wave_table", "sponges")
 OUTPUT = ("_out", "_solid", "_columns", "_column_xy", "_mean_pressure", "body_loads")
