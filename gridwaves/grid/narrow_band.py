@@ -28,12 +28,12 @@ level set starts as water in the deep cells. Five rules keep the water's volume
   the flow has its usual unevenness, and the density correction then spreads that
   surplus upwards as new water (+9 % in 2 s); an emptied cell near the surface is the
   FLIP unevenness the density correction evens out, as in full-particle mode.
-- The band keeps its particles per cell of water at the start (``share``): while it
-  holds more, the surplus is taken from its crowded cells below the surface cell. The
+- The band keeps, under its surface cells, the particles per cell it held there at the
+  start (``share``): while it holds more, the surplus is taken from its crowded cells. The
   refill fills the cells FLIP's clustering empties and leaves the crowded ones as they
-  are, a ratchet: in the 2D plunging breaker the band's particles per cell of water
-  rose by 10 to 20 % in 8 s, which the density correction pushed out through the
-  surface as new water (+2.2 %).
+  are, a ratchet: in the 2D plunging breaker the band's particles per cell rose by 10
+  to 20 % in 8 s, which the density correction pushed out through the surface as new
+  water (+2.2 %).
 - The density correction reads the band's upper half and is closed at the band's
   floor (density.band_unknowns): it moves particles within the band and its surface,
   and draws none from the floor, which the refill would then make up.
@@ -138,17 +138,6 @@ def centre(g: Grid, i: int, j: int, k: int):
 
 
 @wp.func
-def band_water(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
-               k: int):  # fmt: skip
-    """The water (in cells) of a cell whose centre is above the band's floor and outside
-    the solids, as the level set holds it; 0 in every other cell."""
-    ph = phi[i, j, k]
-    if ph < -deep or sample(nodes, g, 4, centre(g, i, j, k)) < 0.0:
-        return 0.0
-    return wp.clamp(0.5 - ph * g.inv_dx, 0.0, 1.0)
-
-
-@wp.func
 def refilled(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
              k: int):  # fmt: skip
     """A water cell of the band's lower half, clear of the solids: one the refill fills when it is empty."""
@@ -159,31 +148,38 @@ def refilled(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array
 @wp.func
 def thinned(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
             k: int):  # fmt: skip
-    """A band cell below the surface's: one the band thins when it is crowded (not the
-    surface cell, whose particles draw the surface)."""
-    return phi[i, j, k] < -g.dx and band_water(g, phi, deep, nodes, i, j, k) > 0.0
-
-
-@wp.kernel
-def band_water_cells(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
-                     out: wp.array3d(dtype=float)):  # fmt: skip
-    i, j, k = wp.tid()
-    out[i, j, k] = band_water(g, phi, deep, nodes, i, j, k)
+    """A band cell under the surface cell, outside the solids: one whose crowding the band
+    thins. The surface cell is left alone: its particles draw the surface, and how many
+    it holds depends on where the surface cuts it."""
+    ph = phi[i, j, k]
+    return ph < -g.dx and ph >= -deep and sample(nodes, g, 4, centre(g, i, j, k)) >= 0.0
 
 
 @wp.kernel
 def band_surplus(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), per_cell: int,
                  share: float, counts: wp.array(dtype=wp.int32), surplus: wp.array3d(dtype=float),
                  crowding: wp.array3d(dtype=float)):  # fmt: skip
-    """Per cell: its particles beyond ``share`` per cell of band water (``surplus``), and in
-    a cell the band thins, those beyond ``per_cell`` (``crowding``)."""
+    """Per cell the band thins: its particles beyond ``share`` (``surplus``) and beyond
+    ``per_cell`` (``crowding``); 0 in every other cell."""
     i, j, k = wp.tid()
     n = counts[cell_key(g, wp.vec3i(i, j, k))]
-    water = band_water(g, phi, deep, nodes, i, j, k)
-    surplus[i, j, k] = wp.where(water > 0.0, float(n) - share * water, 0.0)
+    surplus[i, j, k] = 0.0
     crowding[i, j, k] = 0.0
-    if n > per_cell and thinned(g, phi, deep, nodes, i, j, k):
-        crowding[i, j, k] = float(n - per_cell)
+    if thinned(g, phi, deep, nodes, i, j, k):
+        surplus[i, j, k] = float(n) - share
+        if n > per_cell:
+            crowding[i, j, k] = float(n - per_cell)
+
+
+@wp.kernel
+def thinned_cells(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
+                  counts: wp.array(dtype=wp.int32), cells: wp.array3d(dtype=float),
+                  particles: wp.array3d(dtype=float)):  # fmt: skip
+    """1 and the particle count in each cell the band thins, 0 elsewhere."""
+    i, j, k = wp.tid()
+    on = thinned(g, phi, deep, nodes, i, j, k)
+    cells[i, j, k] = wp.where(on, 1.0, 0.0)
+    particles[i, j, k] = wp.where(on, float(counts[cell_key(g, wp.vec3i(i, j, k))]), 0.0)
 
 
 @wp.kernel
@@ -319,20 +315,26 @@ class NarrowBand:
         self.anchor = wp.zeros(3, dtype=wp.float64, device=device)
         self.spawned = 0
         self.removed = 0
-        # the band's particle budget: [surplus over its share, crowded cells' excess]
+        # the band's particle budget under its surface cells: [surplus over its share, crowded cells' excess]
         self.budget = wp.zeros(2, dtype=wp.float64, device=device)
         self._crowding = wp.zeros(shape, dtype=float, device=device)
-        self.share = 0.0  # particles per cell of band water at the start (keep_share)
+        self.share = 0.0  # particles per cell the band keeps under its surface cells (keep_share)
         self._tally = wp.zeros(2, dtype=wp.int32, device=device)
 
     def keep_share(self, particles, phi, nodes):
-        """Take the band's particles per cell of its water now (t = 0: ``particles`` are all in
-        the band) as the share it keeps. Set from the case at every start, so a resumed run
-        has the same."""
-        self._launch(band_water_cells, phi.shape, [self.grid, phi, self.deep, nodes, self._scalar])
+        """Take the particles per cell the band holds now in the cells it thins (t = 0) as the
+        share it keeps there (``particles_per_cell`` where it has none). Set from the case at
+        every start, so a resumed run has the same."""
+        g = self.grid
+        self.counts.zero_()
+        if particles.count:
+            self._launch(count_per_cell, particles.count, [g, particles.x, self.counts])
+        self._launch(thinned_cells, phi.shape, [g, phi, self.deep, nodes, self.counts, self._scalar, self._crowding])
         self.budget.zero_()
         reduce.total(self._scalar.flatten(), self.budget[0:1])
-        self.share = particles.count / max(float(self.budget.numpy()[0]), 1.0)
+        reduce.total(self._crowding.flatten(), self.budget[1:2])
+        cells, held = (float(v) for v in self.budget.numpy())
+        self.share = held / cells if cells > 0.0 else float(self.per_cell)
 
     def _measure_surplus(self, phi, nodes):
         """``budget`` from ``counts`` (the particles per cell now)."""

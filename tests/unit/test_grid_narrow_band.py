@@ -75,8 +75,8 @@ def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
 
 def test_crowded_band_cells_are_thinned_to_the_band_share(cpu):
     # FLIP's clustering empties cells, which the refill fills, and crowds others: unless the
-    # band gives back what it holds beyond its particles per cell of water at the start, its
-    # count ratchets up. Here 16 cells below the surface cell hold twice their share.
+    # band gives back what it holds under its surface cells beyond its particles per cell
+    # there at the start, its count ratchets up. Here 16 of those cells hold twice theirs.
     solver = band_pool(cpu)
     band, dx = solver.band, solver.dx
     pt = solver.flip_particles
@@ -136,8 +136,8 @@ def largest_drift(solver, until, every=0.1):
 def test_the_band_keeps_the_volume_of_a_plunging_breaker_in_2d(cpu):
     # the shipped plunging breaker at 2 cm cells, 10 per depth, a band of 4, through its
     # breaking (3 s) and 3 s of the churned water after it, where a band that does not keep
-    # its particles per cell of water gains about 0.3 % a second (full particles drift by
-    # 0.38 % over the 6 s, a band without the thinning by 1.3 %)
+    # its particles per cell gains about 0.3 % a second (full particles drift by 0.38 %
+    # over the 6 s, the band by 0.34 %, a band without the thinning by 1.3 %)
     from gridwaves.grid.solver import FlipSolver
 
     solver = FlipSolver(case_with("plunging_2d.toml", "domain.cell_size=0.02", 'grid.narrow_band="on"'), cpu)
