@@ -337,8 +337,7 @@ class NarrowBand:
         self.share = held / cells if cells > 0.0 else float(self.per_cell)
 
     def _measure_surplus(self, phi, nodes):
-        """``budget`` from ``counts`` (the particles per cell now)."""
-        self.budget.zero_()
+        """``budget`` from ``counts`` (the particles per cell now); the caller zeroes it."""
         self._launch(band_surplus, phi.shape, [self.grid, phi, self.deep, nodes, self.per_cell, self.share,
                                               self.counts, self._scalar, self._crowding])  # fmt: skip
         reduce.total(self._scalar.flatten(), self.budget[0:1])
@@ -409,7 +408,9 @@ class NarrowBand:
         self.counts.zero_()
         if n:
             self._launch(count_per_cell, n, [g, particles.x, self.counts])
-            self._measure_surplus(phi, nodes)
+            self.budget.zero_()
+            if self.share > 0.0:  # not in the first resample, which comes before the share is taken
+                self._measure_surplus(phi, nodes)
             self._launch(mark_kept, n, [g, phi, self.deep, nodes, self.per_cell,
                                         self.seed + step_index + THINNING_STREAM, self.budget, particles.x,
                                         particles.ident, self.counts, flags])  # fmt: skip
