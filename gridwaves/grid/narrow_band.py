@@ -5,8 +5,9 @@ simulations". Deep water moves smoothly, so it needs no particles: below the ban
 the face velocities, the level set and the vertical displacement dz (which the wave
 force needs) are advected on the grid by semi-Lagrangian steps. Each step
 
-1. particles that sank below the band are removed, and band cells that the flow
-   emptied get new particles, with the grid's velocity and displacement (z0 = z - dz);
+1. particles that sank below the band are removed, crowded band cells are thinned while
+   the band holds more particles than its share, and band cells that the flow emptied
+   get new particles, with the grid's velocity and displacement (z0 = z - dz);
 2. faces that gathered no particle take the advected grid velocity and dz;
 3. the level set is the union of the particles' one and the advected one, shrunk by
    a cell;
@@ -14,7 +15,7 @@ force needs) are advected on the grid by semi-Lagrangian steps. Each step
    particles' own dz where they are.
 
 The particles are seeded only in the band (``particles.band_seed_cells``); the grid's
-level set starts as water in the deep cells. Four rules keep the water's volume
+level set starts as water in the deep cells. Five rules keep the water's volume
 (docs/grid_solver.md, "Narrow band"):
 - The union in 3. The particles' level set alone has a second surface at the band's
   floor, where the particles end; wherever upwelling thins the floor faster than
@@ -27,6 +28,12 @@ level set starts as water in the deep cells. Four rules keep the water's volume
   the flow has its usual unevenness, and the density correction then spreads that
   surplus upwards as new water (+9 % in 2 s); an emptied cell near the surface is the
   FLIP unevenness the density correction evens out, as in full-particle mode.
+- The band keeps, under its surface cells, the particles per cell it held there at the
+  start (``share``): while it holds more, the surplus is taken from its crowded cells. The
+  refill fills the cells FLIP's clustering empties and leaves the crowded ones as they
+  are, a ratchet: in the 2D plunging breaker the band's particles per cell rose by 10
+  to 20 % in 8 s, which the density correction pushed out through the surface as new
+  water (+2.2 %).
 - The density correction reads the band's upper half and is closed at the band's
   floor (density.band_unknowns): it moves particles within the band and its surface,
   and draws none from the floor, which the refill would then make up.
@@ -122,11 +129,78 @@ def update_displacement(g: Grid, dt: float, w: wp.array3d(dtype=float), advected
         out[i, j, k] = advected[i, j, k] + dt * 0.5 * (w[i, j, k] + w[i, j, k + 1])
 
 
+@wp.func
+def centre(g: Grid, i: int, j: int, k: int):
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    return xc
+
+
+@wp.func
+def refilled(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
+             k: int):  # fmt: skip
+    """A water cell of the band's lower half, clear of the solids: one the refill fills when it is empty."""
+    ph = phi[i, j, k]
+    return ph < -0.5 * deep and ph >= -deep and sample(nodes, g, 4, centre(g, i, j, k)) > 0.5 * g.dx
+
+
+@wp.func
+def thinned(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), i: int, j: int,
+            k: int):  # fmt: skip
+    """A band cell under the surface cell, outside the solids: one whose crowding the band
+    thins. The surface cell is left alone: its particles draw the surface, and how many
+    it holds depends on where the surface cuts it."""
+    ph = phi[i, j, k]
+    return ph < -g.dx and ph >= -deep and sample(nodes, g, 4, centre(g, i, j, k)) >= 0.0
+
+
 @wp.kernel
-def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, x: wp.array(dtype=wp.vec3),
+def band_surplus(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), per_cell: int,
+                 share: float, counts: wp.array(dtype=wp.int32), surplus: wp.array3d(dtype=float),
+                 crowding: wp.array3d(dtype=float)):  # fmt: skip
+    """Per cell the band thins: its particles beyond ``share`` (``surplus``) and beyond
+    ``per_cell`` (``crowding``); 0 in every other cell."""
+    i, j, k = wp.tid()
+    n = counts[cell_key(g, wp.vec3i(i, j, k))]
+    surplus[i, j, k] = 0.0
+    crowding[i, j, k] = 0.0
+    if thinned(g, phi, deep, nodes, i, j, k):
+        surplus[i, j, k] = float(n) - share
+        if n > per_cell:
+            crowding[i, j, k] = float(n - per_cell)
+
+
+@wp.kernel
+def thinned_cells(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
+                  counts: wp.array(dtype=wp.int32), cells: wp.array3d(dtype=float),
+                  particles: wp.array3d(dtype=float)):  # fmt: skip
+    """1 and the particle count in each cell the band thins, 0 elsewhere."""
+    i, j, k = wp.tid()
+    on = thinned(g, phi, deep, nodes, i, j, k)
+    cells[i, j, k] = wp.where(on, 1.0, 0.0)
+    particles[i, j, k] = wp.where(on, float(counts[cell_key(g, wp.vec3i(i, j, k))]), 0.0)
+
+
+@wp.kernel
+def mark_kept(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float), per_cell: int,
+              seed: int, budget: wp.array(dtype=wp.float64), x: wp.array(dtype=wp.vec3),
+              ident: wp.array(dtype=wp.int32), counts: wp.array(dtype=wp.int32),
               keep: wp.array(dtype=wp.int32)):  # fmt: skip
+    """Keep the particles above the band's floor, but while the band holds a surplus
+    (``budget`` = [surplus, crowding], the sums of ``band_surplus``) take it from the crowded
+    cells: a particle of a crowded cell holding n goes with probability
+    (n - per_cell) / n * min(1, surplus / crowding), drawn from its id."""
     p = wp.tid()
-    keep[p] = wp.where(sample(phi, g, 3, x[p]) >= -deep, 1, 0)
+    ok = sample(phi, g, 3, x[p]) >= -deep
+    c = cell_of(g, x[p])
+    n = counts[cell_key(g, c)]
+    if ok and n > per_cell and budget[0] > wp.float64(0.0) and budget[1] > wp.float64(0.0):
+        if thinned(g, phi, deep, nodes, c[0], c[1], c[2]):
+            fraction = wp.min(float(budget[0] / budget[1]), 1.0)
+            state = wp.rand_init(seed, ident[p])
+            ok = wp.randf(state) * float(n) >= float(n - per_cell) * fraction
+    keep[p] = wp.where(ok, 1, 0)
 
 
 @wp.kernel
@@ -136,19 +210,34 @@ def count_per_cell(g: Grid, x: wp.array(dtype=wp.vec3), counts: wp.array(dtype=w
 
 
 @wp.kernel
+def uncount_removed(g: Grid, x: wp.array(dtype=wp.vec3), keep: wp.array(dtype=wp.int32),
+                    counts: wp.array(dtype=wp.int32)):  # fmt: skip
+    """Take the particles ``mark_kept`` removes out of their cells' counts."""
+    p = wp.tid()
+    if keep[p] == 0:
+        wp.atomic_sub(counts, cell_key(g, cell_of(g, x[p])), 1)
+
+
+@wp.kernel
+def tally(n: int, keep: wp.array(dtype=wp.int32), slot: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32),
+          offset: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):  # fmt: skip
+    """[particles kept, particles to spawn] from the two prefix sums, for one read by the host."""
+    m = missing.shape[0]
+    out[0] = 0
+    if n > 0:
+        out[0] = slot[n - 1] + keep[n - 1]
+    out[1] = offset[m - 1] + missing[m - 1]
+
+
+@wp.kernel
 def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: wp.array3d(dtype=float),
                      per_cell: int, counts: wp.array(dtype=wp.int32), missing: wp.array(dtype=wp.int32)):  # fmt: skip
     """per_cell for each empty water cell of the band's lower half, else 0."""
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     need = int(0)
-    ph = phi[i, j, k]
-    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
-    if g.dim == 2:
-        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
-    if ph < -0.5 * deep and ph >= -deep and sample(nodes, g, 4, xc) > 0.5 * g.dx:
-        if counts[key] == 0:
-            need = per_cell
+    if counts[key] == 0 and refilled(g, phi, deep, nodes, i, j, k):
+        need = per_cell
     missing[key] = need
 
 
@@ -177,6 +266,7 @@ def spawn_particles(g: Grid, seed: int, start: int, missing: wp.array(dtype=wp.i
 # 3D scenes, 16 cells deep with a 4-cell band, ran no faster with it; the 128^3 and 256^3
 # benchmark tanks, 45 and 90 cells deep, did.
 AUTO_DEPTH_IN_BANDS = 10
+THINNING_STREAM = 1_000_003  # the thinning's random draws: a seed apart from the refill's
 
 
 def narrow_band_choice(case):
@@ -225,6 +315,33 @@ class NarrowBand:
         self.anchor = wp.zeros(3, dtype=wp.float64, device=device)
         self.spawned = 0
         self.removed = 0
+        # the band's particle budget under its surface cells: [surplus over its share, crowded cells' excess]
+        self.budget = wp.zeros(2, dtype=wp.float64, device=device)
+        self._crowding = wp.zeros(shape, dtype=float, device=device)
+        self.share = 0.0  # particles per cell the band keeps under its surface cells (keep_share)
+        self._tally = wp.zeros(2, dtype=wp.int32, device=device)
+
+    def keep_share(self, particles, phi, nodes):
+        """Take the particles per cell the band holds now in the cells it thins (t = 0) as the
+        share it keeps there (``particles_per_cell`` where it has none). Set from the case at
+        every start, so a resumed run has the same."""
+        g = self.grid
+        self.counts.zero_()
+        if particles.count:
+            self._launch(count_per_cell, particles.count, [g, particles.x, self.counts])
+        self._launch(thinned_cells, phi.shape, [g, phi, self.deep, nodes, self.counts, self._scalar, self._crowding])
+        self.budget.zero_()
+        reduce.total(self._scalar.flatten(), self.budget[0:1])
+        reduce.total(self._crowding.flatten(), self.budget[1:2])
+        cells, held = (float(v) for v in self.budget.numpy())
+        self.share = held / cells if cells > 0.0 else float(self.per_cell)
+
+    def _measure_surplus(self, phi, nodes):
+        """``budget`` from ``counts`` (the particles per cell now); the caller zeroes it."""
+        self._launch(band_surplus, phi.shape, [self.grid, phi, self.deep, nodes, self.per_cell, self.share,
+                                              self.counts, self._scalar, self._crowding])  # fmt: skip
+        reduce.total(self._scalar.flatten(), self.budget[0:1])
+        reduce.total(self._crowding.flatten(), self.budget[1:2])
 
     def _launch(self, kernel, dim, inputs):
         wp.launch(kernel, dim=dim, inputs=inputs, device=self.device)
@@ -282,31 +399,39 @@ class NarrowBand:
                       particles.cell_end, self.displacement])  # fmt: skip
 
     def resample(self, particles, phi, nodes, vel, step_index):
-        """Remove particles below the band, fill band cells that the flow emptied (arrays stay dense)."""
+        """Remove particles below the band and the band's surplus from its crowded cells, fill
+        cells of its lower half that the flow emptied (arrays stay dense)."""
         g = self.grid
         n = particles.count
         keep = particles.keys  # scratch of 2N int32: [0, n) flags, [n, 2n) slots
         flags, slots = keep[:n], particles.order[:n]
+        self.counts.zero_()
         if n:
-            self._launch(mark_kept, n, [g, phi, self.deep, particles.x, flags])
+            self._launch(count_per_cell, n, [g, particles.x, self.counts])
+            self.budget.zero_()
+            if self.share > 0.0:  # not in the first resample, which comes before the share is taken
+                self._measure_surplus(phi, nodes)
+            self._launch(mark_kept, n, [g, phi, self.deep, nodes, self.per_cell,
+                                        self.seed + step_index + THINNING_STREAM, self.budget, particles.x,
+                                        particles.ident, self.counts, flags])  # fmt: skip
+            self._launch(uncount_removed, n, [g, particles.x, flags, self.counts])
             wp.utils.array_scan(flags, slots, inclusive=False)
-            kept = int(slots[n - 1 : n].numpy()[0] + flags[n - 1 : n].numpy()[0])
+            # the kept particles move to their slots; past the last of them the arrays hold
+            # leftovers, which the count (read below) leaves out
             vectors = [particles.x, particles.v] + (particles.c if particles.apic else [])
             for arr in vectors:
                 self._launch(compact, n, [arr, flags, slots, particles._scratch_vec])
-                wp.copy(arr, particles._scratch_vec, count=kept)
+                wp.copy(arr, particles._scratch_vec, count=n)
             self._launch(compact, n, [particles.z0, flags, slots, particles._scratch_float])
-            wp.copy(particles.z0, particles._scratch_float, count=kept)
-            particles.compact_ident(flags, slots, kept)
-            self.removed += n - kept
-            particles.count = kept
-        self.counts.zero_()
-        if particles.count:
-            self._launch(count_per_cell, particles.count, [g, particles.x, self.counts])
+            wp.copy(particles.z0, particles._scratch_float, count=n)
+            particles.compact_ident(flags, slots)
         shape = (g.nx, g.ny, g.nz)
         self._launch(missing_per_cell, shape, [g, phi, self.deep, nodes, self.per_cell, self.counts, self.missing])
         wp.utils.array_scan(self.missing, self.offset, inclusive=False)
-        new = int(self.offset[-1:].numpy()[0] + self.missing[-1:].numpy()[0])
+        self._launch(tally, 1, [n, flags, slots, self.missing, self.offset, self._tally])
+        kept, new = (int(v) for v in self._tally.numpy())  # the step's one read of the host
+        self.removed += n - kept
+        particles.count = kept
         if new:
             particles.reserve(particles.count + new)
             self._launch(spawn_particles, shape,
