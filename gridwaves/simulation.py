@@ -552,6 +552,16 @@ class Simulation:
         self._until = until
         try:
             yield
+        except SimulationUnstable as unstable:
+            # a failed write not yet told is told first, so that its checkpoint keeps the
+            # frames it holds (a run that blows up would otherwise drop them on exit)
+            for output in self._all_outputs():
+                try:
+                    output.drain()
+                except OutputError as exc:
+                    exc.args = (f"{exc}; then the run went unstable at t = {unstable.time:.6g} s: {unstable.cause}",)
+                    raise exc from unstable
+            raise
         finally:
             self._until = None
             for output in self._all_outputs():

@@ -147,3 +147,50 @@ def test_a_run_and_a_checkpoint_wait_for_the_frames_taken(tmp_path, monkeypatch)
     monkeypatch.undo()
     with open_merged(tmp_path / "run.nc") as ds:
         assert ds.sizes[N.TIME] == 6
+
+
+def test_a_run_that_blows_up_behind_a_failed_write_tells_the_write_and_keeps_its_frames(tmp_path, monkeypatch):
+    from gridwaves.checkpoint import checkpoint_path, load_checkpoint
+    from gridwaves.errors import OutputError, SimulationUnstable
+    from gridwaves.output import netcdf
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", "time.max_dt=0.01", "output.interval=0.02",
+                                                   'output.fields=["eta"]'])  # fmt: skip
+    whole = write_run(tmp_path / "whole.nc", case, SURFACE)
+
+    def refuse_frame_2(n):
+        if n == 3:
+            raise OSError(-101, "NetCDF: HDF error", "a test")
+
+    def blow_up(sim):  # after frame 2 is taken, before frame 3 would tell its failed write
+        if sim.time > 0.045:
+            raise SimulationUnstable("a test's blow-up", sim.time, sim.step_index)
+
+    monkeypatch.setattr(netcdf, "netCDF4", SlowAppends(refuse_frame_2))
+    monkeypatch.setattr(netcdf, "OPEN_TRIES", 1)
+    monkeypatch.setattr(PrescribedSolver, "step", _failing_after(PrescribedSolver.step, blow_up))
+    path = tmp_path / "cut.nc"
+    with pytest.raises(OutputError, match="cannot append to output file") as caught:
+        write_run(path, case, SURFACE, checkpoint=checkpoint_path(path))
+    monkeypatch.undo()
+    assert "then the run went unstable at t = 0.05 s: a test's blow-up" in str(caught.value)
+    assert caught.value.checkpoint == checkpoint_path(path)
+    saved = load_checkpoint(checkpoint_path(path))
+    assert [h["time"] for h in saved["meta"]["driver"]["outputs"][0]["held"]] == pytest.approx([0.04])
+    write_run(path, case, SURFACE, resume=saved)  # the cause gone, the held frame is written first
+    # every frame is there; the surface, from the prescribed solver, is the uninterrupted run's
+    # (the step counts of the frame the blow-up cut differ, so the whole files are not compared)
+    want, got = every_value(whole), every_value(path)
+    np.testing.assert_array_equal(got[N.TIME], want[N.TIME])
+    np.testing.assert_array_equal(got["eta"], want["eta"])
+
+
+def _failing_after(step, check):
+    """``step`` that calls ``check(solver)`` after each step (it may raise)."""
+
+    def failing(self, dt, *args, **kwargs):
+        out = step(self, dt, *args, **kwargs)
+        check(self)
+        return out
+
+    return failing
