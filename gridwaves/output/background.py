@@ -72,7 +72,7 @@ class Frame:
         """The frame without its arrays, JSON-ready (a checkpoint keeps the arrays beside it)."""
         return {"time": self.time, "fields": sorted(self.fields), "particles": self.particles is not None,
                 "diagnostics": {k: None if v is None else float(v) for k, v in self.diagnostics.items()},
-                "series": [(t, {k: [float(x) for x in v] for k, v in row.items()}) for t, row in self.series],
+                "series": series_to_json(self.series),
                 "since": self.since, "cut_already": self.cut_already, "file_order": list(self.file_order)}  # fmt: skip
 
     def arrays(self):
@@ -88,9 +88,20 @@ class Frame:
         particles = None
         if meta["particles"]:
             particles = {k: arrays[f"particles.{k}"] for k in ("position", "velocity")}
-        series = [(t, {k: np.asarray(v, dtype=np.float32) for k, v in row.items()}) for t, row in meta["series"]]
-        return cls(meta["time"], {k: arrays[k] for k in meta["fields"]}, dict(meta["diagnostics"]), series,
+        return cls(meta["time"], {k: arrays[k] for k in meta["fields"]}, dict(meta["diagnostics"]),
+                   series_from_json(meta["series"]),
                    particles, meta["since"], meta["cut_already"], file_order=tuple(meta["file_order"]))  # fmt: skip
+
+
+def series_from_json(rows):
+    """Series rows [(time, {name: values})] with float32 arrays, from their JSON form (or from
+    rows of other arrays)."""
+    return [(float(t), {k: np.asarray(v, dtype=np.float32) for k, v in row.items()}) for t, row in rows]
+
+
+def series_to_json(rows):
+    """The JSON form of series rows (``series_from_json`` reads it back)."""
+    return [(t, {k: [float(x) for x in v] for k, v in row.items()}) for t, row in rows]
 
 
 class Lane:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..schedules import Seconds
-from .background import Frame, Lane, on_writer
+from .background import Frame, Lane, on_writer, series_from_json, series_to_json
 from .netcdf import NetCDFWriter
 from .series import StepPressure, series_variables
 from .series_rows import SeriesRows
@@ -81,7 +81,8 @@ class FileOutput:
             from .host_copies import HostCopies
 
             self._copies = HostCopies(sim.device, self.writer.window)
-        self._rows = [] if resume is None else _rows(resume.get("pending_series", ()))  # series since the last frame
+        # the series rows since the last frame
+        self._rows = [] if resume is None else series_from_json(resume.get("pending_series", ()))
         # frames taken: written, queued for the writer, or held after a failed write
         self.frames_written = 0 if resume is None else resume["frame"]
         self.last_time = math.nan
@@ -142,8 +143,7 @@ class FileOutput:
     def _hand_series_over(self):
         """Take the series' rows since the last frame off the device (one copy)."""
         if self.sampler is not None:
-            self._rows += [(float(t), {k: np.asarray(v, dtype=np.float32) for k, v in values.items()})
-                           for t, values in self.sampler.drain()]  # fmt: skip
+            self._rows += series_from_json(self.sampler.drain())
 
     def write(self, sim):
         """Take the simulation's current state as a frame; the writer thread appends it to the file.
@@ -151,8 +151,7 @@ class FileOutput:
         Raises:
             OutputError: an earlier frame could not be written (this one is not taken).
         """
-        self._lane.raise_failure()
-        self._lane.resubmit()  # frames a failed write held, once its error was raised: first, in order
+        self.write_held()  # frames a failed write held, once its error was raised: first, in order
         self._hand_series_over()
         dts, iterations = self._dts, self._iterations
         diagnostics = sim.diagnostics()
@@ -223,16 +222,15 @@ class FileOutput:
         since the last frame (for checkpoints; JSON-ready)."""
         self.drain()
         self._hand_series_over()
-        pending = [(t, {k: [float(x) for x in v] for k, v in row.items()}) for t, row in self._rows]
-        return {**self.writer.position(), "pending_series": pending}
+        return {**self.writer.position(), "pending_series": series_to_json(self._rows)}
 
     def state(self):
         """Where the file stands, the step statistics since its last frame, and the frames
         a failed write held (their arrays: ``held_arrays()``); JSON-ready."""
-        self.position()  # first: the held frames are complete once the writer has taken every frame
+        position = self.position()  # first: the held frames are complete once the writer has taken every frame
         for frame in self._lane.held:
             frame.arrive()
-        return {"position": self.position(), "frames_written": self.frames_written,
+        return {"position": position, "frames_written": self.frames_written,
                 "last_time": self.last_time, "dts": list(self._dts), "iterations": list(self._iterations),
                 "held": [frame.meta() for frame in self._lane.held]}  # fmt: skip
 
@@ -261,13 +259,8 @@ class FileOutput:
             self.sampler.discard()
         self._lane.drop()  # frames held behind a failed write come after the state: they are taken again
         on_writer(self.writer.rewind, state["position"], note)
-        self._rows = _rows(state["position"].get("pending_series", ()))
+        self._rows = series_from_json(state["position"].get("pending_series", ()))
         self.load_stats(state)
-
-
-def _rows(pending):
-    """Series rows from a ``position()``'s JSON form."""
-    return [(float(t), {k: np.asarray(v, dtype=np.float32) for k, v in row.items()}) for t, row in pending]
 
 
 def _on_device(a):
