@@ -247,13 +247,26 @@ def push_out_of_solids(g: Grid, nodes: wp.array3d(dtype=float), p: wp.vec3, lo: 
     return wp.vec3(reflect_into(p[0], lo[0], hi[0]), reflect_into(p[1], lo[1], hi[1]), reflect_into(p[2], lo[2], hi[2]))
 
 
+@wp.kernel
+def solid_cells(g: Grid, nodes: wp.array3d(dtype=float), out: wp.array3d(dtype=wp.int8)):
+    """1 where the cell centre lies inside a solid."""
+    i, j, k = wp.tid()
+    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
+    if g.dim == 2:
+        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
+    out[i, j, k] = wp.where(sample(nodes, g, 4, xc) < 0.0, wp.int8(1), wp.int8(0))
+
+
 def upload_solids(case, grid: Grid, device):
-    """Node distances and the face weights (wu, wv, ww) on the device."""
+    """Node distances, the face weights (wu, wv, ww) and the solid cells (int8: 1 where the
+    cell centre lies inside a solid) on the device."""
     nodes = node_solid_distance(case, grid, device)
+    solid = wp.zeros((grid.nx, grid.ny, grid.nz), dtype=wp.int8, device=device)
+    wp.launch(solid_cells, dim=solid.shape, inputs=[grid, nodes, solid], device=device)
     shapes = [(grid.nx + 1, grid.ny, grid.nz), (grid.nx, grid.ny + 1, grid.nz), (grid.nx, grid.ny, grid.nz + 1)]
     weights = []
     for c, shape in enumerate(shapes):
         wgt = wp.zeros(shape, dtype=float, device=device)
         wp.launch(face_weights_kernel, dim=shape, inputs=[grid, c, nodes, wgt], device=device)
         weights.append(wgt)
-    return nodes, weights
+    return nodes, weights, solid

@@ -20,9 +20,11 @@ level set starts as water in the deep cells. Five rules keep the water's volume
 - The union in 3. The particles' level set alone has a second surface at the band's
   floor, where the particles end; wherever upwelling thins the floor faster than
   refilling, that surface reads as air inside the water, and redistancing from it
-  eats the deep water below (a scene with blocks lost 60 % of its water in 3 s). The
-  grid's level set covers the floor; shrinking it by a cell lets water the grid alone
-  carries at the surface, where the particles say air, fade within steps.
+  eats the deep water below. The grid's level set covers the floor. Shrinking it by a
+  cell where it rises upwards lets water the grid alone carries at the surface, where
+  the particles say air, fade within steps; under water it is not shrunk, or a hole
+  there (which the particles, absent, do not fill) grows by a cell per step (blocks_3d
+  at 4 cm, band 2, lost 45 % of its water in 2.2 s so, from holes at the bed).
 - New particles go only into empty cells of the band's lower half, where the deep
   water rises into the band. Topping up cells that merely ran low adds particles where
   the flow has its usual unevenness, and the density correction then spreads that
@@ -107,9 +109,14 @@ def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), 
 
 @wp.kernel
 def merge_level_sets(g: Grid, advected: wp.array3d(dtype=float), phi: wp.array3d(dtype=float)):
-    """Water where the particles or the grid (shrunk by a cell) say water."""
+    """Water where the particles or the grid say water, the grid's shrunk by a cell where
+    it rises upwards (towards a surface above: not at a hole under water)."""
     i, j, k = wp.tid()
-    phi[i, j, k] = wp.min(phi[i, j, k], advected[i, j, k] + g.dx)
+    shrink = g.dx
+    if k < g.nz - 1:
+        if advected[i, j, k + 1] <= advected[i, j, k]:
+            shrink = 0.0
+    phi[i, j, k] = wp.min(phi[i, j, k], advected[i, j, k] + shrink)
 
 
 @wp.kernel

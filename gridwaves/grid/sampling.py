@@ -24,16 +24,6 @@ def sample_columns(g: Grid, phi: wp.array3d(dtype=float), xy: wp.array(dtype=wp.
     out[n, k] = sample(phi, g, 3, wp.vec3(xy[n][0], y, (float(k) + 0.5) * g.dx))
 
 
-@wp.kernel
-def solid_cells(g: Grid, nodes: wp.array3d(dtype=float), out: wp.array3d(dtype=wp.int8)):
-    """1 where the cell centre lies inside a solid."""
-    i, j, k = wp.tid()
-    xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
-    if g.dim == 2:
-        xc = wp.vec3(xc[0], 0.5 * g.dx, xc[2])
-    out[i, j, k] = wp.where(sample(nodes, g, 4, xc) < 0.0, wp.int8(1), wp.int8(0))
-
-
 @wp.func
 def centre_velocity(g: Grid, u: wp.array3d(dtype=float), v: wp.array3d(dtype=float), w: wp.array3d(dtype=float),
                     i: int, j: int, k: int):  # fmt: skip

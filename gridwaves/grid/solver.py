@@ -44,7 +44,7 @@ from .multigrid import MultigridPCG
 from .narrow_band import NarrowBand, advect_faces, fill_faces_without_particles, merge_level_sets, narrow_band_choice
 from .particles import ParticleSet, band_seed_cells, initial_cells, seed_particles
 from .pressure import accumulate_pressure, build_system, divergence_rhs, mark_active, subtract_gradient
-from .sampling import sample_columns, solid_cells, water_integrands, water_pressure, water_velocity
+from .sampling import sample_columns, water_integrands, water_pressure, water_velocity
 from .tiles import ActiveTiles
 from .transfer import faces, keep_extrapolated, particles_to_faces
 
@@ -105,7 +105,7 @@ class FlipSolver:
         self.phase_seconds = {name: [] for name in PHASES}
 
         with wp.ScopedDevice(device):
-            self.nodes, self.weights = upload_solids(case, g, device)
+            self.nodes, self.weights, self.solid = upload_solids(case, g, device)
             seeded = deep = None
             if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
                 seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
@@ -125,7 +125,7 @@ class FlipSolver:
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
             self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
-            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles)
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.solid)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
             self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)
@@ -162,7 +162,7 @@ class FlipSolver:
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
             merge = self._merge_deep_level_set if self.band is not None else None
-            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, merge)
             if self.band is not None:
                 wp.copy(self.band.phi, self.levelset.phi)
                 self.band.resample(self.flip_particles, self.levelset.phi, self.nodes, self.vel, 0)
@@ -364,7 +364,7 @@ class FlipSolver:
                 self._add_body_forces()
         with self._phase("level_set"):
             merge = self._merge_deep_level_set if self.band is not None else None
-            self.levelset.build(self.flip_particles, self.radius, self.per_cell, self.nodes, merge)
+            self.levelset.build(self.flip_particles, self.radius, self.per_cell, merge)
         with self._phase("pressure"):
             self._build_pressure_system()
 
@@ -484,9 +484,7 @@ class FlipSolver:
         """Scratch cell arrays for output (allocated on first use) and the solid cells."""
         if self._out is None:
             self._out = [wp.zeros(self.shape, dtype=float, device=self.device) for _ in range(3)]
-            self._solid = wp.zeros(self.shape, dtype=wp.int8, device=self.device)
-            self._launch(solid_cells, self.shape, [self.grid, self.nodes, self._solid])
-        return self._out, self._solid
+        return self._out, self.solid
 
     def velocity(self, on_device=False):
         out, solid = self._cell_arrays()

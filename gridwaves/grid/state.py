@@ -37,8 +37,8 @@ REBUILT = (
     "flip_particles.cell_end", "flip_particles._scratch_vec", "flip_particles._scratch_float",
     "flip_particles._scratch_int", "mg",
 )  # fmt: skip
-FIXED = ("nodes", "weights", "wave_table", "sponges")
-OUTPUT = ("_out", "_solid", "_columns", "_column_xy", "_mean_pressure", "body_loads")
+FIXED = ("nodes", "weights", "solid", "wave_table", "sponges")
+OUTPUT = ("_out", "_columns", "_column_xy", "_mean_pressure", "body_loads")
 
 
 def resolve(solver, path):

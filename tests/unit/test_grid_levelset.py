@@ -21,7 +21,7 @@ def disc_solver(cpu, radius=0.1, centre=(0.25, 0.25)):
     s.flip_particles.count = len(keep)
     s.flip_particles.x.assign(np.pad(keep, ((0, x.shape[0] - len(keep)), (0, 0))))
     s.flip_particles.sort_by_cell()
-    s.levelset.build(s.flip_particles, s.radius, s.per_cell, s.nodes)
+    s.levelset.build(s.flip_particles, s.radius, s.per_cell)
     return s
 
 
@@ -48,3 +48,37 @@ def test_level_set_is_clamped_to_its_band(cpu):
     phi = s.levelset.phi.numpy()
     band = s.levelset.band_cells * s.dx
     assert phi.max() <= band + 1e-6 and phi.min() >= -band - 1e-6
+
+
+def test_walls_and_bed_under_the_water_are_not_a_surface(cpu):
+    # blocks_3d at 4 cm cells: three blocks stand in still water 0.25 m deep and rise above
+    # it. The particles' level set reads the inside of a block as air; were the block's
+    # faces a surface, the water beside them would read as a thin layer under it (it read
+    # -0.85 dx at the bed, 5.75 dx below the surface), and the narrow band, which takes
+    # depth from phi, lost that water (79 % of blocks_3d's in 3 s).
+    from gridwaves.grid import make_solver
+
+    s = make_solver(case_with("blocks_3d.toml", "domain.cell_size=0.04", 'grid.narrow_band="off"'), cpu)
+    phi, solid, dx = s.levelset.phi.numpy(), s.solid.numpy().astype(bool), s.dx
+    level = 0.25
+    zc = (np.arange(s.grid.nz) + 0.5) * dx
+    beside = np.zeros_like(solid)
+    for axis in (0, 1):
+        for shift in (1, -1):
+            beside |= np.roll(solid, shift, axis=axis)
+    beside &= ~solid
+    deep = beside & (zc < level - 2.0 * dx)[None, None, :]
+    assert deep.sum() > 100
+    # there, phi is what it is at the same height in the open water, away from the blocks,
+    # within a cell: the particles' surface beside a block sits up to half a cell off
+    from scipy.ndimage import binary_dilation
+
+    near = binary_dilation(solid, iterations=3)
+    open_water = np.array([np.median(phi[:, :, k][~near[:, :, k]]) for k in range(s.grid.nz)])
+    assert (open_water[zc < level - 2.0 * dx] < -2.0 * dx).all()
+    error = np.abs(phi - open_water[None, None, :])[deep]
+    assert error.max() < 1.0 * dx, f"phi beside the blocks is off its depth by up to {error.max() / dx:.2f} dx"
+    # the blocks' cells read wet below the water and dry above it
+    wall = solid & np.roll(beside, 1, axis=0) | solid & np.roll(beside, -1, axis=0)
+    assert (phi[wall & (zc < level - dx)[None, None, :]] < 0.0).all()
+    assert (phi[wall & (zc > level + dx)[None, None, :]] > 0.0).all()

@@ -24,7 +24,7 @@ def keep_particles(solver, keep):
 
 
 def rebuild_level_set(solver):
-    solver.levelset.build(solver.flip_particles, solver.radius, solver.per_cell, solver.nodes,
+    solver.levelset.build(solver.flip_particles, solver.radius, solver.per_cell,
                           solver._merge_deep_level_set)  # fmt: skip
     return solver.levelset.phi.numpy()
 
@@ -44,6 +44,26 @@ def test_water_below_a_thinned_band_floor_stays_water(cpu):
     assert (phi[:, :, below] < 0.0).all(), f"{int((phi[:, :, below] >= 0).sum())} cells below the surface read as air"
     above = zc > level + dx
     assert (phi[:, :, above] > 0.0).all()
+
+
+def test_a_hole_in_the_deep_water_does_not_grow(cpu):
+    # An air hole at the bed, below the band, where no particle is: only the grid carries
+    # the water around it. Were the grid's level set shrunk there too, as at the surface,
+    # the hole's rim would turn to air every step (blocks_3d at 4 cm, band 2, lost 45 % of
+    # its water by 2.2 s so, from holes at the bed)
+    solver = band_pool(cpu)
+    dx, level = solver.dx, 0.35
+    phi = solver.levelset.phi.numpy()
+    hole = (slice(14, 17), slice(14, 17), slice(0, 2))
+    phi[hole] = 0.5 * dx
+    solver.levelset.phi.assign(phi)
+    zc = (np.arange(solver.grid.nz) + 0.5) * dx
+    deep = zc < level - solver.band.deep - dx
+    before = int((phi[:, :, deep] >= 0.0).sum())
+    for _ in range(6):
+        solver.step(0.002)
+    after = int((solver.levelset.phi.numpy()[:, :, deep] >= 0.0).sum())
+    assert after <= before, f"the hole grew from {before} to {after} cells"
 
 
 def test_emptied_band_cells_are_refilled_and_thinned_ones_left_alone(cpu):
@@ -153,3 +173,14 @@ def test_the_band_keeps_the_volume_of_the_oblique_wave_in_3d(cpu):
     solver = FlipSolver(case_with("bench_3d.toml", "domain.cell_size=0.03125", 'grid.narrow_band="on"'), cpu)
     drift = largest_drift(solver, 1.0)
     assert drift < 0.002, f"volume drift {100 * drift:.2f} %"
+
+
+def test_the_band_keeps_the_deep_water_beside_blocks_and_under_breakers(cpu):
+    # blocks_3d at 4 cm cells (6 per depth), a band of 2: the deep water beside the blocks,
+    # which only the grid carries, stays water while the waves ramp up (main's band lost
+    # 5.2 % of the water in 0.3 s: the blocks' faces read as a surface; now 0.01 %)
+    from gridwaves.grid.solver import FlipSolver
+
+    case = case_with("blocks_3d.toml", "domain.cell_size=0.04", 'grid.narrow_band="on"', "grid.band_cells=2")
+    drift = largest_drift(FlipSolver(case, cpu), 0.3)
+    assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
