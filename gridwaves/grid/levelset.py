@@ -9,7 +9,7 @@ the particles every step and redistanced.
    otherwise reads as a droplet, its cell as air, where the extrapolated velocity and
    no density correction let it gather more (measured: the 1 cm plunging breaker
    gathered 554 particles at one point of its bottom-left corner cell, which read
-   phi = +0.28 dx; docs/grid_solver.md).
+   phi = +0.28 dx; docs/grid_solver.md). It is built over the active tiles only.
 2. Redistancing: cells next to a sign change keep their value; every other cell gets
    the distance through its same-sign neighbours by Jacobi iterations of the Godunov
    upwind solution of |grad phi| = 1 (as fast sweeping does, in parallel), out to a band
@@ -60,6 +60,9 @@ def mirror_coord(x: float, c: int, n: int, dx: float):
 @wp.kernel
 def particle_level_set(
     g: Grid,
+    t: Tiling,
+    tile_list: wp.array(dtype=wp.int32),
+    tile_count: wp.array(dtype=wp.int32),
     radius: float,
     per_cell: int,
     x: wp.array(dtype=wp.vec3),
@@ -68,7 +71,11 @@ def particle_level_set(
     far: float,
     phi: wp.array3d(dtype=float),
 ):
-    i, j, k = wp.tid()
+    """Over the active tiles' cells: the others keep the last step's phi, clamped then to
+    +-band (water deep below the surface, air far above it), which a step cannot change."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok:
+        return
     xc = wp.vec3((float(i) + 0.5) * g.dx, (float(j) + 0.5) * g.dx, (float(k) + 0.5) * g.dx)
     support = 1.5 * g.dx
     jl = j - 1
@@ -311,9 +318,10 @@ class LevelSet:
         may then replace parts of it (narrow band)."""
         g = self.grid
         shape = self.phi.shape
-        wp.launch(particle_level_set, dim=shape,
-                  inputs=[g, radius, int(per_cell), particles.x, particles.cell_start, particles.cell_end, FAR,
-                          self.phi], device=self.device)  # fmt: skip
+        t = self.tiles
+        wp.launch(particle_level_set, dim=t.cells(),
+                  inputs=[g, t.tiling, t.list, t.count, radius, int(per_cell), particles.x, particles.cell_start,
+                          particles.cell_end, FAR, self.phi], device=self.device)  # fmt: skip
         if merge is not None:
             merge(self.phi)
         self.redistance()
@@ -323,7 +331,8 @@ class LevelSet:
         g = self.grid
         shape = self.phi.shape
         t = self.tiles
-        wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, self.solid, FAR, self._fixed, self._d0], device=self.device)
+        wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, self.solid, FAR, self._fixed, self._d0],
+                  device=self.device)  # fmt: skip
         self._d1.fill_(FAR)
         src, dst = self._d0, self._d1
         for _ in range(self.band_cells):

@@ -202,9 +202,11 @@ class FlipSolver:
         pt = self.flip_particles
         g = self.grid
         cells = (g.nx + 1, g.ny + 1 if self.dim == 3 else 1, g.nz + 1)
+        self.tiles.flag_reached(pt.cell_start, pt.cell_end)
         self._launch(particles_to_faces, cells,
                      [g, int(self.apic), pt.x, pt.v, pt.z0, *pt.c, pt.cell_start, pt.cell_end, int(with_forces),
-                      self.clock, self.gravity_vector, self.wave_table, self.sponges, *self._faces])  # fmt: skip
+                      self.clock, self.gravity_vector, self.wave_table, self.sponges, self.tiles.tiling,
+                      self.tiles.reached, *self._faces])  # fmt: skip
         if self.band is not None:
             for c in self._components():
                 self._launch(fill_faces_without_particles, self.vel[c].shape,

@@ -23,13 +23,17 @@ Interface for other phases (the wet tiles in the same way, with ``wet_list``, ``
     wp.launch(k, dim=tiles.cells(), inputs=[tiles.tiling, tiles.list, tiles.count, ...])
     inside k:  ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
     tiles.flags[tile_index(t, i, j, k)]  whether the tile of a cell is active
+
+``flag_reached`` flags the tiles that particles reach (``reached``): the gather from the
+particles to the faces skips the others, whose faces it sets as empty without reading a
+cell's particle range 27 times.
 """
 
 from __future__ import annotations
 
 import warp as wp
 
-from .layout import Grid
+from .layout import Grid, cell_key
 
 wp.set_module_options({"enable_backward": False})
 
@@ -111,6 +115,25 @@ def flag_tiles(g: Grid, t: Tiling, phi: wp.array3d(dtype=float), near: float, fl
 
 
 @wp.kernel
+def occupied_tiles(g: Grid, t: Tiling, cell_start: wp.array(dtype=wp.int32), cell_end: wp.array(dtype=wp.int32),
+                   flags: wp.array(dtype=wp.int32)):  # fmt: skip
+    """1 for a tile holding a particle (by the particles' cell ranges)."""
+    a, b, c = wp.tid()
+    hit = int(0)
+    for di in range(TILE):
+        i = a * TILE + di
+        for dj in range(t.ey):
+            j = b * t.ey + dj
+            for dk in range(TILE):
+                k = c * TILE + dk
+                if i < g.nx and j < g.ny and k < g.nz:
+                    key = cell_key(g, wp.vec3i(i, j, k))
+                    if cell_end[key] > cell_start[key]:
+                        hit = 1
+    flags[(a * t.ty + b) * t.tz + c] = hit
+
+
+@wp.kernel
 def dilate_tiles(t: Tiling, flags: wp.array(dtype=wp.int32), out: wp.array(dtype=wp.int32)):
     a, b, c = wp.tid()
     hit = int(0)
@@ -154,6 +177,8 @@ class ActiveTiles:
         self._wet = wp.zeros(n, dtype=wp.int32, device=device)
         self.wet_list = wp.array(range(n), dtype=wp.int32, device=device)
         self.wet_count = wp.array([n], dtype=wp.int32, device=device)
+        self._occupied = wp.zeros(n, dtype=wp.int32, device=device)
+        self.reached = wp.ones(n, dtype=wp.int32, device=device)  # tiles a particle's kernel reaches
 
     def cells(self):
         """The launch size of a kernel over the active cells: every cell of every tile."""
@@ -171,6 +196,13 @@ class ActiveTiles:
             wp.launch(dilate_tiles, dim=self.shape, inputs=[self.tiling, seed, flags], device=dev)
             count.zero_()
             wp.launch(list_tiles, dim=flags.shape[0], inputs=[flags, tile_list, count], device=dev)
+
+    def flag_reached(self, cell_start, cell_end):
+        """Flag in ``reached`` the tiles holding a particle and their neighbours: every cell
+        or face within a cell of a particle (its transfer kernel's reach) is in one."""
+        wp.launch(occupied_tiles, dim=self.shape, inputs=[self.grid, self.tiling, cell_start, cell_end, self._occupied],
+                  device=self.device)  # fmt: skip
+        wp.launch(dilate_tiles, dim=self.shape, inputs=[self.tiling, self._occupied, self.reached], device=self.device)
 
     def active_fraction(self):
         """The share of tiles active now (reads the count back: for reports, not the step)."""

@@ -25,6 +25,7 @@ import warp as wp
 from ..waves.forcing import WaveTable
 from .forces import forced
 from .layout import Grid, cell_key, face_position, sample_gradient, sample_velocity
+from .tiles import Tiling, tile_index
 
 wp.set_module_options({"enable_backward": False})
 
@@ -118,11 +119,14 @@ def particles_to_faces(
     gravity: wp.vec3,
     waves: WaveTable,
     sponges: wp.array(dtype=wp.vec4),
+    t: Tiling,
+    reached: wp.array(dtype=wp.int32),
     out_u: Faces,
     out_v: Faces,
     out_w: Faces,
 ):
-    """Over (nx+1, ny+1, nz+1) cells (ny = 1 in 2D): the low u, v and w faces of cell (i, j, k)."""
+    """Over (nx+1, ny+1, nz+1) cells (ny = 1 in 2D): the low u, v and w faces of cell (i, j, k).
+    In a tile that no particle reaches (``reached``), the faces are stored empty at once."""
     i, j, k = wp.tid()
     has_u = j < g.ny and k < g.nz
     has_v = g.dim == 3 and i < g.nx and k < g.nz
@@ -138,7 +142,11 @@ def particles_to_faces(
     if g.dim == 2:
         jlo = 0
         jhi = 0
-    for ci in range(wp.max(i - 1, 0), wp.min(i + 1, g.nx - 1) + 1):
+    ilo = wp.max(i - 1, 0)
+    ihi = wp.min(i + 1, g.nx - 1)
+    if reached[tile_index(t, i, j, k)] == 0:
+        ihi = ilo - 1  # no particle within reach: no cell's range is read, the faces are stored empty
+    for ci in range(ilo, ihi + 1):
         for cj in range(jlo, jhi + 1):
             for ck in range(wp.max(k - 1, 0), wp.min(k + 1, g.nz - 1) + 1):
                 key = cell_key(g, wp.vec3i(ci, cj, ck))

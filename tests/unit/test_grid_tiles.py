@@ -1,6 +1,7 @@
 """Active tiles (grid backend): the level set and the extrapolation skip the tiles far from
-the surface, the density correction and the output sums the tiles of air, and all give
-there what a pass over every cell gives."""
+the surface, the density correction and the output sums the tiles of air, the gather to
+the faces the tiles no particle reaches, and all give there what a pass over every cell
+gives."""
 
 import numpy as np
 
@@ -21,6 +22,8 @@ def every_tile(solver):
     """Keep every tile active from now on."""
     tiles = solver.tiles
     tiles.update = lambda phi, near: None
+    tiles.flag_reached = lambda cell_start, cell_end: None
+    tiles.reached.fill_(1)
     n = tiles.flags.shape[0]
     for flags, tile_list, count in ((tiles.flags, tiles.list, tiles.count),
                                     (tiles.wet_flags, tiles.wet_list, tiles.wet_count)):  # fmt: skip
@@ -47,6 +50,10 @@ def test_skipped_tiles_change_nothing(cpu):
         # density correction reads them (without the band)
         wet = tiled.tiles.wet_fraction()
         assert tiled.tiles.active_fraction() < wet < 0.6, (tiled.tiles.active_fraction(), wet)
+        # the gather to the faces skips the tiles no particle reaches: the air, and with
+        # the band the deep water too
+        reached = tiled.tiles.reached.numpy().mean()
+        assert reached < (tiled.tiles.active_fraction() + 0.1 if band == "on" else 0.6), reached
         np.testing.assert_array_equal(phi_t, phi_f)
         for a, b in zip(vel_t, vel_f):
             np.testing.assert_array_equal(a, b)
