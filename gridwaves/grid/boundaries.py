@@ -257,16 +257,32 @@ def solid_cells(g: Grid, nodes: wp.array3d(dtype=float), out: wp.array3d(dtype=w
     out[i, j, k] = wp.where(sample(nodes, g, 4, xc) < 0.0, wp.int8(1), wp.int8(0))
 
 
+@wp.kernel
+def closed_cells(g: Grid, wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
+                 out: wp.array3d(dtype=wp.int8)):  # fmt: skip
+    """1 where every face of the cell is closed: no water enters it (a cut cell, partly
+    open, can hold water)."""
+    i, j, k = wp.tid()
+    closed = wu[i, j, k] == 0.0 and wu[i + 1, j, k] == 0.0 and ww[i, j, k] == 0.0 and ww[i, j, k + 1] == 0.0
+    if g.dim == 3:
+        closed = closed and wv[i, j, k] == 0.0 and wv[i, j + 1, k] == 0.0
+    out[i, j, k] = wp.where(closed, wp.int8(1), wp.int8(0))
+
+
 def upload_solids(case, grid: Grid, device):
-    """Node distances, the face weights (wu, wv, ww) and the solid cells (int8: 1 where the
-    cell centre lies inside a solid) on the device."""
+    """On the device: node distances, the face weights (wu, wv, ww), and two int8 cell masks,
+    ``solid`` (1 where the cell centre lies inside a solid) and ``closed`` (1 where all the
+    cell's faces are closed)."""
     nodes = node_solid_distance(case, grid, device)
-    solid = wp.zeros((grid.nx, grid.ny, grid.nz), dtype=wp.int8, device=device)
-    wp.launch(solid_cells, dim=solid.shape, inputs=[grid, nodes, solid], device=device)
+    cells = (grid.nx, grid.ny, grid.nz)
+    solid = wp.zeros(cells, dtype=wp.int8, device=device)
+    wp.launch(solid_cells, dim=cells, inputs=[grid, nodes, solid], device=device)
     shapes = [(grid.nx + 1, grid.ny, grid.nz), (grid.nx, grid.ny + 1, grid.nz), (grid.nx, grid.ny, grid.nz + 1)]
     weights = []
     for c, shape in enumerate(shapes):
         wgt = wp.zeros(shape, dtype=float, device=device)
         wp.launch(face_weights_kernel, dim=shape, inputs=[grid, c, nodes, wgt], device=device)
         weights.append(wgt)
-    return nodes, weights, solid
+    closed = wp.zeros(cells, dtype=wp.int8, device=device)
+    wp.launch(closed_cells, dim=cells, inputs=[grid, *weights, closed], device=device)
+    return nodes, weights, solid, closed

@@ -16,14 +16,17 @@ the particles every step and redistanced.
    of ``band`` cells; beyond it phi is clamped to +-band dx. The iterations run over the
    active tiles (tiles.py), flagged from the last step's level set (``flag_tiles``): the cells outside
    them were clamped then and, a tile away from the surface, are clamped again.
-3. Solids are not air: the redistancing neither starts at a sign change against a cell
-   inside a solid nor passes distances through one, so a wall or a bed under the water is
-   no surface (the particles' level set reads the inside of a block as air, and deep water
-   next to it took distances from the block's face: the narrow band, which takes depth
-   from phi, then read that water as its surface layer and lost it, 79 % of blocks_3d's
-   water in 3 s). Each solid cell then takes the smallest phi of the open cells beside it,
-   so a wall below the water reads wet and one above it dry (as Batty's variational
-   free-surface solver has it, the walls are not mistaken for a free surface).
+3. Solids are not air: the redistancing neither starts at a sign change against a closed
+   cell (all its faces closed: inside a solid) nor passes distances through one, so a
+   wall or a bed under the water is no surface (the particles' level set reads the inside
+   of a block as air, and deep water next to it took distances from the block's face:
+   the narrow band, which takes depth from phi, then read that water as its surface layer
+   and lost it, 79 % of blocks_3d's water in 3 s). Each closed cell then takes the
+   smallest phi of the open cells beside it, so a wall below the water reads wet and one
+   above it dry (as Batty's variational free-surface solver has it, the walls are not
+   mistaken for a free surface). A cut cell, partly open, is an open cell: the particles
+   in its open part say whether it holds water (left out of the redistancing too, such
+   cells read as air, left water without pressure, and the coarse breakwater blew up).
 """
 
 from __future__ import annotations
@@ -113,28 +116,28 @@ def particle_level_set(
 
 
 @wp.func
-def open_cell(solid: wp.array3d(dtype=wp.int8), i: int, j: int, k: int):
-    return solid[i, j, k] == wp.int8(0)
+def open_cell(closed: wp.array3d(dtype=wp.int8), i: int, j: int, k: int):
+    return closed[i, j, k] == wp.int8(0)
 
 
 @wp.func
-def is_interface(g: Grid, phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), i: int, j: int, k: int):
+def is_interface(g: Grid, phi: wp.array3d(dtype=float), closed: wp.array3d(dtype=wp.int8), i: int, j: int, k: int):
     """An open cell with an open neighbour of the other sign."""
-    if not open_cell(solid, i, j, k):
+    if not open_cell(closed, i, j, k):
         return False
     s = phi[i, j, k] < 0.0
-    if i > 0 and (phi[i - 1, j, k] < 0.0) != s and open_cell(solid, i - 1, j, k):
+    if i > 0 and (phi[i - 1, j, k] < 0.0) != s and open_cell(closed, i - 1, j, k):
         return True
-    if i < g.nx - 1 and (phi[i + 1, j, k] < 0.0) != s and open_cell(solid, i + 1, j, k):
+    if i < g.nx - 1 and (phi[i + 1, j, k] < 0.0) != s and open_cell(closed, i + 1, j, k):
         return True
-    if k > 0 and (phi[i, j, k - 1] < 0.0) != s and open_cell(solid, i, j, k - 1):
+    if k > 0 and (phi[i, j, k - 1] < 0.0) != s and open_cell(closed, i, j, k - 1):
         return True
-    if k < g.nz - 1 and (phi[i, j, k + 1] < 0.0) != s and open_cell(solid, i, j, k + 1):
+    if k < g.nz - 1 and (phi[i, j, k + 1] < 0.0) != s and open_cell(closed, i, j, k + 1):
         return True
     if g.dim == 3:
-        if j > 0 and (phi[i, j - 1, k] < 0.0) != s and open_cell(solid, i, j - 1, k):
+        if j > 0 and (phi[i, j - 1, k] < 0.0) != s and open_cell(closed, i, j - 1, k):
             return True
-        if j < g.ny - 1 and (phi[i, j + 1, k] < 0.0) != s and open_cell(solid, i, j + 1, k):
+        if j < g.ny - 1 and (phi[i, j + 1, k] < 0.0) != s and open_cell(closed, i, j + 1, k):
             return True
     return False
 
@@ -142,14 +145,14 @@ def is_interface(g: Grid, phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=
 @wp.func
 def crossing_fraction(p: float, q: float, q_open: bool):
     """Where, as a fraction of the cell spacing, phi changes sign between values p and q
-    (1: no change, or q's cell is inside a solid)."""
+    (1: no change, or q's cell is closed)."""
     if (p < 0.0) == (q < 0.0) or not q_open:
         return 1.0
     return wp.clamp(p / (p - q), 1.0e-3, 1.0)
 
 
 @wp.kernel
-def mark_interface(g: Grid, phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), far: float,
+def mark_interface(g: Grid, phi: wp.array3d(dtype=float), closed: wp.array3d(dtype=wp.int8), far: float,
                    fixed: wp.array3d(dtype=wp.int8), dist: wp.array3d(dtype=float)):  # fmt: skip
     """Start of redistancing. Next to the surface the distance comes from where phi changes
     sign towards each neighbour, d = dx / sqrt(sum over axes of 1 / theta_axis^2): the
@@ -158,7 +161,7 @@ def mark_interface(g: Grid, phi: wp.array3d(dtype=float), solid: wp.array3d(dtyp
     i, j, k = wp.tid()
     fixed[i, j, k] = wp.int8(0)
     dist[i, j, k] = far
-    if not is_interface(g, phi, solid, i, j, k):
+    if not is_interface(g, phi, closed, i, j, k):
         return
     p = phi[i, j, k]
     inv = float(0.0)
@@ -166,18 +169,18 @@ def mark_interface(g: Grid, phi: wp.array3d(dtype=float), solid: wp.array3d(dtyp
     ty = float(1.0)
     tz = float(1.0)
     if i > 0:
-        tx = wp.min(tx, crossing_fraction(p, phi[i - 1, j, k], open_cell(solid, i - 1, j, k)))
+        tx = wp.min(tx, crossing_fraction(p, phi[i - 1, j, k], open_cell(closed, i - 1, j, k)))
     if i < g.nx - 1:
-        tx = wp.min(tx, crossing_fraction(p, phi[i + 1, j, k], open_cell(solid, i + 1, j, k)))
+        tx = wp.min(tx, crossing_fraction(p, phi[i + 1, j, k], open_cell(closed, i + 1, j, k)))
     if k > 0:
-        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k - 1], open_cell(solid, i, j, k - 1)))
+        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k - 1], open_cell(closed, i, j, k - 1)))
     if k < g.nz - 1:
-        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k + 1], open_cell(solid, i, j, k + 1)))
+        tz = wp.min(tz, crossing_fraction(p, phi[i, j, k + 1], open_cell(closed, i, j, k + 1)))
     if g.dim == 3:
         if j > 0:
-            ty = wp.min(ty, crossing_fraction(p, phi[i, j - 1, k], open_cell(solid, i, j - 1, k)))
+            ty = wp.min(ty, crossing_fraction(p, phi[i, j - 1, k], open_cell(closed, i, j - 1, k)))
         if j < g.ny - 1:
-            ty = wp.min(ty, crossing_fraction(p, phi[i, j + 1, k], open_cell(solid, i, j + 1, k)))
+            ty = wp.min(ty, crossing_fraction(p, phi[i, j + 1, k], open_cell(closed, i, j + 1, k)))
     for t in range(3):
         th = wp.where(t == 0, tx, wp.where(t == 1, ty, tz))
         if th < 1.0:
@@ -244,12 +247,12 @@ def eikonal_update(n: wp.vec3, h: float, dim: int, far: float):
 
 @wp.kernel
 def redistance_sweep(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
-                     phi: wp.array3d(dtype=float), solid: wp.array3d(dtype=wp.int8), fixed: wp.array3d(dtype=wp.int8),
+                     phi: wp.array3d(dtype=float), closed: wp.array3d(dtype=wp.int8), fixed: wp.array3d(dtype=wp.int8),
                      src: wp.array3d(dtype=float), dst: wp.array3d(dtype=float), far: float):  # fmt: skip
-    """One Jacobi sweep over the active tiles' open cells; the others, and the solid cells,
+    """One Jacobi sweep over the active tiles' open cells; the others, and the closed cells,
     stay ``far`` in both buffers (so no distance passes through a solid)."""
     ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
-    if not ok or not open_cell(solid, i, j, k):
+    if not ok or not open_cell(closed, i, j, k):
         return
     if fixed[i, j, k] == wp.int8(1):
         dst[i, j, k] = src[i, j, k]
@@ -270,24 +273,24 @@ def finish_redistance(g: Grid, band: float, dist: wp.array3d(dtype=float), phi: 
 
 
 @wp.kernel
-def extend_into_solids(g: Grid, solid: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float)):
-    """A solid cell takes the smallest phi of the open cells beside it (none: it keeps its own)."""
+def extend_into_solids(g: Grid, closed: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float)):
+    """A closed cell takes the smallest phi of the open cells beside it (none: it keeps its own)."""
     i, j, k = wp.tid()
-    if open_cell(solid, i, j, k):
+    if open_cell(closed, i, j, k):
         return
     v = float(FAR)
-    if i > 0 and open_cell(solid, i - 1, j, k):
+    if i > 0 and open_cell(closed, i - 1, j, k):
         v = wp.min(v, phi[i - 1, j, k])
-    if i < g.nx - 1 and open_cell(solid, i + 1, j, k):
+    if i < g.nx - 1 and open_cell(closed, i + 1, j, k):
         v = wp.min(v, phi[i + 1, j, k])
-    if k > 0 and open_cell(solid, i, j, k - 1):
+    if k > 0 and open_cell(closed, i, j, k - 1):
         v = wp.min(v, phi[i, j, k - 1])
-    if k < g.nz - 1 and open_cell(solid, i, j, k + 1):
+    if k < g.nz - 1 and open_cell(closed, i, j, k + 1):
         v = wp.min(v, phi[i, j, k + 1])
     if g.dim == 3:
-        if j > 0 and open_cell(solid, i, j - 1, k):
+        if j > 0 and open_cell(closed, i, j - 1, k):
             v = wp.min(v, phi[i, j - 1, k])
-        if j < g.ny - 1 and open_cell(solid, i, j + 1, k):
+        if j < g.ny - 1 and open_cell(closed, i, j + 1, k):
             v = wp.min(v, phi[i, j + 1, k])
     if v < FAR:
         phi[i, j, k] = v
@@ -296,11 +299,11 @@ def extend_into_solids(g: Grid, solid: wp.array3d(dtype=wp.int8), phi: wp.array3
 class LevelSet:
     """The level set and its scratch arrays."""
 
-    def __init__(self, grid: Grid, band_cells, device, tiles, solid):
+    def __init__(self, grid: Grid, band_cells, device, tiles, closed):
         shape = (grid.nx, grid.ny, grid.nz)
         self.grid = grid
         self.tiles = tiles
-        self.solid = solid  # 1 in the cells whose centre lies inside a solid
+        self.closed = closed  # 1 in the cells whose faces are all closed (inside a solid)
         self.device = device
         self.band_cells = band_cells
         self.phi = wp.zeros(shape, dtype=float, device=device)
@@ -325,19 +328,19 @@ class LevelSet:
         if merge is not None:
             merge(self.phi)
         self.redistance()
-        wp.launch(extend_into_solids, dim=shape, inputs=[g, self.solid, self.phi], device=self.device)
+        wp.launch(extend_into_solids, dim=shape, inputs=[g, self.closed, self.phi], device=self.device)
 
     def redistance(self):
         g = self.grid
         shape = self.phi.shape
         t = self.tiles
-        wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, self.solid, FAR, self._fixed, self._d0],
+        wp.launch(mark_interface, dim=shape, inputs=[g, self.phi, self.closed, FAR, self._fixed, self._d0],
                   device=self.device)  # fmt: skip
         self._d1.fill_(FAR)
         src, dst = self._d0, self._d1
         for _ in range(self.band_cells):
             wp.launch(redistance_sweep, dim=t.cells(),
-                      inputs=[g, t.tiling, t.list, t.count, self.phi, self.solid, self._fixed, src, dst, FAR],
+                      inputs=[g, t.tiling, t.list, t.count, self.phi, self.closed, self._fixed, src, dst, FAR],
                       device=self.device)  # fmt: skip
             src, dst = dst, src
         wp.launch(finish_redistance, dim=shape, inputs=[g, self.band_cells * g.dx, src, self.phi],

@@ -105,7 +105,7 @@ class FlipSolver:
         self.phase_seconds = {name: [] for name in PHASES}
 
         with wp.ScopedDevice(device):
-            self.nodes, self.weights, self.solid = upload_solids(case, g, device)
+            self.nodes, self.weights, self.solid, self.closed = upload_solids(case, g, device)
             seeded = deep = None
             if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
                 seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
@@ -125,7 +125,7 @@ class FlipSolver:
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
             self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
-            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.solid)
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.closed)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
             self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)

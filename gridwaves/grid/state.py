@@ -37,7 +37,7 @@ REBUILT = (
     "flip_particles.cell_end", "flip_particles._scratch_vec", "flip_particles._scratch_float",
     "flip_particles._scratch_int", "mg",
 )  # fmt: skip
-FIXED = ("nodes", "weights", "solid", "wave_table", "sponges")
+FIXED = ("nodes", "weights", "solid", "closed", "wave_table", "sponges")
 OUTPUT = ("_out", "_columns", "_column_xy", "_mean_pressure", "body_loads")
 
 

@@ -13,7 +13,7 @@ def test_face_weights_of_a_sloped_bed(cpu):
     # (the horizontal segment [x_i, x_i+1] at height z_k) is known exactly
     case = case_with("dam_break_2d.toml", "bed.profile=[[0.1, 0.0], [0.5, 0.2]]")
     g = make_grid(case.spec.domain.shape, case.spec.domain.cell_size, 2)
-    nodes, (wu, wv, ww), _ = upload_solids(case, g, cpu)
+    nodes, (wu, wv, ww), _, _ = upload_solids(case, g, cpu)
     ww = ww.numpy()[:, 0, :]
     wu = wu.numpy()[:, 0, :]
     h = g.dx
@@ -50,7 +50,7 @@ def test_a_block_at_decimal_coordinates_closes_all_its_faces(cpu):
     # exactly: a face on the block's surface is closed on every side, as on a binary grid
     case = case_with("swell_2d.toml", "wave=[]", "domain.cell_size=0.02", "block=[{min=[2.0, 0.06], max=[2.4, 0.16]}]")
     g = make_grid(case.spec.domain.shape, case.spec.domain.cell_size, 2)
-    _, (wu, _, ww), _ = upload_solids(case, g, cpu)
+    _, (wu, _, ww), _, _ = upload_solids(case, g, cpu)
     wu, ww = wu.numpy()[:, 0, :], ww.numpy()[:, 0, :]
     rows, columns = slice(3, 8), slice(100, 120)  # the block's cells
     assert np.all(wu[100, rows] == 0) and np.all(wu[120, rows] == 0)  # left and right faces

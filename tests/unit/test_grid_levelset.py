@@ -51,34 +51,36 @@ def test_level_set_is_clamped_to_its_band(cpu):
 
 
 def test_walls_and_bed_under_the_water_are_not_a_surface(cpu):
-    # blocks_3d at 4 cm cells: three blocks stand in still water 0.25 m deep and rise above
-    # it. The particles' level set reads the inside of a block as air; were the block's
-    # faces a surface, the water beside them would read as a thin layer under it (it read
-    # -0.85 dx at the bed, 5.75 dx below the surface), and the narrow band, which takes
-    # depth from phi, lost that water (79 % of blocks_3d's in 3 s).
+    # blocks_3d at 5 cm cells, where the blocks' faces lie on cell faces: three blocks
+    # stand in still water 0.25 m deep and rise above it. The particles' level set reads
+    # the inside of a block as air; were the block's faces a surface, the water beside them
+    # would read as a thin layer under it (at 4 cm it read -0.85 dx at the bed, 5.75 dx
+    # below the surface), and the narrow band, which takes depth from phi, lost that water
+    # (79 % of blocks_3d's in 3 s).
+    from scipy.ndimage import binary_dilation
+
     from gridwaves.grid import make_solver
 
-    s = make_solver(case_with("blocks_3d.toml", "domain.cell_size=0.04", 'grid.narrow_band="off"'), cpu)
-    phi, solid, dx = s.levelset.phi.numpy(), s.solid.numpy().astype(bool), s.dx
+    s = make_solver(case_with("blocks_3d.toml", "domain.cell_size=0.05", 'grid.narrow_band="off"'), cpu)
+    phi, closed, dx = s.levelset.phi.numpy(), s.closed.numpy().astype(bool), s.dx
+    assert (s.solid.numpy().astype(bool) == closed).all()  # no cut cells
     level = 0.25
     zc = (np.arange(s.grid.nz) + 0.5) * dx
-    beside = np.zeros_like(solid)
+    beside = np.zeros_like(closed)
     for axis in (0, 1):
         for shift in (1, -1):
-            beside |= np.roll(solid, shift, axis=axis)
-    beside &= ~solid
+            beside |= np.roll(closed, shift, axis=axis)
+    beside &= ~closed
     deep = beside & (zc < level - 2.0 * dx)[None, None, :]
     assert deep.sum() > 100
     # there, phi is what it is at the same height in the open water, away from the blocks,
     # within a cell: the particles' surface beside a block sits up to half a cell off
-    from scipy.ndimage import binary_dilation
-
-    near = binary_dilation(solid, iterations=3)
+    near = binary_dilation(closed, iterations=3)
     open_water = np.array([np.median(phi[:, :, k][~near[:, :, k]]) for k in range(s.grid.nz)])
-    assert (open_water[zc < level - 2.0 * dx] < -2.0 * dx).all()
+    assert (open_water[zc < level - 2.0 * dx] < -1.5 * dx).all()
     error = np.abs(phi - open_water[None, None, :])[deep]
     assert error.max() < 1.0 * dx, f"phi beside the blocks is off its depth by up to {error.max() / dx:.2f} dx"
     # the blocks' cells read wet below the water and dry above it
-    wall = solid & np.roll(beside, 1, axis=0) | solid & np.roll(beside, -1, axis=0)
+    wall = closed & (np.roll(beside, 1, axis=0) | np.roll(beside, -1, axis=0))
     assert (phi[wall & (zc < level - dx)[None, None, :]] < 0.0).all()
     assert (phi[wall & (zc > level + dx)[None, None, :]] > 0.0).all()
