@@ -24,9 +24,12 @@ the particles every step and redistanced.
    and lost it, 79 % of blocks_3d's water in 3 s). Each closed cell then takes the
    smallest phi of the open cells beside it, so a wall below the water reads wet and one
    above it dry (as Batty's variational free-surface solver has it, the walls are not
-   mistaken for a free surface). A cut cell, partly open, is an open cell: the particles
-   in its open part say whether it holds water (left out of the redistancing too, such
-   cells read as air, left water without pressure, and the coarse breakwater blew up).
+   mistaken for a free surface). A cut cell, partly open, is an open cell, made wet
+   (phi at most -dx/2) within half a cell of the water: its few particles in the open part
+   otherwise read it as air (left out of the redistancing, such cells left water without
+   pressure and the coarse breakwater blew up; read as air, blocks_3d at full size lost
+   0.6 % of its water with full particles and 1.3 % with the band, instead of 0.2 % and
+   0.6 %).
 """
 
 from __future__ import annotations
@@ -273,10 +276,15 @@ def finish_redistance(g: Grid, band: float, dist: wp.array3d(dtype=float), phi: 
 
 
 @wp.kernel
-def extend_into_solids(g: Grid, closed: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float)):
-    """A closed cell takes the smallest phi of the open cells beside it (none: it keeps its own)."""
+def extend_into_solids(g: Grid, closed: wp.array3d(dtype=wp.int8), solid: wp.array3d(dtype=wp.int8),
+                       phi: wp.array3d(dtype=float)):  # fmt: skip
+    """A closed cell takes the smallest phi of the open cells beside it (none: it keeps its
+    own); a cut cell (centre in a solid, some face open) within half a cell of the water is
+    wet (phi at most -dx/2): its few particles in the open part otherwise read it as air."""
     i, j, k = wp.tid()
     if open_cell(closed, i, j, k):
+        if solid[i, j, k] == wp.int8(1) and phi[i, j, k] < 0.5 * g.dx:
+            phi[i, j, k] = wp.min(phi[i, j, k], -0.5 * g.dx)
         return
     v = float(FAR)
     if i > 0 and open_cell(closed, i - 1, j, k):
@@ -299,11 +307,12 @@ def extend_into_solids(g: Grid, closed: wp.array3d(dtype=wp.int8), phi: wp.array
 class LevelSet:
     """The level set and its scratch arrays."""
 
-    def __init__(self, grid: Grid, band_cells, device, tiles, closed):
+    def __init__(self, grid: Grid, band_cells, device, tiles, closed, solid):
         shape = (grid.nx, grid.ny, grid.nz)
         self.grid = grid
         self.tiles = tiles
         self.closed = closed  # 1 in the cells whose faces are all closed (inside a solid)
+        self.solid = solid  # 1 in the cells whose centre lies inside a solid
         self.device = device
         self.band_cells = band_cells
         self.phi = wp.zeros(shape, dtype=float, device=device)
@@ -328,7 +337,7 @@ class LevelSet:
         if merge is not None:
             merge(self.phi)
         self.redistance()
-        wp.launch(extend_into_solids, dim=shape, inputs=[g, self.closed, self.phi], device=self.device)
+        wp.launch(extend_into_solids, dim=shape, inputs=[g, self.closed, self.solid, self.phi], device=self.device)
 
     def redistance(self):
         g = self.grid

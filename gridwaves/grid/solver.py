@@ -125,7 +125,7 @@ class FlipSolver:
             self._scratch = [zeros(s) for s in face_shapes]
             self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
             self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
-            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.closed)
+            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.closed, self.solid)
             self.active = zeros(self.shape, wp.int8)
             self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
             self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)
