@@ -74,6 +74,15 @@ def tile_index(t: Tiling, i: int, j: int, k: int):
 
 
 @wp.func
+def cell_of_tile(t: Tiling, a: int, b: int, c: int, n: int):
+    """(in the box, i, j, k) of the n-th of the TILE * ey * TILE cells of tile (a, b, c)."""
+    i = a * TILE + n // (t.ey * TILE)
+    j = b * t.ey + (n // TILE) % t.ey
+    k = c * TILE + n % TILE
+    return (i < t.nx and j < t.ny and k < t.nz), i, j, k
+
+
+@wp.func
 def tile_cell(t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32), tid: int):
     """(in the box, i, j, k) of thread ``tid`` of a launch over ``cells()``: the threads past
     the active tiles' cells, and those of a tile's cells beyond the box, get False."""
@@ -82,14 +91,7 @@ def tile_cell(t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.arr
     if n >= tile_count[0]:
         return False, 0, 0, 0
     tile = tile_list[n]
-    r = tid - n * per
-    c = tile % t.tz
-    b = (tile // t.tz) % t.ty
-    a = tile // (t.tz * t.ty)
-    i = a * TILE + r // (t.ey * TILE)
-    j = b * t.ey + (r // TILE) % t.ey
-    k = c * TILE + r % TILE
-    return (i < t.nx and j < t.ny and k < t.nz), i, j, k
+    return cell_of_tile(t, tile // (t.tz * t.ty), (tile // t.tz) % t.ty, tile % t.tz, tid - n * per)
 
 
 @wp.kernel
@@ -99,17 +101,13 @@ def flag_tiles(g: Grid, t: Tiling, phi: wp.array3d(dtype=float), near: float, fl
     a, b, c = wp.tid()
     hit = int(0)
     low = int(0)
-    for di in range(TILE):
-        i = a * TILE + di
-        for dj in range(t.ey):
-            j = b * t.ey + dj
-            for dk in range(TILE):
-                k = c * TILE + dk
-                if i < g.nx and j < g.ny and k < g.nz:
-                    if wp.abs(phi[i, j, k]) < near:
-                        hit = 1
-                    if phi[i, j, k] < near:
-                        low = 1
+    for n in range(TILE * t.ey * TILE):
+        ok, i, j, k = cell_of_tile(t, a, b, c, n)
+        if ok:
+            if wp.abs(phi[i, j, k]) < near:
+                hit = 1
+            if phi[i, j, k] < near:
+                low = 1
     flags[(a * t.ty + b) * t.tz + c] = hit
     wet[(a * t.ty + b) * t.tz + c] = low
 
@@ -120,16 +118,12 @@ def occupied_tiles(g: Grid, t: Tiling, cell_start: wp.array(dtype=wp.int32), cel
     """1 for a tile holding a particle (by the particles' cell ranges)."""
     a, b, c = wp.tid()
     hit = int(0)
-    for di in range(TILE):
-        i = a * TILE + di
-        for dj in range(t.ey):
-            j = b * t.ey + dj
-            for dk in range(TILE):
-                k = c * TILE + dk
-                if i < g.nx and j < g.ny and k < g.nz:
-                    key = cell_key(g, wp.vec3i(i, j, k))
-                    if cell_end[key] > cell_start[key]:
-                        hit = 1
+    for n in range(TILE * t.ey * TILE):
+        ok, i, j, k = cell_of_tile(t, a, b, c, n)
+        if ok:
+            key = cell_key(g, wp.vec3i(i, j, k))
+            if cell_end[key] > cell_start[key]:
+                hit = 1
     flags[(a * t.ty + b) * t.tz + c] = hit
 
 
