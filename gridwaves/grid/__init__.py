@@ -4,7 +4,7 @@
 # Device bytes per grid cell and per particle, counted from the arrays the solver
 # allocates (face and cell fields, pressure and multigrid levels, narrow-band fields;
 # particle state, sort keys and scratch).
-BYTES_PER_CELL = 230
+BYTES_PER_CELL = 232
 BYTES_PER_PARTICLE = 64
 BYTES_PER_APIC_PARTICLE = 100
 
