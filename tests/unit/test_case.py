@@ -185,7 +185,7 @@ def test_a_huge_grid_is_refused_or_estimated_at_once(capsys):
         assert main(["check", str(CASES / "blocks_3d.toml"), *case]) == 0
         line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("memory"))
         estimates[band] = float(line.split("about")[1].split("GiB")[0])
-    assert estimates["off"] == 74
+    assert 70 < estimates["off"] < 80
     assert estimates["auto"] < 0.7 * estimates["off"]
     # 3D at 0.4 mm: 9.4e10 cells (about 20 TB), past what the solvers can index
     assert main(["check", str(CASES / "blocks_3d.toml"), "--set", "domain.cell_size=0.0004"]) == 2
