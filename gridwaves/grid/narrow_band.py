@@ -8,7 +8,9 @@ force needs) are advected on the grid by semi-Lagrangian steps. Each step
 1. particles that sank below the band are removed, crowded band cells are thinned while
    the band holds more particles than its share, and band cells that the flow emptied
    get new particles, with the grid's velocity and displacement (z0 = z - dz);
-2. faces that gathered no particle take the advected grid velocity and dz;
+2. faces that gathered no particle take the advected grid velocity and dz; faces at
+   the band's floor, which particles reach from above only, take the grid's velocity
+   for the weight they miss;
 3. the level set is the union of the particles' one and the advected one, shrunk by
    a cell;
 4. after the projection, dz on the grid advects by D(dz)/Dt = w, taking the
@@ -89,22 +91,31 @@ def advect_centres(g: Grid, dt: float, u: wp.array3d(dtype=float), v: wp.array3d
 
 
 @wp.kernel
-def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), mass: wp.array3d(dtype=float),
-                                 advected: wp.array3d(dtype=float), displacement: wp.array3d(dtype=float),
-                                 vel: wp.array3d(dtype=float), rest: wp.array3d(dtype=float)):  # fmt: skip
-    """Where no particle reached a face in the water, take the grid's advected velocity and displacement."""
+def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), deep: float, full: float,
+                                 mass: wp.array3d(dtype=float), advected: wp.array3d(dtype=float),
+                                 displacement: wp.array3d(dtype=float), vel: wp.array3d(dtype=float),
+                                 rest: wp.array3d(dtype=float)):  # fmt: skip
+    """Where no particle reached a face in the water, take the grid's advected velocity and
+    rest height. Where particles reached it with less than ``full`` weight (a face's weight
+    among ``particles_per_cell`` particles a cell) in the band's lower half, the grid's
+    velocity makes up the missing weight: at the band's floor the particles all lie above
+    the face, and their mean alone is the faster flow higher up, which lifted a swell's
+    crest by 3 to 5 % (docs/grid_solver.md). Their mean rest height is kept: blending it
+    too changed no crest and let the churned water after a breaker gain more volume."""
     i, j, k = wp.tid()
-    if mass[i, j, k] > 0.0:
-        return
     o = axis_offset(c)
     p = wp.vec3((float(i) + o[0]) * g.dx, (float(j) + o[1]) * g.dx, (float(k) + o[2]) * g.dx)
     if g.dim == 2:
         p = wp.vec3(p[0], 0.5 * g.dx, p[2])
-    if sample(phi, g, 3, p) >= 0.0:
-        return  # air: left to the extrapolation, as in full-particle mode
-    vel[i, j, k] = advected[i, j, k]
-    rest[i, j, k] = p[2] - sample(displacement, g, 3, p)
-    mass[i, j, k] = 1.0e-6  # marks the face as carrying water for the body forces
+    m = mass[i, j, k]
+    depth = sample(phi, g, 3, p)
+    if depth >= 0.0 or m >= full or (m > 0.0 and depth >= -0.5 * deep):
+        return  # air (left to the extrapolation, as in full-particle mode), or the particles' own
+    f = m / full
+    vel[i, j, k] = f * vel[i, j, k] + (1.0 - f) * advected[i, j, k]
+    if m == 0.0:
+        rest[i, j, k] = p[2] - sample(displacement, g, 3, p)
+        mass[i, j, k] = 1.0e-6  # marks the face as carrying water for the body forces
 
 
 @wp.kernel

@@ -210,8 +210,8 @@ class FlipSolver:
         if self.band is not None:
             for c in self._components():
                 self._launch(fill_faces_without_particles, self.vel[c].shape,
-                             [g, c, self.band.phi, self.mass[c], self.band.faces[c], self.band.displacement,
-                              self.vel[c], self.rest[c]])  # fmt: skip
+                             [g, c, self.band.phi, self.band.deep, self.per_cell, self.mass[c], self.band.faces[c],
+                              self.band.displacement, self.vel[c], self.rest[c]])  # fmt: skip
 
     def _advance_deep_water(self):
         """Narrow band, at the start of a step: the grid carries the deep water by the last step's flow."""

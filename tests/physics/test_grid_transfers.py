@@ -84,3 +84,23 @@ def test_narrow_band_carries_a_solitary_wave_like_full_particles(cpu, tmp_path):
     # whole surface over the run, within a twentieth of the wave height
     rms = np.sqrt(np.nanmean((full.eta.values - band.eta.values) ** 2))
     assert rms < 0.05 * H, rms
+
+
+def test_narrow_band_carries_a_forced_swell_like_full_particles(cpu, tmp_path):
+    # The paper's swell (figure 5) at 2 cm cells, 10 per depth, a band of 4: the force acts
+    # the whole way, so the deep water's flow feeds the crest. Between 1 and 2.5 s the
+    # crest runs freely towards the wall. A band whose floor faces took the mean of the
+    # particles above them alone carried the faster flow of the band down to its floor
+    # and raised the crest by 6 % (eta 1.6 mm RMS from full FLIP; full FLIP seeded anew:
+    # 0.8 % and 0.4 mm).
+    runs = {}
+    for mode in ("off", "on"):
+        case = case_with("swell_2d.toml", "domain.cell_size=0.02", "time.duration=2.5", f'grid.narrow_band="{mode}"')
+        runs[mode] = run_to_file(case, "grid", tmp_path / f"{mode}.nc", cpu)[0]
+    t, _, crest_full = highest_crest(runs["off"])
+    _, _, crest_band = highest_crest(runs["on"])
+    free = (t >= 1.0) & (t <= 2.5)
+    assert abs(crest_band[free].mean() / crest_full[free].mean() - 1.0) < 0.025, (crest_band[free], crest_full[free])
+    diff = runs["on"].eta.values - runs["off"].eta.values
+    rms = np.sqrt(np.nanmean(diff.reshape(len(diff), -1) ** 2, axis=1))
+    assert rms.mean() < 1.0e-3, rms
