@@ -103,13 +103,15 @@ def fill_faces_without_particles(g: Grid, c: int, phi: wp.array3d(dtype=float), 
     crest by 3 to 5 % (docs/grid_solver.md). Their mean rest height is kept: blending it
     too changed no crest and let the churned water after a breaker gain more volume."""
     i, j, k = wp.tid()
+    m = mass[i, j, k]
+    if m >= full:
+        return  # the particles' own (most faces in the water: no level-set read)
     o = axis_offset(c)
     p = wp.vec3((float(i) + o[0]) * g.dx, (float(j) + o[1]) * g.dx, (float(k) + o[2]) * g.dx)
     if g.dim == 2:
         p = wp.vec3(p[0], 0.5 * g.dx, p[2])
-    m = mass[i, j, k]
     depth = sample(phi, g, 3, p)
-    if depth >= 0.0 or m >= full or (m > 0.0 and depth >= -0.5 * deep):
+    if depth >= 0.0 or (m > 0.0 and depth >= -0.5 * deep):
         return  # air (left to the extrapolation, as in full-particle mode), or the particles' own
     f = m / full
     vel[i, j, k] = f * vel[i, j, k] + (1.0 - f) * advected[i, j, k]
