@@ -54,7 +54,11 @@ def test_the_swell_crest_never_overturns(backend, cpu, tmp_path):
 
 @pytest.mark.parametrize("backend", BOTH)
 def test_the_plunging_breaker_overturns_just_past_its_breaking_point(backend, cpu, tmp_path):
-    ds, case = run_scene("plunging_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    # 2 of the case's 3 s: the first 2 s of a 3 s run are the same steps, so the onset
+    # (1.3 s at 2.59 m on the grid, 1.4 s at 2.65 m on SPH) is the same, and its lip has
+    # run past the window's far end (x = 3.4 m at 2 s; 17 and 10 column-frames by then).
+    # An onset after 2 s now fails. SPH at 1 cm spacing: 150 s of CPU instead of 234 s.
+    ds, case = run_scene("plunging_2d.toml", backend, cpu, tmp_path, CPU_2D, "time.duration=2.0")
     (wave,) = load_waves(case)
     onset = breaking_onset(ds)
     assert onset is not None, "the surface never overturned"
