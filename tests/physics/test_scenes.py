@@ -1,11 +1,12 @@
 """The paper's scenes at CPU size: what each should show, measured on its output file.
 
 Every test takes a backend name. The 2D scenes run at 2 cm (10 cells per depth; SPH at
-its default spacing, half a cell, the coarsest at which its plunger still overturns),
-the 3D ones at 5 to 8 cm on a shortened tank where the scene allows it; docs/scenes.md
-lists what shows at which size. SPH runs the plunger, the opposite waves (about 100 s
-each on one CPU core), the overtaking (at 5 cm, about 45 s) and the blocks here; its
-swell passes too (130 s) but stays out of CI's time.
+its default spacing, half a cell, the coarsest at which its plunger still overturns;
+the opposite waves, which do not break, at 1.5 cm spacing), the 3D ones at 5 to 8 cm on
+a shortened tank where the scene allows it; docs/scenes.md lists what shows at which
+size. SPH runs the plunger (2 s, about 140 s on one CPU core), the opposite waves
+(about 50 s), the overtaking (at 5 cm, about 45 s) and the blocks here; its swell
+passes too (130 s) but stays out of CI's time.
 """
 
 import math
@@ -93,7 +94,12 @@ def follow(ds, start_time, start_x, speed, end_time, half=0.25, floor=0.01):
 
 @pytest.mark.parametrize("backend", BOTH)
 def test_opposite_waves_cross_and_move_apart_at_their_own_speeds(backend, cpu, tmp_path):
-    ds, case = run_scene("opposite_2d.toml", backend, cpu, tmp_path, CPU_2D)
+    # SPH at 1.5 cm spacing (5.2k particles; 50 s of CPU against 240 s at 1 cm): no crest
+    # breaks here, and at this spacing it reads as the grid does: +1.32 and -1.36 m/s
+    # before, meeting at t = 1.9 s, x = 2.97 m, peak 0.117 m (0.063 before); after, within
+    # 2 % and 18 % of those speeds, 1.4 m and then 2.5 m apart
+    spacing = {"grid": [], "sph": ["sph.spacing=0.015"]}[backend]
+    ds, case = run_scene("opposite_2d.toml", backend, cpu, tmp_path, CPU_2D, *spacing)
     left, right = (ds.gridwaves.crest_path(i).values for i in (0, 1))
     t = seconds(ds)
     approach = (t > 0.5) & (t < 1.3)
