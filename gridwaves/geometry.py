@@ -9,6 +9,7 @@ Signed distances are negative inside a solid. The domain walls are not part of
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -117,6 +118,19 @@ def initial_water(case, x, y, z, solids=True):
     for box in spec.column:
         water |= box_distance(box, coords) < 0.0
     return water & (solid_distance(case, x, y, z) > 0.0) if solids else water
+
+
+def initial_water_top(case):
+    """Height (m) of the highest water at t = 0: the still water with its solitary humps, or
+    the top of the highest column of water (at most the box's height)."""
+    spec = case.spec
+    top = 0.0
+    if spec.water.level > 0:
+        x = np.linspace(0.0, spec.domain.length, max(2, int(math.ceil(spec.domain.length / spec.domain.cell_size)) + 1))
+        top = spec.water.level + max(0.0, float(solitary_profile(case, x)[0].max()))
+    for box in spec.column:
+        top = max(top, float(box.max[-1]))
+    return min(top, spec.domain.height)
 
 
 def initial_velocity(case, x, y, z):

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pydantic
 
+from .box_fields import BoxFields, extend
 from .errors import OutputError, SimulationUnstable, UserError
 from .schedules import Frames, Seconds, as_schedule, tolerance
 
@@ -189,6 +190,7 @@ class Simulation:
         self._wall_spent = 0.0  # wall-clock seconds spent in earlier run() calls
         self._run_start = None
         self._cache = {}
+        self._box_fields = BoxFields()  # the fields of the box's height, from a solver that stores less
         self._good = None  # the state at the last frame, for retries
         self._dt_scale = 1.0
         self._in_a_row = 0
@@ -243,15 +245,30 @@ class Simulation:
         """
         raw = self._cached("indicator", self.solver.indicator)
         if on_device:
-            return raw
-        return self._cached("indicator_host", lambda: raw.numpy() if hasattr(raw, "numpy") else np.asarray(raw))
+            return self._on_box("indicator", raw)
+        return self._cached("indicator_host", lambda: self._host_box(raw))
+
+    def _box_height(self):
+        return self.case.spec.domain.shape[2]
+
+    def _on_box(self, name, field, faces_z=0):
+        """A solver's device field over the box's height (``gridwaves.box_fields``)."""
+        if not hasattr(field, "numpy"):
+            return field
+        return self._box_fields.extend(name, field, self._box_height() + faces_z)
+
+    def _host_box(self, field, faces_z=0):
+        values = field.numpy() if hasattr(field, "numpy") else np.asarray(field)
+        return extend(values, self._box_height() + faces_z)
 
     def surface_fields(self, on_device=False):
         """(eta, h, crossings), (nx, ny) arrays: see ``gridwaves.surface`` (Warp arrays on the
         device with ``on_device``, reused by the next such call)."""
+        # the surface's columns read the solver's stored part as it is: above it is air
+        raw = self._cached("indicator", self.solver.indicator)
         if on_device:
-            return self.surface.fields(self.indicator(on_device=True), on_device=True)
-        return self._cached("surface", lambda: self.surface.fields(self.indicator(on_device=True)))
+            return self.surface.fields(raw, on_device=True)
+        return self._cached("surface", lambda: self.surface.fields(raw))
 
     def eta(self):
         """Free-surface elevation above still water (nx, ny), m, NaN where dry."""
@@ -262,8 +279,8 @@ class Simulation:
         (with ``on_device``, as the solver holds them on its device: see ``Solver.velocity``)."""
         if on_device:
             with self._scope(self.device):
-                return self.solver.velocity(on_device=True)
-        return self._cached("velocity", self.solver.velocity)
+                return tuple(self._on_box(f"velocity{c}", a) for c, a in enumerate(self.solver.velocity(on_device=True)))
+        return self._cached("velocity", lambda: tuple(self._host_box(a) for a in self.solver.velocity()))
 
     def obstacle_loads(self):
         """(bodies, 2, 3): the force (N) and moment (N m) of the water on each block and mesh
@@ -278,7 +295,10 @@ class Simulation:
 
         def read():
             own = getattr(self.solver, "face_velocity", None)
-            faces = own() if own is not None else [faces_from_centres(c, a) for a, c in enumerate(self.velocity())]
+            if own is not None:
+                faces = [self._host_box(f, faces_z=int(a == 2)) for a, f in enumerate(own())]
+            else:
+                faces = [faces_from_centres(c, a) for a, c in enumerate(self.velocity())]
             water = np.isfinite(self.velocity()[0])  # water cells: where the centre velocity is defined
             return tuple(mask_dry_faces(f, water, a) for a, f in enumerate(faces))
 
@@ -294,8 +314,8 @@ class Simulation:
         ``velocity``)."""
         if on_device:
             with self._scope(self.device):
-                return self.solver.pressure(on_device=True)
-        return self._cached("pressure", self.solver.pressure)
+                return self._on_box("pressure", self.solver.pressure(on_device=True))
+        return self._cached("pressure", lambda: self._host_box(self.solver.pressure()))
 
     def diagnostics(self):
         """water_volume, kinetic_energy, max_speed, particle_count, density_error (a dict)."""

@@ -47,8 +47,12 @@ class Solver(Protocol):
     def health(self) -> Problem | None:
         """NaN/Inf, speed past the bound, particles lost; None when the state is good."""
 
+    # The fields below cover the box, or its lowest nz' <= nz cells where the solver stores only
+    # those (all air above them: the grid solver, gridwaves/grid/extent.py); the simulation
+    # extends them to the box's height for the files and meshes (gridwaves.box_fields).
+
     def indicator(self):
-        """(nx, ny, nz) free-surface indicator at cell centres, < 0 in water (NumPy, or a
+        """(nx, ny, nz') free-surface indicator at cell centres, < 0 in water (NumPy, or a
         Warp array on the solver's ``device``)."""
 
     # on_device: the methods below that take it return Warp arrays on the solver's ``device``
@@ -57,17 +61,17 @@ class Solver(Protocol):
     # method's next call. A solver without a device may return NumPy (it is uploaded)
 
     def indicator_columns(self, xy, on_device=False):
-        """(n, nz) the indicator along the vertical lines through points xy (n, 2)."""
+        """(n, nz') the indicator along the vertical lines through points xy (n, 2)."""
 
     def velocity(self, on_device=False):
-        """(u, v, w), (nx, ny, nz) arrays at cell centres, m/s, NaN in air and solids."""
+        """(u, v, w), (nx, ny, nz') arrays at cell centres, m/s, NaN in air and solids."""
 
     # optional: a solver that holds velocities on the cell faces (the grid backend) offers
-    # face_velocity() -> (u, v, w) on the faces normal to x, y, z, (nx + 1, ny, nz), (nx, ny + 1, nz),
-    # (nx, ny, nz + 1); for one without, the simulation interpolates velocity() to the faces
+    # face_velocity() -> (u, v, w) on the faces normal to x, y, z, (nx + 1, ny, nz'), (nx, ny + 1, nz'),
+    # (nx, ny, nz' + 1); for one without, the simulation interpolates velocity() to the faces
 
     def pressure(self, on_device=False):
-        """(nx, ny, nz), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
+        """(nx, ny, nz'), Pa: the mean over the steps since ``start_frame()``, weighted by their lengths."""
 
     def obstacle_loads(self, on_device=False):
         """(bodies, 2, 3): the force (N) and moment (N m, about each body's centre) of the water on

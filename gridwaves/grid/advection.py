@@ -7,8 +7,8 @@ solid are pushed out along the solid distance gradient and all are kept in the b
 The same pass counts particles with a non-finite state, a speed past the case's
 bound, or a step that carried them more than two cells outside the box (a blow-up,
 since the CFL limit allows less than one), remembers one offender for the error
-message, and takes the largest particle speed (for the next step's dt) as a block
-maximum, one atomic per block.
+message, and takes the largest particle speed (for the next step's dt) and the highest
+particle (for the stored height, extent.py) as block maxima, one atomic each per block.
 """
 
 from __future__ import annotations
@@ -56,10 +56,12 @@ def advance_particles(
     offender: wp.array(dtype=wp.int32),
     speed: wp.array(dtype=float),
 ):
-    """One block per chunk of particles (``reduce.chunks``); speed[0] = max(speed[0], the largest |v|)."""
+    """One block per chunk of particles (``reduce.chunks``); speed[0] = max(speed[0], the largest
+    |v|), speed[1] = max(speed[1], the highest particle's z)."""
     blk, lane = wp.tid()
     stop = wp.min(blk * chunk + chunk, count)
     top = float(0.0)
+    highest = float(0.0)
     p = blk * chunk + lane
     while p < stop:
         xp = x[p]
@@ -80,8 +82,12 @@ def advance_particles(
                     or new[2] > hi[2] + slack or new[1] < lo[1] - slack or new[1] > hi[1] + slack):  # fmt: skip
                 wp.atomic_add(flags, LEFT_DOMAIN, 1)
                 wp.atomic_max(offender, LEFT_DOMAIN, p)
-            x[p] = push_out_of_solids(g, nodes, new, lo, hi)
+            moved = push_out_of_solids(g, nodes, new, lo, hi)
+            x[p] = moved
+            highest = wp.max(highest, moved[2])
         p += wp.block_dim()
     m = wp.tile_max(wp.tile(top))
+    h = wp.tile_max(wp.tile(highest))
     if lane == 0:
         wp.atomic_max(speed, 0, m[0])
+        wp.atomic_max(speed, 1, h[0])

@@ -262,14 +262,15 @@ def missing_per_cell(g: Grid, phi: wp.array3d(dtype=float), deep: float, nodes: 
 
 
 @wp.kernel
-def spawn_particles(g: Grid, seed: int, start: int, missing: wp.array(dtype=wp.int32),
+def spawn_particles(g: Grid, box_nz: int, seed: int, start: int, missing: wp.array(dtype=wp.int32),
                     offset: wp.array(dtype=wp.int32), u: wp.array3d(dtype=float), v: wp.array3d(dtype=float),
                     w: wp.array3d(dtype=float), displacement: wp.array3d(dtype=float), x: wp.array(dtype=wp.vec3),
                     vel: wp.array(dtype=wp.vec3), z0: wp.array(dtype=float)):  # fmt: skip
     i, j, k = wp.tid()
     key = cell_key(g, wp.vec3i(i, j, k))
     n = missing[key]
-    state = wp.rand_init(seed, key)
+    # drawn by the cell's index in the box, not in the part of it stored (extent.py)
+    state = wp.rand_init(seed, (i * g.ny + j) * box_nz + k)
     for m in range(n):
         p = wp.vec3((float(i) + wp.randf(state)) * g.dx, (float(j) + wp.randf(state)) * g.dx,
                     (float(k) + wp.randf(state)) * g.dx)  # fmt: skip
@@ -312,10 +313,11 @@ def narrow_band_choice(case):
 class NarrowBand:
     """The grid-side state of narrow-band mode and its resampling of the particles."""
 
-    def __init__(self, grid: Grid, band_cells, per_cell, seed, device, tiles):
+    def __init__(self, grid: Grid, band_cells, per_cell, seed, device, tiles, box_nz):
         shape = (grid.nx, grid.ny, grid.nz)
         n = grid.nx * grid.ny * grid.nz
         self.grid = grid
+        self.box_nz = box_nz  # the box's height in cells, which the refill's draws follow
         self.device = device
         self.tiles = tiles  # the volume sums run over the wet tiles
         self.deep = band_cells * grid.dx
@@ -455,7 +457,7 @@ class NarrowBand:
         if new:
             particles.reserve(particles.count + new)
             self._launch(spawn_particles, shape,
-                         [g, self.seed + step_index, particles.count, self.missing, self.offset, vel[0], vel[1], vel[2],
+                         [g, self.box_nz, self.seed + step_index, particles.count, self.missing, self.offset, vel[0], vel[1], vel[2],
                           self.displacement, particles.x, particles.v, particles.z0])  # fmt: skip
             if particles.apic:  # new particles start without an affine part
                 for arr in particles.c:

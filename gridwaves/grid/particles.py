@@ -106,9 +106,12 @@ def seed_particles(case, grid: Grid, per_cell, cells=None):
         offsets = np.stack([oi.ravel(), oj.ravel(), ok.ravel()], axis=1)
     jitter = 0.25 / per_axis
     out_x, out_v, out_z0 = [], [], []
-    jk = np.stack(np.meshgrid(np.arange(grid.ny), np.arange(grid.nz), indexing="ij"), axis=-1).reshape(-1, 2)
+    # the jitter is drawn over the box's cells, however much of its height the grid stores
+    # (extent.py), so that the particles do not depend on it
+    nz = case.spec.domain.shape[2]
+    jk = np.stack(np.meshgrid(np.arange(grid.ny), np.arange(nz), indexing="ij"), axis=-1).reshape(-1, 2)
     for i in range(grid.nx):  # one slab of cells at a time
-        slab = jk if cells is None else jk[cells[i].reshape(-1)]
+        slab = jk if cells is None else jk[np.pad(cells[i], ((0, 0), (0, nz - grid.nz))).reshape(-1)]
         if len(slab) == 0:
             continue
         lattice = (np.column_stack([np.full(len(slab), i), slab])[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
@@ -222,6 +225,13 @@ class ParticleSet:
         self._scratch_vec = wp.zeros(cap, dtype=wp.vec3, device=device)
         self._scratch_float = wp.zeros(cap, dtype=float, device=device)
         self._scratch_int = wp.zeros(cap, dtype=wp.int32, device=device)
+
+    def regrid(self, grid: Grid):
+        """Sort into the cells of ``grid`` from the next sort on (a taller stored part)."""
+        self.grid = grid
+        ncell = grid.nx * grid.ny * grid.nz
+        self.cell_start = wp.zeros(ncell, dtype=wp.int32, device=self.device)
+        self.cell_end = wp.zeros(ncell, dtype=wp.int32, device=self.device)
 
     def reserve(self, n):
         """Grow the arrays (by half again) so that at least n particles fit."""

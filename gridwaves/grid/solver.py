@@ -35,6 +35,7 @@ from . import state as carried_state
 from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advance_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
 from .density import NO_FLOOR, DensityCorrection, displace_particles
+from .extent import GROWTH_EVERY, grown_top, initial_top
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
@@ -68,19 +69,19 @@ class FlipSolver:
     Args:
         case: the validated Case.
         device: a Warp device.
+        top: cells of the box's height to store at the start (default: the water's reach,
+            ``extent.initial_top``); the solver stores more as the water rises.
     """
 
     backend = "grid"
 
-    def __init__(self, case, device):
+    def __init__(self, case, device, top=None):
         spec = case.spec
         dom = spec.domain
         self.case = case
         self.device = device
         self.dim = dom.dimensions
-        self.grid = g = make_grid(dom.shape, dom.cell_size, dom.dimensions)
-        self.shape = (g.nx, g.ny, g.nz)
-        self.dx = g.dx
+        self.dx = dom.cell_size
         self.rho = spec.water.density
         self.gravity = dom.gravity
         self.cfl = spec.time.cfl
@@ -103,61 +104,43 @@ class FlipSolver:
         self._pressure_elapsed = 0.0  # s of steps in pressure_sum
         self.timing = False
         self.phase_seconds = {name: [] for name in PHASES}
+        ppc = case.particles_per_cell
+        self.particle_volume = dom.cell_size**self.dim / ppc
+        self.radius = PARTICLE_RADIUS[self.dim] * dom.cell_size * (2**self.dim / ppc) ** (1.0 / self.dim)
+        self.per_cell = float(ppc)
+
+        # the box, whose walls and top keep the particles, and the part of its height stored (extent.py)
+        self.box_shape = dom.shape
+        margin = 0.01 * dom.cell_size
+        L = (dom.shape[0] * dom.cell_size, dom.shape[1] * dom.cell_size, dom.shape[2] * dom.cell_size)
+        self.box_lo = wp.vec3(margin, 0.5 * dom.cell_size if self.dim == 2 else margin, margin)
+        self.box_hi = wp.vec3(L[0] - margin, 0.5 * dom.cell_size if self.dim == 2 else L[1] - margin, L[2] - margin)
+        self.waves = load_waves(case)
+        self.peak_wave_acceleration = peak_wave_acceleration(self.waves)
+        self.gravity_vector = gravity_vector(case)
+        self.last_iterations = 0
+        self.last_residual = 0.0
+        self._waves_generation = 0
+        self.flip_particles = None
 
         with wp.ScopedDevice(device):
-            self.nodes, self.weights, self.solid, self.closed = upload_solids(case, g, device)
+            self.wave_table = upload_waves(self.waves, device)
+            self.sponges = sponge_table(case, device)
+            self.flags = wp.zeros(3, dtype=wp.int32, device=device)
+            self.offender = wp.zeros(3, dtype=wp.int32, device=device)
+            self.speed = wp.zeros(2, dtype=float, device=device)  # the largest particle speed and height
+            self.clock = wp.zeros(2, dtype=float, device=device)  # the body force's clock, [dt, time], for the recorded phases
+            self._allocate(initial_top(case) if top is None else min(int(top), dom.shape[2]))
+            g = self.grid
             seeded = deep = None
             if self.narrow_band:  # particles only in the band: the grid carries the deep water from the start
                 seeded, deep = band_seed_cells(initial_cells(case, g, self.nodes.numpy()), gs.band_cells)
             x, v, z0 = seed_particles(case, g, case.particles_per_cell, seeded)
             self.flip_particles = ParticleSet(x, v, z0, g, device, apic=self.apic)
-            ppc = case.particles_per_cell
-            self.particle_volume = g.dx**self.dim / ppc
-            self.radius = PARTICLE_RADIUS[self.dim] * g.dx * (2**self.dim / ppc) ** (1.0 / self.dim)
-            face_shapes = [(g.nx + 1, g.ny, g.nz), (g.nx, g.ny + 1, g.nz), (g.nx, g.ny, g.nz + 1)]
-            zeros = lambda s, t=float: wp.zeros(s, dtype=t, device=device)  # noqa: E731
-            self.vel = [zeros(s) for s in face_shapes]
-            self.vel_old = [zeros(s) for s in face_shapes]
-            self.mass = [zeros(s) for s in face_shapes]
-            self.rest = [zeros(s) for s in face_shapes]
-            self.valid = [zeros(s, wp.int8) for s in face_shapes]
-            self._faces = [faces(*a) for a in zip(self.vel, self.mass, self.rest, self.vel_old, self.valid)]
-            self._scratch = [zeros(s) for s in face_shapes]
-            self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
-            self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
-            self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.closed, self.solid)
-            self.active = zeros(self.shape, wp.int8)
-            self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
-            self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)
-            self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
-            self.per_cell = float(ppc)
-            self.mg = MultigridPCG(g, device) if solver == "mgpcg" else None
-            self.waves = load_waves(case)
-            self.wave_table = upload_waves(self.waves, device)
-            self.sponges = sponge_table(case, device)
-            self.gravity_vector = gravity_vector(case)
-            self.flags = zeros(3, wp.int32)
-            self.offender = zeros(3, wp.int32)
-            self.speed = zeros(1)
-            margin = 0.01 * g.dx
-            L = (g.nx * g.dx, g.ny * g.dx, g.nz * g.dx)
-            self.box_lo = wp.vec3(margin, 0.5 * g.dx if self.dim == 2 else margin, margin)
-            self.box_hi = wp.vec3(L[0] - margin, 0.5 * g.dx if self.dim == 2 else L[1] - margin, L[2] - margin)
-            self.peak_wave_acceleration = peak_wave_acceleration(self.waves)
-            self.last_iterations = 0
-            self.last_residual = 0.0
-            self.clock = zeros(2)  # the body force's clock, [dt, time], for the recorded phases
-            self._graphs = {}
-            self._waves_generation = 0
-            self._out = None
-            self._mean_pressure = None
-            self.body_loads = None
-            self._columns = None
+            self.speed.assign(np.array([0.0, x[:, 2].max() if len(x) else 0.0], dtype=np.float32))
             # the state at t = 0: faces and level set from the seeded particles (and in
             # narrow-band mode the deep water, from the case)
-            self.band = None
-            if self.narrow_band:
-                self.band = NarrowBand(g, gs.band_cells, ppc, spec.seed, device, self.tiles)
+            if self.band is not None:
                 self.band.start(case, deep)
             self.flip_particles.sort_by_cell()
             self._particles_to_faces()
@@ -172,6 +155,58 @@ class FlipSolver:
                 self.band.keep_volume(self.levelset.phi, self.nodes, self.rhs)
                 self.band.keep_share(self.flip_particles, self.levelset.phi, self.nodes)
             self._measure_speed()
+
+    def _allocate(self, top):
+        """The grid arrays for the box's lowest ``top`` cells (extent.py), the solids in them
+        and the recorded graphs' slate cleared; what the arrays hold is the caller's to set."""
+        case, device = self.case, self.device
+        dom, gs = case.spec.domain, case.spec.grid
+        ppc = case.particles_per_cell
+        nx, ny, _ = dom.shape
+        self.top = int(top)
+        self.grid = g = make_grid((nx, ny, self.top), dom.cell_size, dom.dimensions)
+        self.shape = (g.nx, g.ny, g.nz)
+        self.nodes, self.weights, self.solid, self.closed = upload_solids(case, g, device)
+        face_shapes = [(g.nx + 1, g.ny, g.nz), (g.nx, g.ny + 1, g.nz), (g.nx, g.ny, g.nz + 1)]
+        zeros = lambda s, t=float: wp.zeros(s, dtype=t, device=device)  # noqa: E731
+        self.vel = [zeros(s) for s in face_shapes]
+        self.vel_old = [zeros(s) for s in face_shapes]
+        self.mass = [zeros(s) for s in face_shapes]
+        self.rest = [zeros(s) for s in face_shapes]
+        self.valid = [zeros(s, wp.int8) for s in face_shapes]
+        self._faces = [faces(*a) for a in zip(self.vel, self.mass, self.rest, self.vel_old, self.valid)]
+        self._scratch = [zeros(s) for s in face_shapes]
+        self._valid_scratch = [zeros(s, wp.int8) for s in face_shapes]
+        self.tiles = ActiveTiles(g, device)  # the cells near the surface, flagged at each step's start
+        self.levelset = LevelSet(g, gs.band_cells + 2, device, self.tiles, self.closed, self.solid)
+        self.active = zeros(self.shape, wp.int8)
+        self.diag, self.cx, self.cy, self.cz, self.rhs, self.q = (zeros(self.shape) for _ in range(6))
+        self.density_correction = DensityCorrection(g, ppc, device, self.tiles, band=self.narrow_band)
+        self.pressure_sum = zeros(self.shape)  # integral of p over the frame's steps (Pa s)
+        self.mg = MultigridPCG(g, device) if self.pressure_solver == "mgpcg" else None
+        if self.narrow_band:
+            old = getattr(self, "band", None)  # set after the tiles it reads: the state groups name them there
+            share = old.share if old is not None else None
+            self.band = NarrowBand(g, gs.band_cells, ppc, case.spec.seed, device, self.tiles, dom.shape[2])
+            if share is not None:
+                self.band.share = share
+        else:
+            self.band = None
+        if self.flip_particles is not None:
+            self.flip_particles.regrid(g)
+        self._graphs = {}
+        self._out = None
+        self._mean_pressure = None
+        self.body_loads = None
+        self._columns = None
+
+    def grow(self, top):
+        """Store the box up to ``top`` cells: the carried state put back into taller arrays,
+        the new cells taking the air of the old top ones (extent.py)."""
+        state = carried_state.save(self)
+        with wp.ScopedDevice(self.device):
+            self._allocate(top)
+            carried_state.load(self, carried_state.extended(state, top))
 
     # ---- phases --------------------------------------------------------------------
 
@@ -330,9 +365,10 @@ class FlipSolver:
                                                     pt.x])  # fmt: skip
 
     def _measure_speed(self):
-        self.speed.zero_()
+        fastest = self.speed[0:1]
+        fastest.zero_()
         if self.flip_particles.count:
-            reduce.max_norm(self.flip_particles.v[: self.flip_particles.count], self.speed)
+            reduce.max_norm(self.flip_particles.v[: self.flip_particles.count], fastest)
 
     # ---- the interface used by gridwaves.simulation -------------------------------------
 
@@ -398,6 +434,10 @@ class FlipSolver:
     def step(self, dt):
         """Advance by dt (s)."""
         self._step_seconds = {}  # a phase may run in several pieces; each step sums them
+        if self.step_index % GROWTH_EVERY == 0 and self.top < self.box_shape[2]:
+            top = grown_top(self.case, float(self.speed.numpy()[1]), self.top)
+            if top != self.top:
+                self.grow(top)
         with wp.ScopedDevice(self.device):
             if self.band is not None:
                 with self._phase("narrow_band"):
@@ -432,7 +472,11 @@ class FlipSolver:
         return carried_state.save(self)
 
     def restore(self, state):
-        """Put back a ``state()``."""
+        """Put back a ``state()`` (in arrays of its height, ``extent.py``)."""
+        top = carried_state.stored_top(state)
+        if top != self.top:
+            with wp.ScopedDevice(self.device):
+                self._allocate(top)
         carried_state.load(self, state)
 
     def set_waves(self, waves):

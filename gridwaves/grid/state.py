@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..box_fields import extend
+
 CARRIED = {  # state() key: path
     "vel0": "vel.0", "vel1": "vel.1", "vel2": "vel.2", "phi": "levelset.phi", "q": "q",
     "q_density": "density_correction.q", "speed": "speed", "pressure_sum": "pressure_sum",
@@ -39,6 +41,22 @@ REBUILT = (
 )  # fmt: skip
 FIXED = ("nodes", "weights", "solid", "closed", "wave_table", "sponges")
 OUTPUT = ("_out", "_columns", "_column_xy", "_mean_pressure", "body_loads")
+
+
+def stored_top(state):
+    """The cells of the box's height a saved state covers (extent.py)."""
+    return int(state["phi"].shape[2])
+
+
+def extended(state, top):
+    """``state`` with its grid arrays extended upwards to ``top`` cells, each new cell or face
+    a copy of the array's top one (the air there)."""
+    extra = top - stored_top(state)
+    out = dict(state)
+    for key in {**CARRIED, **CARRIED_BAND}:
+        if key in out and np.ndim(out[key]) == 3:
+            out[key] = extend(out[key], out[key].shape[2] + extra)
+    return out
 
 
 def resolve(solver, path):
