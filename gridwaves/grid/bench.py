@@ -49,14 +49,20 @@ def bench_case(size, dim, overrides=()):
 
 
 @contextlib.contextmanager
-def uncaptured(solver):
+def uncaptured(solver, solves_too=False):
     """The solver's phases launched kernel by kernel, not as its recorded graphs (its
-    phase timing mode; the pressure solver's own graphs stay)."""
+    phase timing mode); with ``solves_too``, the pressure solver's iterations as well
+    (a host read each, so only for the per-kernel profile)."""
     solver.timing = True
+    mg = solver.mg if solves_too else None
+    if mg is not None:
+        mg.record = False
     try:
         yield
     finally:
         solver.timing = False
+        if mg is not None:
+            mg.record = True
 
 
 def _seconds(call, device):
@@ -113,9 +119,9 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         phases["output"], phases["output_file"], phases["output_writer"] = (1e3 * t for t in output)
         kernels = None
         if profile:
-            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver),
+            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver, solves_too=True),
                                              device)  # fmt: skip
-    cells = solver.grid.nx * solver.grid.ny * solver.grid.nz
+    cells = int(np.prod(solver.box_shape))
     pressure_s = phases["pressure"] / 1e3
     result = {
         "backend": "grid",
@@ -124,6 +130,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         "dimensions": dim,
         "size": size,
         "cells": cells,
+        # the cells of the box's height the solver stores (extent.py): the water's reach
+        "stored_cells": solver.grid.nx * solver.grid.ny * solver.grid.nz,
         "water_cells": int(np.count_nonzero(solver.active.numpy())),
         "particles": solver.flip_particles.count,
         "pressure_solver": solver.pressure_solver,
@@ -152,6 +160,7 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
 def format_report(r):
     lines = [
         f"grid backend, {r['dimensions']}D, {r['size']} cells per side ({r['cells']:,} cells, "
+        f"{r['stored_cells']:,} stored, "
         f"{r['water_cells']:,} water, {r['particles']:,} particles, {100 * r['active_tiles']:.0f} % of the tiles "
         f"active, {100 * r['wet_tiles']:.0f} % wet) on {r['device_name']}"
         + (f", {r['device_memory_high_gb']:.1f} GB device memory at most" if r.get("device_memory_high_gb") else ""),

@@ -184,11 +184,14 @@ def residual(g: Grid, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float)
 def gauss_seidel_colour(g: Grid, colour: int, diag: wp.array3d(dtype=float), cx: wp.array3d(dtype=float),
                         cy: wp.array3d(dtype=float), cz: wp.array3d(dtype=float), b: wp.array3d(dtype=float),
                         top: wp.array(dtype=wp.int32), level: int, x: wp.array3d(dtype=float)):  # fmt: skip
-    i, j, k = wp.tid()
-    if k >= level_top(top, level):
+    """One colour's sweep, a thread per cell of that colour (launched over (nx, ny, ceil(nz / 2))):
+    k = 2 h + (colour + i + j) mod 2 is the h-th cell of the colour in column (i, j)."""
+    i, j, h = wp.tid()
+    k = 2 * h + (colour + i + j) % 2
+    if k >= g.nz or k >= level_top(top, level):
         return
     d = diag[i, j, k]
-    if (i + j + k) % 2 == colour and d != 0.0:
+    if d != 0.0:
         x[i, j, k] = (b[i, j, k] + neighbour_sum(g, cx, cy, cz, x, i, j, k)) / d
 
 
@@ -569,6 +572,7 @@ class MultigridPCG:
         self.scalars = wp.zeros(7, dtype=wp.float64, device=device)
         self.go = wp.zeros(1, dtype=wp.int32, device=device)
         self._graphs = {}
+        self.record = True  # False: each solve launched kernel by kernel (the per-kernel profile)
 
     def set_matrix(self, diag, cx, cy, cz):
         """Take the fine stencil (kept by reference: the solve reads it), find its top and
@@ -592,7 +596,7 @@ class MultigridPCG:
                     wp.launch(gauss_seidel_from_zero, dim=lvl.shape, inputs=[lvl.grid, lvl.diag, b, self.top, level, x],
                               device=self.device)  # fmt: skip
                     continue
-                wp.launch(gauss_seidel_colour, dim=lvl.shape,
+                wp.launch(gauss_seidel_colour, dim=(lvl.shape[0], lvl.shape[1], (lvl.shape[2] + 1) // 2),
                           inputs=[lvl.grid, colour, lvl.diag, lvl.cx, lvl.cy, lvl.cz, b, self.top, level, x],
                           device=self.device)  # fmt: skip
 
@@ -705,6 +709,12 @@ class MultigridPCG:
             (iterations, relative residual).
         """
         fine = self.levels[0]
+        if not self.record:
+            self._start(b, x, wp.float64(tol), max_iterations)
+            while self.go.numpy()[0]:
+                self._iterate(x, wp.float64(tol), max_iterations)
+            s = self.scalars.numpy()
+            return int(s[S_ITERATIONS]), float(s[S_REL])
         key = (b.ptr, x.ptr, fine.diag.ptr, fine.cx.ptr, fine.cy.ptr, fine.cz.ptr, float(tol), int(max_iterations))
         graphs = self._graphs.get(key)
         if graphs is None:
