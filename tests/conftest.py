@@ -15,6 +15,18 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 CASES = Path(__file__).resolve().parents[1] / "cases"
 
 
+@pytest.fixture(autouse=True)
+def _close_dropped_files():
+    """Collect what a test dropped before the next one starts. xarray closes a file whose
+    dataset nobody holds when the garbage collector finds it, in whatever thread is running;
+    HDF5 here is not thread safe, and a close that landed while the next test's frame writer
+    (its own thread) opened a file failed that write ("NetCDF: HDF error") or crashed."""
+    yield
+    import gc
+
+    gc.collect()
+
+
 @pytest.fixture(scope="session")
 def cpu():
     from gridwaves.device import init_warp
