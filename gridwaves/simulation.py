@@ -279,7 +279,8 @@ class Simulation:
         (with ``on_device``, as the solver holds them on its device: see ``Solver.velocity``)."""
         if on_device:
             with self._scope(self.device):
-                return tuple(self._on_box(f"velocity{c}", a) for c, a in enumerate(self.solver.velocity(on_device=True)))
+                fields = self.solver.velocity(on_device=True)
+                return tuple(self._on_box(f"velocity{c}", a) for c, a in enumerate(fields))
         return self._cached("velocity", lambda: tuple(self._host_box(a) for a in self.solver.velocity()))
 
     def obstacle_loads(self):

@@ -119,8 +119,8 @@ def bench_grid(size, device, dim=3, steps=20, warmup=3, dt=None, pressure_solver
         phases["output"], phases["output_file"], phases["output_writer"] = (1e3 * t for t in output)
         kernels = None
         if profile:
-            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder, lambda: uncaptured(solver, solves_too=True),
-                                             device)  # fmt: skip
+            kernels = profiling.profile_steps(lambda: solver.step(dt), steps, recorder,
+                                             lambda: uncaptured(solver, solves_too=True), device)  # fmt: skip
     cells = int(np.prod(solver.box_shape))
     pressure_s = phases["pressure"] / 1e3
     result = {

@@ -457,7 +457,7 @@ class NarrowBand:
         if new:
             particles.reserve(particles.count + new)
             self._launch(spawn_particles, shape,
-                         [g, self.box_nz, self.seed + step_index, particles.count, self.missing, self.offset, vel[0], vel[1], vel[2],
+                         [g, self.box_nz, self.seed + step_index, particles.count, self.missing, self.offset, *vel,
                           self.displacement, particles.x, particles.v, particles.z0])  # fmt: skip
             if particles.apic:  # new particles start without an affine part
                 for arr in particles.c:

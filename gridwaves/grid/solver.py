@@ -129,7 +129,7 @@ class FlipSolver:
             self.flags = wp.zeros(3, dtype=wp.int32, device=device)
             self.offender = wp.zeros(3, dtype=wp.int32, device=device)
             self.speed = wp.zeros(2, dtype=float, device=device)  # the largest particle speed and height
-            self.clock = wp.zeros(2, dtype=float, device=device)  # the body force's clock, [dt, time], for the recorded phases
+            self.clock = wp.zeros(2, dtype=float, device=device)  # the body force's clock, [dt, time]
             self._allocate(initial_top(case) if top is None else min(int(top), dom.shape[2]))
             g = self.grid
             seeded = deep = None
@@ -163,6 +163,7 @@ class FlipSolver:
         dom, gs = case.spec.domain, case.spec.grid
         ppc = case.particles_per_cell
         nx, ny, _ = dom.shape
+        self._graphs = {}  # first: a recorded graph holds the old arrays
         self.top = int(top)
         self.grid = g = make_grid((nx, ny, self.top), dom.cell_size, dom.dimensions)
         self.shape = (g.nx, g.ny, g.nz)
@@ -194,7 +195,6 @@ class FlipSolver:
             self.band = None
         if self.flip_particles is not None:
             self.flip_particles.regrid(g)
-        self._graphs = {}
         self._out = None
         self._mean_pressure = None
         self.body_loads = None

@@ -12,10 +12,12 @@ def tall_breaker(cpu, band):
     from gridwaves.grid.solver import FlipSolver
 
     # the plunging breaker at 2 cm over 0.5 m of water in a box 1.6 m tall: most of the box
-    # is air, and the bottom tiles are deep water, wet but not near the surface
+    # is air, and the bottom tiles are deep water, wet but not near the surface. The solver
+    # stores the whole box here (it would store the water's reach: test_grid_extent.py), so
+    # that the tiles are what skips the air
     case = case_with("plunging_2d.toml", "domain.cell_size=0.02", "domain.height=1.6", "water.level=0.5",
                      f'grid.narrow_band="{band}"')  # fmt: skip
-    return FlipSolver(case, cpu)
+    return FlipSolver(case, cpu, top=case.spec.domain.shape[2])
 
 
 def every_tile(solver):

@@ -96,10 +96,13 @@ def test_sweep_pins_each_worker_records_its_gpu_and_refuses_too_big_members(tmp_
     assert len(refused) == 2 and all("domain.cell_size=0.01" in line for line in refused)
     with xr.open_dataset(summary) as ds:
         coarse, fine = ds.sel({"domain.cell_size": 0.04}), ds.sel({"domain.cell_size": 0.01})
-        needed = estimate_memory(load_sweep(path).members[-1].case, "grid") / MIB
-        for reason in fine.reason.values.ravel():  # the backend's estimate, and what the GPU had
+        # each refused member's own estimate (the stored height follows its wave's height)
+        needed = {m.parameters["wave.0.height"]: estimate_memory(m.case, "grid") / MIB
+                  for m in load_sweep(path).members if m.parameters["domain.cell_size"] == 0.01}  # fmt: skip
+        for height in fine["wave.0.height"].values:  # the backend's estimate, and what the GPU had
+            reason = str(fine.reason.sel({"wave.0.height": height}).values)
             assert re.search(r"needs about ([\d.]+) MiB on GPU GPU-fake-", reason)
-            assert float(re.search(r"needs about ([\d.]+) MiB", reason)[1]) == pytest.approx(needed, abs=0.05)
+            assert float(re.search(r"needs about ([\d.]+) MiB", reason)[1]) == pytest.approx(needed[height], abs=0.05)
             assert "which has 4.0 MiB free" in reason
         assert (fine.gpu.values == "").all() and (fine.worker.values == "").all()  # never started
         pins = {"gpuGPU-fake-a": "GPU-fake-a", "gpuGPU-fake-b": "GPU-fake-b"}
