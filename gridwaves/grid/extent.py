@@ -25,16 +25,16 @@ from __future__ import annotations
 import math
 
 from ..geometry import initial_water_top
+from .extrapolation import LAYERS as EXTRAPOLATION_LAYERS
 from .tiles import TILE
 
 GROWTH_EVERY = 4
-EXTRAPOLATION_REACH = 4  # layers (solver.EXTRAPOLATION_LAYERS)
 CREST_ROOM = 1.0  # the crests' room above the still water, in wave heights (a solitary crest): growth covers more
 
 
 def margin_cells(case):
     """Cells of air the stored part keeps above its highest particle."""
-    reach = max(case.spec.grid.band_cells + 2, EXTRAPOLATION_REACH) + TILE
+    reach = max(case.spec.grid.band_cells + 2, EXTRAPOLATION_LAYERS) + TILE
     travel = GROWTH_EVERY * max(2, math.ceil(2.0 * case.spec.time.cfl))
     return reach + travel
 

@@ -20,6 +20,8 @@ from .tiles import Tiling, tile_cell, tile_index
 
 wp.set_module_options({"enable_backward": False})
 
+LAYERS = 4  # the solver's passes: how many faces into the air the velocity reaches
+
 
 @wp.func
 def neighbour(t: Tiling, flags: wp.array(dtype=wp.int32), src: wp.array3d(dtype=float),

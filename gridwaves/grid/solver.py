@@ -36,6 +36,7 @@ from .advection import LEFT_DOMAIN, NONFINITE, TOO_FAST, advance_particles
 from .boundaries import constrain_velocity_kernel, upload_solids
 from .density import NO_FLOOR, DensityCorrection, displace_particles
 from .extent import GROWTH_EVERY, grown_top, initial_top
+from .extrapolation import LAYERS as EXTRAPOLATION_LAYERS
 from .extrapolation import extrapolate, valid_where_mass
 from .forces import add_body_forces
 from .layout import make_grid
@@ -49,7 +50,6 @@ from .sampling import sample_columns, water_integrands, water_pressure, water_ve
 from .tiles import ActiveTiles
 from .transfer import faces, keep_extrapolated, particles_to_faces
 
-EXTRAPOLATION_LAYERS = 4
 # The particles pack over seconds, not steps: correcting their density every few steps
 # keeps the volume (tests/physics/test_grid_long_run.py) at a fraction of the cost.
 DENSITY_EVERY = 4
