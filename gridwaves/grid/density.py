@@ -17,12 +17,17 @@ a displacement that spreads packed particles apart and fills thinned regions (th
 surface, q = 0, may move; closed faces do not), relaxed by RELAXATION per step, for
 errors beyond TOLERATED, and at most MAX_SHIFT cells per face: a dense cluster is spread
 over several corrections instead of throwing its neighbours through a wall in one.
+
+The sum of the right-hand side is the volume the correction pushes out through the free
+surface (in cells, over RELAXATION). In narrow-band mode, where the particles fill only
+a band, that sum is set to the water's drift from its target instead (``anchor_rhs``).
 """
 
 from __future__ import annotations
 
 import warp as wp
 
+from .. import reduce
 from .boundaries import push_out_of_solids
 from .layout import Grid, sample, sample_velocity
 from .levelset import mirror_index
@@ -146,12 +151,9 @@ def compression_rhs(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), til
                     relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8),
                     phi: wp.array3d(dtype=float),
                     wu: wp.array3d(dtype=float), wv: wp.array3d(dtype=float), ww: wp.array3d(dtype=float),
-                    density: wp.array3d(dtype=float), anchor: wp.array(dtype=wp.float64),
-                    b: wp.array3d(dtype=float)):  # fmt: skip
-    """b = relaxation dx^2 (rho - E + a): ``anchor`` = [target volume, volume, cells read],
-    in cells, gives a = (target - volume) / cells, the density excess that, pushed out of
-    the cells read, brings the volume back to its target (0 where no cell is counted).
-    Over the wet tiles only: b is 0 in every other cell, as none of them holds water."""
+                    density: wp.array3d(dtype=float), b: wp.array3d(dtype=float)):  # fmt: skip
+    """b = relaxation dx^2 (rho - E), over the wet tiles only: b is 0 in every other cell,
+    as none of them holds water."""
     ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
     if not ok:
         return
@@ -163,10 +165,25 @@ def compression_rhs(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), til
         # leave the seeding's jitter alone (a few percent per cell): stirring it up would
         # set still water moving
         e = wp.sign(e) * wp.max(wp.abs(e) - TOLERATED, 0.0)
-        if anchor[2] > wp.float64(0.0):
-            a = float((anchor[0] - anchor[1]) / anchor[2])
-            e += wp.clamp(a, -MAX_ANCHOR, MAX_ANCHOR)
     b[i, j, k] = relaxation * g.dx * g.dx * e
+
+
+@wp.kernel
+def anchor_rhs(g: Grid, t: Tiling, tile_list: wp.array(dtype=wp.int32), tile_count: wp.array(dtype=wp.int32),
+               relaxation: float, deepest: float, active: wp.array3d(dtype=wp.int8), phi: wp.array3d(dtype=float),
+               anchor: wp.array(dtype=wp.float64), excess: wp.array(dtype=wp.float64),
+               b: wp.array3d(dtype=float)):  # fmt: skip
+    """Make b sum to the volume's drift: ``anchor`` = [target volume, volume, cells read], in
+    cells, and ``excess`` the sum of b. Each cell read takes a share of the drift,
+    (target - volume) / cells (at most MAX_ANCHOR), less its share of the density terms'
+    sum, so the correction pushes the drift through the surface and moves no other water
+    in or out (nothing where no cell is counted)."""
+    ok, i, j, k = tile_cell(t, tile_list, tile_count, wp.tid())
+    if not ok or anchor[2] <= wp.float64(0.0):
+        return
+    if corrected(active, phi, deepest, i, j, k):
+        drift = wp.clamp(float((anchor[0] - anchor[1]) / anchor[2]), -MAX_ANCHOR, MAX_ANCHOR)
+        b[i, j, k] += relaxation * g.dx * g.dx * drift - float(excess[0] / anchor[2])
 
 
 @wp.kernel
@@ -213,7 +230,7 @@ class DensityCorrection:
         self.density = wp.zeros(shape, dtype=float, device=device)
         self.q = wp.zeros(shape, dtype=float, device=device)
         self.unknowns = wp.zeros(shape, dtype=wp.int8, device=device) if band else None
-        self.no_anchor = wp.zeros(3, dtype=wp.float64, device=device)  # [0, 0, 0]: no volume target
+        self.excess = wp.zeros(1, dtype=wp.float64, device=device)  # the sum of b before the anchor
 
     def splat(self, particles):
         self.density.zero_()
@@ -226,12 +243,17 @@ class DensityCorrection:
         return self.unknowns
 
     def right_hand_side(self, phi, unknowns, weights, deepest, anchor, b):
+        """b from the density; in narrow-band mode (``anchor``: the band's volume sums) made
+        to sum to the volume's drift."""
         t = self.tiles
         b.zero_()  # the cells outside the wet tiles: air, b = 0
-        wp.launch(compression_rhs, dim=t.cells(),
-                  inputs=[self.grid, t.tiling, t.wet_list, t.wet_count, RELAXATION, deepest, unknowns, phi, *weights,
-                          self.density, anchor, b],
-                  device=self.device)  # fmt: skip
+        tiled = [self.grid, t.tiling, t.wet_list, t.wet_count, RELAXATION, deepest, unknowns, phi]
+        wp.launch(compression_rhs, dim=t.cells(), inputs=[*tiled, *weights, self.density, b], device=self.device)
+        if anchor is None:
+            return
+        self.excess.zero_()
+        reduce.total(b.flatten(), self.excess)
+        wp.launch(anchor_rhs, dim=t.cells(), inputs=[*tiled, anchor, self.excess, b], device=self.device)
 
     def limit(self, shift):
         """``limit_shift`` on one component's faces."""

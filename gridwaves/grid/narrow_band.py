@@ -42,8 +42,11 @@ level set starts as water in the deep cells. Five rules keep the water's volume
   floor (density.band_unknowns): it moves particles within the band and its surface,
   and draws none from the floor, which the refill would then make up.
 - The density correction keeps the volume (``anchor``): the band's particle count is
-  not the water's volume, as the whole column's is in full-particle mode, so the
-  correction's right-hand side carries the volume's drift from its start.
+  not the water's volume, as the whole column's is in full-particle mode, so the sum of
+  the correction's right-hand side, which is what it pushes through the surface, is set
+  to the volume's drift from its start. Its density terms alone sum to whatever bias the
+  band's particles have: in blocks_3d they pulled water out while the waves broke
+  against the blocks, faster than a drift term on top of them put it back (-1.2 %).
 
 Removal and insertion keep the particle arrays dense (a prefix sum gives each kept or
 new particle its slot), so the rest of the solver does not know which mode it runs in.

@@ -342,7 +342,7 @@ class FlipSolver:
             return
         dc = self.density_correction
         dc.splat(pt)
-        phi, unknowns, anchor, deepest = self.levelset.phi, self.active, dc.no_anchor, NO_FLOOR
+        phi, unknowns, anchor, deepest = self.levelset.phi, self.active, None, NO_FLOOR
         if self.band is not None:
             band = self.band
             unknowns = dc.close_at_floor(phi, band.deep, self.active)

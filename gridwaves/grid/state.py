@@ -33,7 +33,7 @@ SCALARS = {"time": "time", "step_index": "step_index", "last_dt": "last_dt", "pr
 REBUILT = (
     "vel_old", "mass", "rest", "valid", "_scratch", "_valid_scratch", "active", "diag", "cx", "cy", "cz", "rhs",
     "flags", "offender", "clock", "levelset._fixed", "levelset._d0", "levelset._d1", "tiles",
-    "density_correction.density", "density_correction.unknowns", "density_correction.no_anchor",
+    "density_correction.density", "density_correction.unknowns", "density_correction.excess",
     "band.faces", "band._scalar", "band.counts", "band.missing", "band.offset", "band.budget", "band._crowding",
     "band._tally", "flip_particles.keys", "flip_particles.order", "flip_particles.cell_start",
     "flip_particles.cell_end", "flip_particles._scratch_vec", "flip_particles._scratch_float",
