@@ -204,6 +204,8 @@ class _Writer:
                     with self.idle:
                         lane._queued -= 1
                         self.idle.notify_all()
+            # the last job and its frame are not kept alive while the thread waits for the next
+            lane = job = None
 
 
 _lock = threading.Lock()
