@@ -1,11 +1,20 @@
 """The NetCDF writer both backends use: one schema, CF-1.12 conventions.
 
-Each frame is appended as it is produced: the file is opened, the frame written, synced
-and the file closed again, so a run that dies (even by SIGKILL) between two frames
-leaves a file that xarray opens with every frame written before, and a reader that
-holds the file open (xarray in a notebook) never stands in the way of the next frame:
-HDF5 file locking is off in gridwaves processes (see ``gridwaves/__init__.py``) and an
-open that fails anyway is retried for a few seconds. One run writes a file at a time
+Each frame is appended as it is produced, and no instant of the append leaves the file
+damaged: HDF5 keeps no journal, and an append rewrites metadata that earlier frames
+depend on (object headers, chunk index B-trees, heaps, the superblock) in several
+writes, so a kill between two of them left the file unreadable or showed a frame half
+written. The file named ``path`` is therefore never written to. Beside it, its spare
+copy ``.<name>.spare`` holds the same file as it was before the last change; a change
+(a frame, a history line) is made in the spare, after the change before it (which the
+spare lacks), the spare is synced and closed and takes the file's name, atomically,
+while the old file takes the spare's name (``NetCDFWriter._commit``). Each frame is so
+written twice, into either file once; the cost does not grow with the file. The spare
+is removed when the writer is, or at the process's end; a killed run leaves it, and the
+next writer of the file removes it. A reader opening the file (xarray in a notebook)
+finds a complete file, closed, and never stands in the way of the next frame: HDF5 file
+locking is off in gridwaves processes (see ``gridwaves/__init__.py``) and an open that
+fails anyway is retried for a few seconds. One run writes a file at a time
 (``gridwaves.output.guard`` holds a lock file beside it). The series of gauges and
 probes (``gridwaves.output.series``), sampled every step, are handed over with each frame
 (its ``series`` rows) and written into the file's group ``series``. The writer is called
@@ -13,11 +22,8 @@ from one thread at a time (``gridwaves.output.background`` runs every call on it
 
 Particles go to a file of their own per frame, ``<stem>_particle_frames/frame_NNNNNN.nc``,
 written under a temporary name and renamed into place before the frame enters the main
-file. A frame's grid fields are a few chunks of one frame each, but particles, appended
-to one long ragged array, rewrote chunks holding earlier frames and grew its chunk index
-on every frame, and HDF5 has no journal: a kill inside that write altered frames already
-closed. A rename is atomic, so a kill at any instant leaves every earlier particle frame
-as it was and the last one complete or absent.
+file: appended to one long ragged array in the main file, they rewrote chunks holding
+earlier frames.
 
 Layout (2D cases have y of length 1, at y = 0, so both dimensionalities read the same):
 
@@ -39,8 +45,10 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import shutil
 import sys
 import time as _time
+import weakref
 from pathlib import Path
 
 import netCDF4
@@ -101,6 +109,7 @@ FACE_VARIABLES = {
     N.W_FACE: ((N.TIME, N.Z_FACE, N.Y, N.X), "f4", dict(standard_name="upward_sea_water_velocity", units="m s-1",
                long_name="upward velocity at the z faces", location="face3", comment=FACE_COMMENT)),
 }  # fmt: skip
+SCHEMA = {**SURFACE_VARIABLES, **VOLUME_VARIABLES, **FACE_VARIABLES}
 # the axis (solver order) each face variable is staggered along
 STAGGERED = {N.U_FACE: 0, N.V_FACE: 1, N.W_FACE: 2}
 # the grid backend's indicator is a distance, the SPH backend's a colour fraction
@@ -132,13 +141,13 @@ HORIZONTAL_STANDARD_NAMES = {N.X: "projection_x_coordinate", N.Y: "projection_y_
 OPEN_TRIES = 8
 OPEN_FIRST_WAIT = 0.05
 PARTICLE_FRAMES = "_particle_frames"
+SPARE, SWAP = "spare", "swap"
 
 
 def _why(path, exc):
     """A write error in words: HDF5 reports a full disk, a file-size limit or a folder
     made read-only as a bare 'HDF error'."""
     import resource
-    import shutil
 
     reasons = []
     folder = Path(path).resolve().parent
@@ -165,28 +174,67 @@ def _close_quietly(ds):
         pass  # the write already failed; that error is the one to report
 
 
-def _close(ds, path):
-    try:
-        ds.close()
-    except (OSError, RuntimeError) as exc:
-        raise OutputError(f"closing {path} failed: {_why(path, exc)}") from None
-
-
-def open_for_append(path, what="append to"):
-    """``netCDF4.Dataset(path, "a")``, tried again while it fails (a reader may be opening it)."""
+def open_for_append(path, what="append to", mode="a", shown=None):
+    """``netCDF4.Dataset(path, mode)``, tried again while it fails (a reader may be opening it);
+    ``shown``: the file the error names (the output file, for its spare copy)."""
     wait = OPEN_FIRST_WAIT
     for attempt in range(OPEN_TRIES):
         try:
-            return netCDF4.Dataset(path, "a")
+            return netCDF4.Dataset(path, mode)
         except OSError as exc:
             if attempt == OPEN_TRIES - 1 or isinstance(exc, FileNotFoundError):
                 hint = ""
                 if "HDF error" in str(exc):
                     hint = ("; another program may hold it open with HDF5 file locking on (set "
                             "HDF5_USE_FILE_LOCKING=FALSE before it loads netCDF4 or h5py)")  # fmt: skip
-                raise OutputError(f"cannot {what} output file {path}: {_why(path, exc)}{hint}") from None
+                raise OutputError(f"cannot {what} output file {shown or path}: {_why(path, exc)}{hint}") from None
             _time.sleep(wait)
             wait *= 2
+
+
+def aside_path(path, tag):
+    """``.<name>.<tag>`` beside the output file ``path``: its spare copy (``SPARE``) and the
+    second name its file has during a swap (``SWAP``)."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.{tag}")
+
+
+def _identity(path):
+    """What tells a file changed: inode, size and modification time; None where there is none."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _swap(spare, path):
+    """Exchange the files named ``spare`` and ``path``, ``path`` naming a whole file at every
+    instant: the old file takes a second name, the spare is renamed over it (atomic), and the
+    old file then takes the spare's name. False where the file system has no hard links: the
+    spare is renamed into place and no spare is left."""
+    held = aside_path(path, SWAP)
+    held.unlink(missing_ok=True)
+    try:
+        os.link(path, held)
+    except OSError:
+        os.replace(spare, path)
+        return False
+    os.replace(spare, path)
+    os.replace(held, spare)
+    return True
+
+
+# the spare copies this process writes, by path: the writer that made each (only it removes it)
+_SPARES = {}
+
+
+def _release_spare(spare, owner):
+    """Remove a writer's spare copy (the writer is gone, or the process ends)."""
+    if _SPARES.get(spare) is owner:
+        del _SPARES[spare]
+        for name in (spare, spare.with_name(spare.name.removesuffix(SPARE) + SWAP)):
+            name.unlink(missing_ok=True)
 
 
 def particle_frame_path(path, frame):
@@ -257,9 +305,19 @@ def write_particle_frame(path, frame, time, particles):
 
 
 def _to_file_order(a):
-    """(nx, ny, nz) solver order to CF (z, y, x); (nx, ny) to (y, x); NaN becomes missing."""
+    """(nx, ny, nz) solver order to CF (z, y, x); (nx, ny) to (y, x); NaN becomes missing. The
+    result is a copy (of its own)."""
     a = np.ascontiguousarray(np.asarray(a).T)
-    return np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
+    return np.ma.masked_invalid(a) if a.dtype.kind == "f" else a.copy()
+
+
+def _add_history(line):
+    """A change (``NetCDFWriter._commit``) adding ``line`` to a file's ``history``."""
+
+    def add(ds):
+        ds.history = f"{ds.history}\n{line}"
+
+    return add
 
 
 def time_coordinate(ds, name, long_name):
@@ -392,61 +450,81 @@ class NetCDFWriter:
         command = command or " ".join(["gridwaves"] + sys.argv[1:])
         now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
         self._next = {"frame": 0, "series": 0}
+        # the spare copy: the file as it was before the last change, which ``_behind`` redoes
+        self.spare = aside_path(self.path, SPARE)
+        self._behind = []
+        self._spare_state = None  # (identity of the file, of the spare) after the last change; None: copy again
+        # a spare or swap name a killed run left, or another writer of this process made
+        _SPARES.pop(self.spare, None)
+        for name in (self.spare, aside_path(self.path, SWAP)):
+            name.unlink(missing_ok=True)
+        _SPARES[self.spare] = owner = object()
+        weakref.finalize(self, _release_spare, self.spare, owner)
         if resume is not None:
             self._reopen(resume, f"{now} {command} (resumed)")
             return
+        # the file is made as the spare and copied into place: an existing file stays whole until then
         try:
-            ds = netCDF4.Dataset(self.path, "w", format="NETCDF4")
+            ds = netCDF4.Dataset(self.spare, "w", format="NETCDF4")
         except OSError as exc:
             raise UserError(f"cannot write output file {self.path}: {exc.strerror or exc}") from None
         # particle frames of a run this file replaces would read as this run's
         for old in particle_frame_path(self.path, 0).parent.glob("frame_*.nc*"):
             old.unlink()
+        made = aside_path(self.path, SWAP)
         try:
             self._define(ds, backend, device, warp_version, f"{now} {command}")
             ds.close()
+            shutil.copyfile(self.spare, made)
+            _fsync(made)
+            os.replace(made, self.path)
+            _fsync(self.path.parent)
         except (OSError, RuntimeError) as exc:
-            # nothing half-made stays under the final name
             _close_quietly(ds)
-            self.path.unlink(missing_ok=True)
+            for name in (self.spare, made):
+                name.unlink(missing_ok=True)
             raise UserError(f"cannot write output file {self.path}: {_why(self.path, exc)}") from None
+        self._spare_state = (_identity(self.path), _identity(self.spare))
 
     def _reopen(self, position, history):
         """Continue a file from a checkpoint's ``position()``: later frames are written over."""
-        ds = open_for_append(self.path, "reopen, to resume,")
+        ds = open_for_append(self.path, "reopen, to resume,", mode="r")
         try:
             stored = getattr(ds, "case", None)
             if stored is None or stored.strip() != self.case.to_toml().strip():
                 raise UserError(f"{self.path} holds another case than the checkpoint's; give --out the run's own file")
             if len(ds.dimensions[N.TIME]) < position["frame"]:
                 raise UserError(f"{self.path} has fewer frames than the checkpoint expects: it is not the run's file")
-            ds.history = f"{ds.history}\n{history}"
         finally:
             ds.close()
+        self._commit(_add_history(history), f"adding to the history of {self.path} failed: {{why}}")
         self._restore(position)
 
     def _restore(self, position):
         self._next = {"frame": position["frame"], "series": position["series"]}
 
     def _check_room(self, frame, series, particles):
-        """Stop before a frame that might not fit: HDF5 leaves a file it failed to extend
-        unreadable, so a full disk or a file-size limit must be met before the write."""
+        """Stop before a frame that might not fit. The file itself is never left half written
+        (``_commit``), but a frame refused now is told with its cause, before any of it is made."""
         import resource
-        import shutil
 
-        need = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
-        need += sum(np.asarray(v).nbytes + 8 for _, row in series for v in row.values())
+        grow = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
+        grow += sum(np.asarray(v).nbytes + 8 for _, row in series for v in row.values())
+        # uncompressed and a tenth, plus room for HDF5 metadata; the spare takes the frame before it too
+        grow = 2 * (int(1.1 * grow) + 2**15)
+        need = grow
         if particles is not None and "particles" in self.fields:
             need += particles["position"].nbytes + particles["velocity"].nbytes
-        need = int(1.1 * need) + 2**15  # uncompressed and a tenth, plus room for HDF5 metadata
         n = self._next["frame"]
         free = shutil.disk_usage(self.path.resolve().parent).free
         size = self.path.stat().st_size
+        if self._spare_state is None or self._spare_state[0] != _identity(self.path):
+            need += size  # the spare is copied from the file first
         soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
         if need > free:
             why = f"the disk has {free / 2**20:.1f} MiB free and a frame may need {need / 2**20:.1f} MiB"
-        elif soft != resource.RLIM_INFINITY and size + need > soft:
-            why = f"files are limited to {soft} bytes here (ulimit -f); the file has {size} and a frame may add {need}"
+        elif soft != resource.RLIM_INFINITY and size + grow > soft:
+            why = f"files are limited to {soft} bytes here (ulimit -f); the file has {size} and a frame may add {grow}"
         else:
             return
         raise OutputError(f"stopping before frame {n} of {self.path}: {why}; the file keeps the {n} frame(s) "
@@ -456,12 +534,8 @@ class NetCDFWriter:
         """Go back to a ``position()`` (a retry after an instability): later frames will be
         written over, and ``note`` goes into the history."""
         self._restore(position)
-        ds = open_for_append(self.path)
-        try:
-            stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-            ds.history = f"{ds.history}\n{stamp} {note}"
-        finally:
-            ds.close()
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        self._commit(_add_history(f"{stamp} {note}"), f"adding to the history of {self.path} failed: {{why}}")
 
     def position(self):
         """Where the next frame and series sample go (for checkpoints: JSON-ready)."""
@@ -537,7 +611,7 @@ class NetCDFWriter:
         mask.flag_meanings = "fluid_or_air solid"
 
         for name in self.variables:
-            dims, dtype, attrs = {**SURFACE_VARIABLES, **VOLUME_VARIABLES, **FACE_VARIABLES}[name]
+            dims, dtype, attrs = SCHEMA[name]
             chunks = (1,) + tuple(len(ds.dimensions[d]) for d in dims[1:])
             # crossings are defined in every column, so they need no missing value
             fill = netCDF4.default_fillvals[dtype] if dtype == "f4" else False
@@ -607,6 +681,54 @@ class NetCDFWriter:
         """The array of variable ``name`` (solver order) cut to this file's window."""
         return cut(a, self.window, STAGGERED.get(name))
 
+    # ---- changing the file: in its spare copy, then swapped in -------------------------
+
+    def _spare_ready(self):
+        """Make the spare copy what the file was before its last change (``_behind`` redoes that
+        change): as the writer left it, or copied from the file again (the first change of a
+        writer that resumes, a failed change, a file changed by another hand)."""
+        if self._spare_state is not None and self._spare_state == (_identity(self.path), _identity(self.spare)):
+            return
+        self._spare_state, self._behind = None, []
+        shutil.copyfile(self.path, self.spare)
+
+    def _commit(self, change, failed):
+        """Make ``change(ds)`` (an open file; it may be made again) in the file, so that a kill at
+        any instant leaves the file as before or with the change, and never half made.
+
+        The change goes into the spare copy, after the change before it (which the spare lacks),
+        and the spare, synced, takes the file's name (``_swap``): the file named ``self.path`` is
+        never written to. The old file becomes the spare, lacking this change. ``failed``: the
+        error's message, with ``{why}`` for the cause.
+
+        Raises:
+            OutputError: the change could not be made; the file is as it was.
+        """
+        try:
+            self._spare_ready()
+        except OSError as exc:
+            self._spare_state = None
+            raise OutputError(failed.format(why=f"copying it to {self.spare}: {_why(self.spare, exc)}")) from None
+        ds = open_for_append(self.spare, shown=self.path)
+        try:
+            for step in (*self._behind, change):
+                step(ds)
+            ds.sync()
+        except (OSError, RuntimeError) as exc:
+            _close_quietly(ds)
+            self._spare_state = None  # half changed: copied again before the next change
+            raise OutputError(failed.format(why=_why(self.path, exc))) from None
+        try:
+            ds.close()
+            _fsync(self.spare)
+            swapped = _swap(self.spare, self.path)
+            _fsync(self.path.parent)  # the swap itself reaches the disk
+        except (OSError, RuntimeError) as exc:
+            self._spare_state = None
+            raise OutputError(failed.format(why=_why(self.path, exc))) from None
+        self._behind = [change]
+        self._spare_state = (_identity(self.path), _identity(self.spare)) if swapped else None
+
     # ---- appending -----------------------------------------------------------------
 
     def write_frame(self, time, frame, diagnostics, series=(), particles=None, since=None, cut_already=False,
@@ -637,33 +759,40 @@ class NetCDFWriter:
             except (OSError, RuntimeError) as exc:
                 raise OutputError(f"writing the particles of frame {n} beside {self.path} failed: "
                                   f"{_why(particle_frame_path(self.path, n), exc)}") from None  # fmt: skip
-        ds = open_for_append(self.path)
-        try:
+        # the arrays as they go into the file, copies of their own: the spare takes them again
+        # with the next change, when the frame's buffers may hold another frame
+        fields = {}
+        for name in self.variables:
+            if name in file_order:
+                a = np.asarray(frame[name]).astype(SCHEMA[name][1], copy=False)
+                fields[name] = np.ma.masked_invalid(a) if a.dtype.kind == "f" else a.copy()
+            else:
+                fields[name] = _to_file_order(frame[name] if cut_already else self.cut(name, frame[name]))
+        values = {name: diagnostics[name] for name in DIAGNOSTICS
+                  if diagnostics.get(name) is not None and np.isfinite(diagnostics[name])}  # fmt: skip
+        m = self._next["series"]
+        times = [t for t, _ in series]
+        rows = {name: np.ma.masked_invalid(np.stack([row[name] for _, row in series])) for name in self.series
+                if series}  # fmt: skip
+        bounds = [time if since is None else since, time] if self.average else None
+
+        def put(ds):
             ds[N.TIME][n] = time
-            if self.average:
-                ds[N.TIME_BOUNDS][n, :] = [time if since is None else since, time]
-            for name in self.variables:
-                if name in file_order:
-                    a = np.asarray(frame[name]).astype(ds[name].dtype, copy=False)
-                    ds[name][n] = np.ma.masked_invalid(a) if a.dtype.kind == "f" else a
-                else:
-                    ds[name][n] = _to_file_order(frame[name] if cut_already else self.cut(name, frame[name]))
-            for name in DIAGNOSTICS:
-                value = diagnostics.get(name)
-                if value is not None and np.isfinite(value):
-                    ds[name][n] = value
+            if bounds is not None:
+                ds[N.TIME_BOUNDS][n, :] = bounds
+            for name, a in fields.items():
+                ds[name][n] = a
+            for name, value in values.items():
+                ds[name][n] = value
             if series:
-                g, m, k = ds.groups[N.SERIES], self._next["series"], len(series)
-                g[N.SERIES_TIME][m : m + k] = [t for t, _ in series]
-                for name in self.series:
-                    g[name][m : m + k, :] = np.ma.masked_invalid(np.stack([row[name] for _, row in series]))
+                g, k = ds.groups[N.SERIES], len(series)
+                g[N.SERIES_TIME][m : m + k] = times
+                for name, a in rows.items():
+                    g[name][m : m + k, :] = a
             if count is not None:
                 ds[N.FRAME_COUNT][n] = count
-            ds.sync()
-        except (OSError, RuntimeError) as exc:
-            _close_quietly(ds)
-            raise OutputError(f"writing frame {n} to {self.path} failed: {_why(self.path, exc)}; "
-                              f"the file keeps the {n} frame(s) written before") from None
-        _close(ds, self.path)
+
+        self._commit(put, f"writing frame {n} to {self.path} failed: {{why}}; the file keeps the {n} frame(s) "
+                          "written before")  # fmt: skip
         self._next["series"] += len(series)
         self._next["frame"] = n + 1

@@ -338,3 +338,51 @@ def test_a_checkpoint_the_output_folder_refuses_goes_to_the_temporary_folder(tmp
         write_run(tmp_path / "run.nc", case, solitary_surface(**SOLITARY), checkpoint=unwritable)
     assert caught.value.checkpoint == elsewhere / "run.checkpoint.npz"
     assert caught.value.checkpoint.is_file()
+
+
+class RecordedOpens:
+    """netCDF4 as the writer sees it, recording the path and mode of every open."""
+
+    def __init__(self):
+        self.default_fillvals = netCDF4.default_fillvals
+        self.opens = []
+
+    def Dataset(self, path, mode="r", **kwargs):
+        self.opens.append((Path(path).name, mode))
+        return netCDF4.Dataset(path, mode, **kwargs)
+
+
+def test_the_output_file_is_never_written_in_place_and_its_spare_goes_with_the_writer(tmp_path, monkeypatch):
+    import gc
+
+    from gridwaves.output import netcdf
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.06", "output.interval=0.02"])
+    recorded = RecordedOpens()
+    monkeypatch.setattr(netcdf, "netCDF4", recorded)
+    path = write_run(tmp_path / "run.nc", case, solitary_surface(**SOLITARY))
+    monkeypatch.undo()
+    spare = netcdf.aside_path(path, netcdf.SPARE)
+    # made as the spare, then every frame (four) into the spare, which is swapped in
+    assert recorded.opens == [(spare.name, "w")] + [(spare.name, "a")] * 4
+    gc.collect()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]
+    with xr.open_dataset(path) as ds:
+        assert ds.sizes[N.TIME] == 4
+
+
+def test_a_history_line_added_between_frames_by_another_hand_stays_in_the_file(tmp_path):
+    from gridwaves.control import append_history
+    from gridwaves.simulation import Simulation
+    from gridwaves.synthetic import PrescribedSolver
+
+    case = load_case(CASES / "plunging_2d.toml", ["time.duration=0.1", "time.max_dt=0.01", "output.interval=0.02"])
+    whole = write_run(tmp_path / "whole.nc", case, solitary_surface(**SOLITARY))
+    sim = Simulation(case, solver=PrescribedSolver(case, solitary_surface(**SOLITARY)))
+    path = sim.add_output(tmp_path / "edited.nc").path
+    sim.run(until=0.04, load=False)
+    append_history(path, "a wave edited")  # as a --control edit does, into the file itself
+    sim.run(load=False)
+    with xr.open_dataset(path) as ds, xr.open_dataset(whole) as want:
+        assert ds.history.splitlines()[-1].endswith("a wave edited")
+        np.testing.assert_array_equal(ds[N.ETA].values, want[N.ETA].values)
