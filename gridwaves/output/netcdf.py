@@ -174,9 +174,9 @@ def _close_quietly(ds):
         pass  # the write already failed; that error is the one to report
 
 
-def open_for_append(path, what="append to", mode="a", shown=None):
-    """``netCDF4.Dataset(path, mode)``, tried again while it fails (a reader may be opening it);
-    ``shown``: the file the error names (the output file, for its spare copy)."""
+def open_for_append(path, what="append to", mode="a"):
+    """``netCDF4.Dataset(path, mode)``, tried again while it fails (a reader may be opening it).
+    The error names the output file (for its spare copy, the file it is the spare of)."""
     wait = OPEN_FIRST_WAIT
     for attempt in range(OPEN_TRIES):
         try:
@@ -187,7 +187,7 @@ def open_for_append(path, what="append to", mode="a", shown=None):
                 if "HDF error" in str(exc):
                     hint = ("; another program may hold it open with HDF5 file locking on (set "
                             "HDF5_USE_FILE_LOCKING=FALSE before it loads netCDF4 or h5py)")  # fmt: skip
-                raise OutputError(f"cannot {what} output file {shown or path}: {_why(path, exc)}{hint}") from None
+                raise OutputError(f"cannot {what} output file {_output_of(path)}: {_why(path, exc)}{hint}") from None
             _time.sleep(wait)
             wait *= 2
 
@@ -197,6 +197,15 @@ def aside_path(path, tag):
     second name its file has during a swap (``SWAP``)."""
     path = Path(path)
     return path.with_name(f".{path.name}.{tag}")
+
+
+def _output_of(path):
+    """The output file whose spare copy is ``path`` (``aside_path``); else ``path``."""
+    path = Path(path)
+    suffix = f".{SPARE}"
+    if path.name.startswith(".") and path.name.endswith(suffix):
+        return path.with_name(path.name[1 : -len(suffix)])
+    return path
 
 
 def _identity(path):
@@ -510,9 +519,10 @@ class NetCDFWriter:
 
         grow = sum(np.asarray(frame[name]).nbytes for name in self.variables) + 8 * 64 * len(DIAGNOSTICS)
         grow += sum(np.asarray(v).nbytes + 8 for _, row in series for v in row.values())
-        # uncompressed and a tenth, plus room for HDF5 metadata; the spare takes the frame before it too
-        grow = 2 * (int(1.1 * grow) + 2**15)
-        need = grow
+        # uncompressed and a tenth, plus room for HDF5 metadata: the file to come (the spare) is the
+        # file and this frame; the disk takes the frame before it too, which the spare lacks
+        grow = int(1.1 * grow) + 2**15
+        need = 2 * grow
         if particles is not None and "particles" in self.fields:
             need += particles["position"].nbytes + particles["velocity"].nbytes
         n = self._next["frame"]
@@ -709,7 +719,7 @@ class NetCDFWriter:
         except OSError as exc:
             self._spare_state = None
             raise OutputError(failed.format(why=f"copying it to {self.spare}: {_why(self.spare, exc)}")) from None
-        ds = open_for_append(self.spare, shown=self.path)
+        ds = open_for_append(self.spare)
         try:
             for step in (*self._behind, change):
                 step(ds)
