@@ -155,14 +155,14 @@ def largest_drift(solver, until, every=0.1):
 
 def test_the_band_keeps_the_volume_of_a_plunging_breaker_in_2d(cpu):
     # the shipped plunging breaker at 2 cm cells, 10 per depth, a band of 4, through its
-    # breaking (3 s) and 3 s of the churned water after it, where a band that does not keep
-    # its particles per cell gains about 0.3 % a second (full particles drift by 0.38 %
-    # over the 6 s, the band by 0.34 %, a band without the thinning by 1.3 %)
+    # breaking (3 s) and 3 s of the churned water after it. Measured: 0.10 % (full
+    # particles 0.38 %); a band that does not keep its particles per cell gained 1.3 %, and
+    # one whose density correction adds the volume target on top of its density terms 0.31 %
     from gridwaves.grid.solver import FlipSolver
 
     solver = FlipSolver(case_with("plunging_2d.toml", "domain.cell_size=0.02", 'grid.narrow_band="on"'), cpu)
     drift = largest_drift(solver, 6.0)
-    assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
+    assert drift < 0.002, f"volume drift {100 * drift:.2f} %"
 
 
 def test_the_band_keeps_the_volume_of_the_oblique_wave_in_3d(cpu):
@@ -175,12 +175,14 @@ def test_the_band_keeps_the_volume_of_the_oblique_wave_in_3d(cpu):
     assert drift < 0.002, f"volume drift {100 * drift:.2f} %"
 
 
-def test_the_band_keeps_the_deep_water_beside_blocks_and_under_breakers(cpu):
-    # blocks_3d at 4 cm cells (6 per depth), a band of 2: the deep water beside the blocks,
-    # which only the grid carries, stays water while the waves ramp up (main's band lost
-    # 5.2 % of the water in 0.3 s: the blocks' faces read as a surface; now 0.01 %)
+def test_the_band_keeps_the_volume_of_waves_breaking_against_blocks_in_3d(cpu):
+    # blocks_3d at 5 cm cells (5 per depth), a band of 2, through 2.5 s: the deep water
+    # beside the blocks, which only the grid carries, stays water while the waves ramp up,
+    # and the waves that break against the blocks keep their water. Measured: 0.09 %; with
+    # the volume target added on top of the density terms (their own sum not taken out)
+    # the band lost 0.49 % by 2.4 s, still falling, and 0.90 % by 3 s at 4 cm
     from gridwaves.grid.solver import FlipSolver
 
-    case = case_with("blocks_3d.toml", "domain.cell_size=0.04", 'grid.narrow_band="on"', "grid.band_cells=2")
-    drift = largest_drift(FlipSolver(case, cpu), 0.3)
-    assert drift < 0.005, f"volume drift {100 * drift:.2f} %"
+    case = case_with("blocks_3d.toml", "domain.cell_size=0.05", 'grid.narrow_band="on"', "grid.band_cells=2")
+    drift = largest_drift(FlipSolver(case, cpu), 2.5)
+    assert drift < 0.0025, f"volume drift {100 * drift:.2f} %"
