@@ -169,18 +169,9 @@ def append_history(path, line):
     """Append a dated line to the ``history`` attribute of a NetCDF file (on the writer
     thread, after the frames handed to it: HDF5 takes one thread at a time)."""
     from .output.background import on_writer
+    from .output.netcdf import append_history as add_line
 
-    on_writer(_append_history, path, f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ')} {line}")
-
-
-def _append_history(path, line):
-    import netCDF4
-
-    try:
-        with netCDF4.Dataset(path, "a") as ds:
-            ds.history = f"{getattr(ds, 'history', '')}\n{line}".lstrip("\n")
-    except OSError as exc:
-        raise UserError(f"cannot append to output file {path}: {exc.strerror or exc}") from None
+    on_writer(add_line, path, f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ')} {line}")
 
 
 def _changes(old, new):

@@ -329,6 +329,32 @@ def _add_history(line):
     return add
 
 
+def append_history(path, line):
+    """Add ``line`` to the ``history`` of the file ``path`` as a whole file: made in a copy,
+    synced and renamed over it, so a kill leaves the file as it was or with the line (a
+    writer of the file sees it changed and copies its spare again). For a change outside
+    the writer's own (the live control's), on the writer thread.
+
+    Raises:
+        OutputError: the copy or the change failed; the file is as it was.
+    """
+    path = Path(path)
+    made = path.with_name(f".{path.name}.history")
+    try:
+        shutil.copyfile(path, made)
+        ds = open_for_append(made)
+        try:
+            _add_history(line)(ds)
+        finally:
+            ds.close()
+        _fsync(made)
+        os.replace(made, path)
+        _fsync(path.parent)
+    except (OSError, RuntimeError) as exc:
+        made.unlink(missing_ok=True)
+        raise OutputError(f"adding to the history of {path} failed: {_why(path, exc)}") from None
+
+
 def time_coordinate(ds, name, long_name):
     """A CF time coordinate ``name`` along its own dimension in ``ds`` (a file or a group)."""
     t = ds.createVariable(name, "f8", (name,))
