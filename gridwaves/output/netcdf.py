@@ -260,6 +260,14 @@ def _fsync(path):
         os.close(fd)
 
 
+def _rename_synced(made, path):
+    """Sync the file ``made``, rename it to ``path`` (atomic) and sync the folder, so the
+    rename itself reaches the disk."""
+    _fsync(made)
+    os.replace(made, path)
+    _fsync(path.parent)
+
+
 def write_particle_frame(path, frame, time, particles):
     """Write one frame's particles to their own file, atomically (temporary name, fsync, rename).
 
@@ -303,9 +311,7 @@ def write_particle_frame(path, frame, time, particles):
             if count:
                 v[:] = particles[what][:, k % 3]
         ds.close()
-        _fsync(tmp)
-        os.replace(tmp, final)
-        _fsync(final.parent)  # the rename itself reaches the disk
+        _rename_synced(tmp, final)
     except (OSError, RuntimeError):
         _close_quietly(ds)
         tmp.unlink(missing_ok=True)
@@ -347,9 +353,7 @@ def append_history(path, line):
             _add_history(line)(ds)
         finally:
             ds.close()
-        _fsync(made)
-        os.replace(made, path)
-        _fsync(path.parent)
+        _rename_synced(made, path)
     except (OSError, RuntimeError) as exc:
         made.unlink(missing_ok=True)
         raise OutputError(f"adding to the history of {path} failed: {_why(path, exc)}") from None
@@ -511,9 +515,7 @@ class NetCDFWriter:
             self._define(ds, backend, device, warp_version, f"{now} {command}")
             ds.close()
             shutil.copyfile(self.spare, made)
-            _fsync(made)
-            os.replace(made, self.path)
-            _fsync(self.path.parent)
+            _rename_synced(made, self.path)
         except (OSError, RuntimeError) as exc:
             _close_quietly(ds)
             for name in (self.spare, made):

@@ -381,7 +381,7 @@ def test_a_history_line_added_between_frames_by_another_hand_stays_in_the_file(t
     sim = Simulation(case, solver=PrescribedSolver(case, solitary_surface(**SOLITARY)))
     path = sim.add_output(tmp_path / "edited.nc").path
     sim.run(until=0.04, load=False)
-    append_history(path, "a wave edited")  # as a --control edit does, into the file itself
+    append_history(path, "a wave edited")  # as a --control edit does, renamed over the file
     sim.run(load=False)
     with xr.open_dataset(path) as ds, xr.open_dataset(whole) as want:
         assert ds.history.splitlines()[-1].endswith("a wave edited")
